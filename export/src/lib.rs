@@ -1,0 +1,36 @@
+//! bodyscan's writers: MCAP with Foxglove schemas, the label schema, glTF dumps.
+//!
+//! - [`Recorder`] writes one MCAP file per run through the foxglove SDK: `/tf`
+//!   (`foxglove.FrameTransforms`), `/sensors/<sensor>/points` (`foxglove.PointCloud`),
+//!   `/labels/people` (JSON, schema [`people_labels_json_schema`]) and `/scene`
+//!   (`foxglove.SceneUpdate`), zstd-compressed chunks with a summary and indexes, so the
+//!   Foxglove app opens a file with no setup and readers can seek.
+//! - [`inspect`] lists what an MCAP file holds, from its summary.
+//! - [`write_glb`] dumps a triangle soup as binary glTF.
+//!
+//! Units and frames: lengths in metres, angles in radians, times as `u64` nanoseconds since the
+//! scenario start (`t_nanos`, `_ns`) except per-point times, which are `f32` seconds since the
+//! sweep's start. Frames: `world` (+Z up), one frame per sensor (REP-103: x forward, y left,
+//! z up); point positions are in the sensor frame, scene geometry and `_world` labels in
+//! `world`. glTF output is converted to glTF's +Y up.
+//!
+//! Determinism: nothing here reads the clock or iterates a hash map into the output, and zstd
+//! runs in the calling thread by default, so the same calls give byte-identical files on any
+//! machine.
+
+mod cloud;
+mod error;
+mod glb;
+mod inspect;
+pub mod labels;
+mod recorder;
+
+pub use cloud::{CloudPoint, POINT_FIELDS, POINT_STRIDE_BYTES};
+pub use error::ExportError;
+pub use glb::{world_to_gltf, write_glb};
+pub use inspect::{inspect, ChannelInfo, McapInfo};
+pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
+pub use recorder::{
+    points_topic, ChunkCompression, FrameTransformRecord, PersonGeometry, Recorder,
+    RecorderOptions, RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
+};

@@ -1,0 +1,678 @@
+//! [`Recorder`]: one MCAP file of a run, written through the foxglove SDK.
+//!
+//! Topics, schemas and frames:
+//!
+//! | topic                      | schema                     | frame                   |
+//! |----------------------------|----------------------------|-------------------------|
+//! | `/tf`                      | `foxglove.FrameTransforms` | parent → child, metres  |
+//! | `/sensors/<sensor>/points` | `foxglove.PointCloud`      | the sensor's frame      |
+//! | `/labels/people`           | `bodyscan.PeopleLabels` (JSON schema) | see [`crate::labels`] |
+//! | `/scene`                   | `foxglove.SceneUpdate`     | `world`                 |
+//!
+//! Times: every `t_nanos` is nanoseconds since the scenario start. It is used as the message's
+//! log time *and* publish time *and* the timestamp inside the message, so a viewer shows the
+//! scenario start as 1970-01-01T00:00:00Z. Wall-clock time is never read, so the same calls
+//! give a byte-identical file.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use foxglove::messages::{
+    line_primitive, scene_entity_deletion, Color, CubePrimitive, FrameTransform, FrameTransforms,
+    KeyValuePair, LinePrimitive, Point3, PointCloud, Pose, Quaternion, SceneEntity,
+    SceneEntityDeletion, SceneUpdate, Timestamp, Vector3,
+};
+use foxglove::{
+    Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle, PartialMetadata,
+    RawChannel, Schema,
+};
+
+use crate::cloud::{pack_points, packed_fields, CloudPoint, POINT_STRIDE_BYTES};
+use crate::labels::{
+    people_labels_json_schema, PeopleLabels, PEOPLE_LABELS_SCHEMA_NAME,
+    PEOPLE_LABELS_SCHEMA_VERSION,
+};
+use crate::ExportError;
+
+/// Topic of the transform tree.
+pub const TF_TOPIC: &str = "/tf";
+/// Topic of the ground-truth people labels.
+pub const PEOPLE_TOPIC: &str = "/labels/people";
+/// Topic of the 3D scene (skeletons and boxes).
+pub const SCENE_TOPIC: &str = "/scene";
+/// Frame of the scene entities and of `position_world` labels.
+pub const WORLD_FRAME: &str = "world";
+
+/// Topic of a sensor's point clouds: `/sensors/<sensor>/points`.
+pub fn points_topic(sensor: &str) -> String {
+    format!("/sensors/{sensor}/points")
+}
+
+/// A rigid transform `parent_from_child` at a time: a point `p` in `child` is
+/// `rotation * p + translation` in `parent`. Translation in metres, rotation a unit quaternion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameTransformRecord<'a> {
+    /// Parent frame name, e.g. `"world"`.
+    pub parent: &'a str,
+    /// Child frame name, e.g. a sensor's name.
+    pub child: &'a str,
+    /// Position of the child's origin in the parent frame, metres.
+    pub translation: glam::Vec3,
+    /// Orientation of the child frame in the parent frame (unit quaternion).
+    pub rotation: glam::Quat,
+}
+
+/// One person's ground-truth geometry for the 3D scene view, all in the `world` frame (+Z up),
+/// metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PersonGeometry<'a> {
+    /// Person id, ≥ 1 (the `instance` value of the person's points).
+    pub id: u32,
+    /// Joint names and positions in the world frame, metres.
+    pub joints: &'a [(&'a str, glam::Vec3)],
+    /// Bones as index pairs into `joints`; drawn as line segments.
+    pub bones: &'a [(usize, usize)],
+    /// Centre of the person's bounding box in the world frame, metres.
+    pub box_center: glam::Vec3,
+    /// Full edge lengths of the box along its own x, y, z axes, metres.
+    pub box_size: glam::Vec3,
+    /// Rotation of the box about world +Z, radians (the body's heading).
+    pub yaw_rad: f32,
+}
+
+/// How chunks are compressed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ChunkCompression {
+    /// zstd at `level` (1–22; 0 = zstd's default, 3).
+    Zstd {
+        /// zstd compression level.
+        level: u32,
+    },
+    /// No compression (fast to write, large files).
+    Uncompressed,
+}
+
+/// Settings of one recording.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RecorderOptions {
+    /// Target *uncompressed* chunk size, bytes; `None` = the mcap crate's default (1 MiB).
+    /// Smaller chunks cost index space but let readers seek more finely.
+    pub chunk_size_bytes: Option<u64>,
+    /// Chunk compression; default zstd at zstd's default level.
+    pub compression: ChunkCompression,
+    /// zstd worker threads. 0 (the default) compresses in the calling thread. The mcap crate's
+    /// own default is the machine's physical core count, which would make the compressed bytes
+    /// depend on the machine (zstd's output with 0 workers differs from its output with ≥ 1),
+    /// so bodyscan pins it. Only with zstd.
+    pub compression_threads: u32,
+}
+
+impl Default for RecorderOptions {
+    fn default() -> Self {
+        Self {
+            chunk_size_bytes: None,
+            compression: ChunkCompression::Zstd { level: 0 },
+            compression_threads: 0,
+        }
+    }
+}
+
+/// What [`Recorder::finish`] wrote.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RecordingSummary {
+    /// The finished file.
+    pub path: PathBuf,
+    /// Size of the finished file, bytes.
+    pub bytes: u64,
+    /// Messages written per topic (topics with no message are absent).
+    pub messages_per_topic: BTreeMap<String, u64>,
+    /// Messages written in all.
+    pub total_messages: u64,
+}
+
+/// The first I/O error the file writer saw, kept because the foxglove SDK swallows errors of
+/// `Channel::log*` (it only emits a `tracing` warning) and we must not report success for a
+/// recording whose chunks never reached the disk.
+type IoErrorSlot = Arc<Mutex<Option<(io::ErrorKind, String)>>>;
+
+fn lock(slot: &IoErrorSlot) -> MutexGuard<'_, Option<(io::ErrorKind, String)>> {
+    // A poisoned lock only means a panic elsewhere; the recorded error is still valid.
+    slot.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// A buffered file that remembers its first error (see [`IoErrorSlot`]).
+struct TrackedFile {
+    inner: BufWriter<File>,
+    error: IoErrorSlot,
+}
+
+impl TrackedFile {
+    fn note<T>(&self, result: io::Result<T>) -> io::Result<T> {
+        if let Err(e) = &result {
+            let mut slot = lock(&self.error);
+            if slot.is_none() {
+                *slot = Some((e.kind(), e.to_string()));
+            }
+        }
+        result
+    }
+}
+
+impl Write for TrackedFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let r = self.inner.write(buf);
+        self.note(r)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        let r = self.inner.flush();
+        self.note(r)
+    }
+}
+
+impl Seek for TrackedFile {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        let r = self.inner.seek(pos);
+        self.note(r)
+    }
+}
+
+/// Writes one MCAP file: transforms, point clouds, labels and the scene.
+///
+/// Each recorder owns a fresh `foxglove::Context`, so recorders in one process (parallel tests,
+/// shards) never see each other's channels. MCAP channel ids are assigned in the order in which
+/// topics get their first message, so the same call sequence gives the same file.
+///
+/// ```
+/// use bodyscan_export::{CloudPoint, Recorder, RecorderOptions};
+/// # fn main() -> Result<(), bodyscan_export::ExportError> {
+/// let dir = std::env::temp_dir().join(format!("bodyscan-doc-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir).map_err(|e| bodyscan_export::ExportError::Io {
+///     path: dir.clone(), action: "create directory", source: e })?;
+/// let path = dir.join("run.mcap");
+/// let mut rec = Recorder::create(&path, &RecorderOptions::default())?;
+/// let hit = CloudPoint { position: glam::Vec3::new(2.0, 0.0, 0.1), intensity: 0.5, ring: 0,
+///                        time_s: 0.0, instance: 1, part: 3 };
+/// rec.log_point_cloud("front", "front", 100_000_000, &[hit])?;
+/// let summary = rec.finish()?;
+/// assert_eq!(summary.messages_per_topic["/sensors/front/points"], 1);
+/// assert!(path.exists());
+/// # std::fs::remove_dir_all(&dir).ok();
+/// # Ok(()) }
+/// ```
+pub struct Recorder {
+    path: PathBuf,
+    partial_path: PathBuf,
+    writer: McapWriterHandle<TrackedFile>,
+    io_error: IoErrorSlot,
+    tf: Channel<FrameTransforms>,
+    scene: Channel<SceneUpdate>,
+    people: Arc<RawChannel>,
+    /// Point-cloud channels by sensor name, made on a sensor's first cloud.
+    points: BTreeMap<String, Channel<PointCloud>>,
+    counts: BTreeMap<String, u64>,
+    context: Arc<Context>,
+}
+
+impl std::fmt::Debug for Recorder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recorder")
+            .field("path", &self.path)
+            .field("counts", &self.counts)
+            .finish_non_exhaustive()
+    }
+}
+
+/// `<path>.partial`, next to `path` so the final rename stays on one file system.
+fn partial_path_of(path: &Path) -> Result<PathBuf, ExportError> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| ExportError::invalid(path, "output path has no file name"))?;
+    let mut partial = name.to_os_string();
+    partial.push(".partial");
+    Ok(path.with_file_name(partial))
+}
+
+/// A time in nanoseconds as a foxglove timestamp (u32 seconds: good until the year 2106).
+fn timestamp(path: &Path, t_nanos: u64) -> Result<Timestamp, ExportError> {
+    const NANOS_PER_S: u64 = 1_000_000_000;
+    let sec = u32::try_from(t_nanos / NANOS_PER_S).map_err(|_| {
+        ExportError::invalid(path, format!("time {t_nanos} ns does not fit foxglove's u32 seconds"))
+    })?;
+    // The remainder is < 10^9, so it always fits u32.
+    Ok(Timestamp::new(sec, (t_nanos % NANOS_PER_S) as u32))
+}
+
+/// Topic components become part of a topic path; keep them to a safe alphabet.
+fn check_name(path: &Path, what: &str, name: &str) -> Result<(), ExportError> {
+    let ok = !name.is_empty()
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(ExportError::invalid(
+            path,
+            format!("{what} {name:?} must be non-empty and use only A-Z a-z 0-9 _ -"),
+        ))
+    }
+}
+
+fn check_finite(path: &Path, what: impl FnOnce() -> String, values: &[f32]) -> Result<(), ExportError> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(ExportError::invalid(path, format!("{} is not finite", what())))
+    }
+}
+
+fn vector3(v: glam::Vec3) -> Vector3 {
+    Vector3 {
+        x: v.x.into(),
+        y: v.y.into(),
+        z: v.z.into(),
+    }
+}
+
+fn quaternion(q: glam::Quat) -> Quaternion {
+    Quaternion {
+        x: q.x.into(),
+        y: q.y.into(),
+        z: q.z.into(),
+        w: q.w.into(),
+    }
+}
+
+fn identity_pose() -> Pose {
+    Pose {
+        position: Some(vector3(glam::Vec3::ZERO)),
+        orientation: Some(quaternion(glam::Quat::IDENTITY)),
+    }
+}
+
+/// A fixed colour per person id, so a person keeps their colour through a recording.
+fn person_color(id: u32, alpha: f64) -> Color {
+    // Tableau 10, which stays distinguishable for the colour-blind in its first few entries.
+    const PALETTE: [(f64, f64, f64); 10] = [
+        (0.122, 0.467, 0.706),
+        (1.000, 0.498, 0.055),
+        (0.173, 0.627, 0.173),
+        (0.839, 0.153, 0.157),
+        (0.580, 0.404, 0.741),
+        (0.549, 0.337, 0.294),
+        (0.890, 0.467, 0.761),
+        (0.498, 0.498, 0.498),
+        (0.737, 0.741, 0.133),
+        (0.090, 0.745, 0.812),
+    ];
+    let (r, g, b) = PALETTE[id as usize % PALETTE.len()];
+    Color { r, g, b, a: alpha }
+}
+
+/// Skeleton line thickness in the scene view, metres.
+const BONE_THICKNESS_M: f64 = 0.02;
+/// Opacity of the person boxes (0 = invisible, 1 = opaque).
+const BOX_ALPHA: f64 = 0.25;
+
+impl Recorder {
+    /// Writes to `<path>.partial` and renames to `path` in `finish()`, so a file at `path` is
+    /// always complete. A stale `.partial` from an earlier crash is overwritten; an existing
+    /// `path` is replaced only at finish.
+    pub fn create(path: &Path, options: &RecorderOptions) -> Result<Recorder, ExportError> {
+        let partial_path = partial_path_of(path)?;
+        let file = File::create(&partial_path)
+            .map_err(|e| ExportError::io(&partial_path, "create", e))?;
+        let io_error = IoErrorSlot::default();
+        let tracked = TrackedFile {
+            inner: BufWriter::new(file),
+            error: io_error.clone(),
+        };
+
+        let mut mcap_options = McapWriteOptions::new()
+            .chunk_size(Some(
+                options
+                    .chunk_size_bytes
+                    .unwrap_or(McapWriteOptions::DEFAULT_CHUNK_SIZE),
+            ))
+            .compression_threads(options.compression_threads);
+        mcap_options = match options.compression {
+            ChunkCompression::Zstd { level } => mcap_options
+                .compression(Some(McapCompression::Zstd))
+                .compression_level(level),
+            ChunkCompression::Uncompressed => mcap_options.compression(None),
+        };
+
+        // A context of our own: the global default context is shared by everything in the
+        // process, so parallel recorders would write each other's messages.
+        let context = Context::new();
+        let writer = context
+            .mcap_writer_with_options(mcap_options)
+            .create(tracked)
+            .map_err(|source| Self::write_error(path, &io_error, source))?;
+
+        let tf = context.channel_builder(TF_TOPIC).build::<FrameTransforms>();
+        let scene = context.channel_builder(SCENE_TOPIC).build::<SceneUpdate>();
+        let schema_text = serde_json::to_vec(&people_labels_json_schema()).map_err(|source| {
+            ExportError::Json {
+                path: path.to_path_buf(),
+                source,
+            }
+        })?;
+        let people = context
+            .channel_builder(PEOPLE_TOPIC)
+            .message_encoding("json")
+            .schema(Schema::new(
+                PEOPLE_LABELS_SCHEMA_NAME,
+                "jsonschema",
+                schema_text,
+            ))
+            .add_metadata("schema_version", &PEOPLE_LABELS_SCHEMA_VERSION.to_string())
+            .build_raw()
+            .map_err(|source| Self::write_error(path, &io_error, source))?;
+
+        Ok(Recorder {
+            path: path.to_path_buf(),
+            partial_path,
+            writer,
+            io_error,
+            tf,
+            scene,
+            people,
+            points: BTreeMap::new(),
+            counts: BTreeMap::new(),
+            context,
+        })
+    }
+
+    /// The final path of the recording (it exists only after [`Recorder::finish`]).
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Messages written so far, per topic.
+    pub fn messages_per_topic(&self) -> &BTreeMap<String, u64> {
+        &self.counts
+    }
+
+    /// An SDK error, unless the file itself failed first (then that is the real cause).
+    fn write_error(path: &Path, slot: &IoErrorSlot, source: foxglove::FoxgloveError) -> ExportError {
+        match lock(slot).as_ref() {
+            Some((kind, msg)) => ExportError::io(path, "write", io::Error::new(*kind, msg.clone())),
+            None => ExportError::McapWrite {
+                path: path.to_path_buf(),
+                source,
+            },
+        }
+    }
+
+    /// After a log call: did the file write fail? The error is sticky, because the mcap writer
+    /// cannot recover from a failed write.
+    fn check_io(&mut self, topic: &str) -> Result<(), ExportError> {
+        if let Some((kind, msg)) = lock(&self.io_error).as_ref() {
+            return Err(ExportError::io(
+                &self.partial_path,
+                "write",
+                io::Error::new(*kind, msg.clone()),
+            ));
+        }
+        *self.counts.entry(topic.to_string()).or_insert(0) += 1;
+        Ok(())
+    }
+
+    /// Publishes on `/tf` as `foxglove.FrameTransforms` (all transforms in one message),
+    /// timestamp = log time = `t_nanos` (nanoseconds since the scenario start).
+    pub fn log_transforms(
+        &mut self,
+        t_nanos: u64,
+        transforms: &[FrameTransformRecord],
+    ) -> Result<(), ExportError> {
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let mut message = FrameTransforms {
+            transforms: Vec::with_capacity(transforms.len()),
+        };
+        for (i, t) in transforms.iter().enumerate() {
+            if t.parent.is_empty() || t.child.is_empty() {
+                return Err(ExportError::invalid(
+                    &self.path,
+                    format!("transform {i} has an empty frame name"),
+                ));
+            }
+            let what = || format!("transform {} ← {}", t.parent, t.child);
+            check_finite(&self.path, what, &t.translation.to_array())?;
+            check_finite(&self.path, what, &t.rotation.to_array())?;
+            message.transforms.push(FrameTransform {
+                timestamp: Some(stamp),
+                parent_frame_id: t.parent.to_string(),
+                child_frame_id: t.child.to_string(),
+                translation: Some(vector3(t.translation)),
+                rotation: Some(quaternion(t.rotation)),
+            });
+        }
+        self.tf.log_with_time(&message, t_nanos);
+        self.check_io(TF_TOPIC)
+    }
+
+    /// Publishes one sweep on `/sensors/<sensor>/points` as `foxglove.PointCloud` in `frame_id`,
+    /// with fields x, y, z, intensity, time (FLOAT32), instance (UINT32), ring, part (UINT16),
+    /// packed as [`crate::POINT_FIELDS`] describes (28-byte stride). Timestamp = log time =
+    /// `t_nanos` (the sweep's start, nanoseconds since the scenario start); each point's `time`
+    /// is seconds after it. Points keep their order, misses included (NaN positions).
+    pub fn log_point_cloud(
+        &mut self,
+        sensor: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        points: &[CloudPoint],
+    ) -> Result<(), ExportError> {
+        check_name(&self.path, "sensor name", sensor)?;
+        if frame_id.is_empty() {
+            return Err(ExportError::invalid(&self.path, "empty frame id"));
+        }
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let topic = points_topic(sensor);
+        let context = &self.context;
+        let channel = self.points.entry(sensor.to_string()).or_insert_with(|| {
+            context
+                .channel_builder(topic.clone())
+                .add_metadata("sensor", sensor)
+                .build::<PointCloud>()
+        });
+        let message = PointCloud {
+            timestamp: Some(stamp),
+            frame_id: frame_id.to_string(),
+            pose: Some(identity_pose()),
+            point_stride: POINT_STRIDE_BYTES,
+            fields: packed_fields(),
+            data: pack_points(points).into(),
+        };
+        channel.log_with_time(&message, t_nanos);
+        self.check_io(&topic)
+    }
+
+    /// Publishes one [`PeopleLabels`] on `/labels/people`: JSON, schema
+    /// [`people_labels_json_schema`] (schema encoding `jsonschema`), log time = `t_nanos`.
+    /// Fails without writing if a value is NaN or infinite (JSON cannot carry those).
+    pub fn log_people(&mut self, t_nanos: u64, labels: &PeopleLabels) -> Result<(), ExportError> {
+        check_name(&self.path, "sensor name", &labels.sensor)?;
+        if let Some(field) = labels.first_non_finite() {
+            return Err(ExportError::invalid(
+                &self.path,
+                format!(
+                    "label {field} of sensor {} sweep {} is not finite",
+                    labels.sensor, labels.sweep
+                ),
+            ));
+        }
+        let json = serde_json::to_vec(labels).map_err(|source| ExportError::Json {
+            path: self.path.clone(),
+            source,
+        })?;
+        self.people
+            .log_with_meta(&json, PartialMetadata::with_log_time(t_nanos));
+        self.check_io(PEOPLE_TOPIC)
+    }
+
+    /// Publishes `/scene` as `foxglove.SceneUpdate` in frame `world`: per person an entity
+    /// `person/<id>` with a `LINE_LIST` line primitive for the bones and a semi-transparent cube
+    /// for the box.
+    ///
+    /// Each update *replaces the whole scene*: it starts with a delete-all at `t_nanos`, and its
+    /// entities have no lifetime (they stay until the next update). So people who leave vanish
+    /// at the next update, and the view is right at any sweep rate (a fixed lifetime would
+    /// flicker below its rate and smear above it).
+    pub fn log_scene(&mut self, t_nanos: u64, people: &[PersonGeometry]) -> Result<(), ExportError> {
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let mut ids: Vec<u32> = people.iter().map(|p| p.id).collect();
+        ids.sort_unstable();
+        if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+            return Err(ExportError::invalid(
+                &self.path,
+                format!("person id {} appears twice in one scene update", w[0]),
+            ));
+        }
+        let mut entities = Vec::with_capacity(people.len());
+        for person in people {
+            let id = person.id;
+            let mut indices = Vec::with_capacity(person.bones.len() * 2);
+            for &(a, b) in person.bones {
+                if a >= person.joints.len() || b >= person.joints.len() {
+                    return Err(ExportError::invalid(
+                        &self.path,
+                        format!(
+                            "person {id}: bone ({a}, {b}) indexes past its {} joints",
+                            person.joints.len()
+                        ),
+                    ));
+                }
+                // Indices < joints.len(); a skeleton has far fewer than 2^32 joints.
+                indices.push(a as u32);
+                indices.push(b as u32);
+            }
+            let mut points = Vec::with_capacity(person.joints.len());
+            for (name, p) in person.joints {
+                check_finite(&self.path, || format!("person {id} joint {name}"), &p.to_array())?;
+                points.push(Point3 {
+                    x: p.x.into(),
+                    y: p.y.into(),
+                    z: p.z.into(),
+                });
+            }
+            check_finite(
+                &self.path,
+                || format!("person {id} box"),
+                &[
+                    person.box_center.x,
+                    person.box_center.y,
+                    person.box_center.z,
+                    person.box_size.x,
+                    person.box_size.y,
+                    person.box_size.z,
+                    person.yaw_rad,
+                ],
+            )?;
+            entities.push(SceneEntity {
+                timestamp: Some(stamp),
+                frame_id: WORLD_FRAME.to_string(),
+                id: format!("person/{id}"),
+                lifetime: None,
+                frame_locked: false,
+                metadata: vec![KeyValuePair {
+                    key: "person_id".to_string(),
+                    value: id.to_string(),
+                }],
+                lines: vec![LinePrimitive {
+                    r#type: line_primitive::Type::LineList as i32,
+                    pose: Some(identity_pose()),
+                    thickness: BONE_THICKNESS_M,
+                    scale_invariant: false,
+                    points,
+                    color: Some(person_color(id, 1.0)),
+                    colors: Vec::new(),
+                    indices,
+                }],
+                cubes: vec![CubePrimitive {
+                    pose: Some(Pose {
+                        position: Some(vector3(person.box_center)),
+                        orientation: Some(quaternion(glam::Quat::from_rotation_z(person.yaw_rad))),
+                    }),
+                    size: Some(vector3(person.box_size)),
+                    color: Some(person_color(id, BOX_ALPHA)),
+                }],
+                ..Default::default()
+            });
+        }
+        let message = SceneUpdate {
+            deletions: vec![SceneEntityDeletion {
+                timestamp: Some(stamp),
+                r#type: scene_entity_deletion::Type::All as i32,
+                id: String::new(),
+            }],
+            entities,
+        };
+        self.scene.log_with_time(&message, t_nanos);
+        self.check_io(SCENE_TOPIC)
+    }
+
+    /// Writes an MCAP metadata record `name` (e.g. `"scenario"` with the scenario text and
+    /// seed). Note: the foxglove SDK writes nothing for an empty `entries`, and each record
+    /// closes the current chunk, so write metadata at the start or the end, not per sweep.
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        entries: BTreeMap<String, String>,
+    ) -> Result<(), ExportError> {
+        if name.is_empty() {
+            return Err(ExportError::invalid(&self.path, "empty metadata name"));
+        }
+        self.writer
+            .write_metadata(name, entries)
+            .map_err(|source| Self::write_error(&self.partial_path, &self.io_error, source))
+    }
+
+    /// Finishes the MCAP (summary section, indexes, footer), flushes it to disk and renames
+    /// `<path>.partial` to `path`. Works at any point, also with no message at all.
+    pub fn finish(self) -> Result<RecordingSummary, ExportError> {
+        let Recorder {
+            path,
+            partial_path,
+            writer,
+            io_error,
+            counts,
+            ..
+        } = self;
+        let tracked = writer
+            .close()
+            .map_err(|source| Self::write_error(&partial_path, &io_error, source))?;
+        // The summary is written by `close`; a failure there shows up here.
+        if let Some((kind, msg)) = lock(&io_error).as_ref() {
+            return Err(ExportError::io(
+                &partial_path,
+                "write",
+                io::Error::new(*kind, msg.clone()),
+            ));
+        }
+        let file = tracked
+            .inner
+            .into_inner()
+            .map_err(|e| ExportError::io(&partial_path, "flush", e.into_error()))?;
+        // Durable before the rename: a file at `path` must be complete even after a power cut.
+        file.sync_all()
+            .map_err(|e| ExportError::io(&partial_path, "sync", e))?;
+        let bytes = file
+            .metadata()
+            .map_err(|e| ExportError::io(&partial_path, "stat", e))?
+            .len();
+        drop(file);
+        std::fs::rename(&partial_path, &path).map_err(|e| ExportError::io(&path, "rename", e))?;
+        let total_messages = counts.values().sum();
+        Ok(RecordingSummary {
+            path,
+            bytes,
+            messages_per_topic: counts,
+            total_messages,
+        })
+    }
+}

@@ -1,0 +1,255 @@
+//! A rotating multi-beam LiDAR as a pure function of time: which way each laser points and from where,
+//! at any instant.
+//!
+//! Sensor frame: REP-103, x forward, y left, z up, metres. The head angle ψ is measured counter-clockwise
+//! from +x about +z. Every sweep starts and ends with the head pointing backwards (ψ = π, the sensor's −x),
+//! so whatever stands in front of the sensor is seen in the middle of a sweep, never split across two.
+//! Sweep `k` covers `[k / rate, (k + 1) / rate)`; column `c` of it starts at `k / rate + c / (rate · columns)`
+//! and laser `i` of the column fires `firing_offset_i` later, with the head at its angle at that instant.
+
+use glam::Vec3;
+
+use crate::profile::{Laser, ProfileError, RotatingLidarProfile, Spin};
+use bodyscan_sim::time::{Nanos, NANOS_PER_SECOND};
+
+/// How this run uses the sensor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LidarSettings {
+    /// Rotation rate, Hz; one of the profile's rates.
+    pub rate_hz: f64,
+    /// Columns per revolution; `None` = what the rate gives (or the profile's default mode).
+    pub columns: Option<u32>,
+    /// Range noise and dropout on (`false` gives exact, quantised ranges).
+    pub noise: bool,
+}
+
+/// A rotating LiDAR: profile + settings, with the derived timing.
+#[derive(Clone, Debug)]
+pub struct RotatingLidar {
+    profile: RotatingLidarProfile,
+    lasers: Vec<Laser>,
+    rate_hz: f64,
+    columns: u32,
+    noise: bool,
+    max_abs_azimuth_offset_rad: f32,
+}
+
+impl RotatingLidar {
+    /// Checks the settings against the profile.
+    pub fn new(profile: RotatingLidarProfile, settings: &LidarSettings) -> Result<RotatingLidar, ProfileError> {
+        let invalid = |message: String| ProfileError::Invalid {
+            origin: profile.name.clone(),
+            message,
+        };
+        if !profile
+            .rates_hz
+            .iter()
+            .any(|&r| (r - settings.rate_hz).abs() < 1e-9)
+        {
+            return Err(invalid(format!(
+                "rate {} Hz is not one of this sensor's rates {:?}",
+                settings.rate_hz, profile.rates_hz
+            )));
+        }
+        let columns = match (settings.columns, &profile.columns_per_revolution) {
+            (None, _) => profile.default_columns(settings.rate_hz),
+            (Some(c), Some(allowed)) if allowed.contains(&c) => c,
+            (Some(c), Some(allowed)) => {
+                return Err(invalid(format!(
+                    "{c} columns per revolution is not one of this sensor's modes {allowed:?}"
+                )))
+            }
+            (Some(c), None) if (1..=100_000).contains(&c) => c,
+            (Some(c), None) => return Err(invalid(format!("{c} columns per revolution is out of range 1..=100000"))),
+        };
+        let lasers = profile.lasers();
+        let column_nanos = NANOS_PER_SECOND as f64 / (settings.rate_hz * columns as f64);
+        let last_fire = lasers.iter().map(|l| l.firing_offset_nanos).max().unwrap_or(0);
+        if last_fire as f64 >= column_nanos {
+            return Err(invalid(format!(
+                "{columns} columns at {} Hz leave {column_nanos:.0} ns per column, less than the lasers' firing sequence ({last_fire} ns)",
+                settings.rate_hz
+            )));
+        }
+        let max_abs_azimuth_offset_rad = lasers
+            .iter()
+            .map(|l| l.azimuth_offset_rad.abs())
+            .fold(0.0, f32::max);
+        Ok(RotatingLidar {
+            profile,
+            lasers,
+            rate_hz: settings.rate_hz,
+            columns,
+            noise: settings.noise,
+            max_abs_azimuth_offset_rad,
+        })
+    }
+
+    /// The hardware description.
+    pub fn profile(&self) -> &RotatingLidarProfile {
+        &self.profile
+    }
+
+    /// Lasers in firing order.
+    pub fn lasers(&self) -> &[Laser] {
+        &self.lasers
+    }
+
+    /// Rings (rows of the organised cloud).
+    pub fn rings(&self) -> usize {
+        self.lasers.len()
+    }
+
+    /// Columns per sweep.
+    pub fn columns(&self) -> usize {
+        self.columns as usize
+    }
+
+    /// Rotation rate, Hz.
+    pub fn rate_hz(&self) -> f64 {
+        self.rate_hz
+    }
+
+    /// Whether noise and dropout are applied.
+    pub fn noise(&self) -> bool {
+        self.noise
+    }
+
+    /// Largest |azimuth offset| of any laser, radians.
+    pub fn max_abs_azimuth_offset_rad(&self) -> f32 {
+        self.max_abs_azimuth_offset_rad
+    }
+
+    /// Start of sweep `sweep`.
+    pub fn sweep_start(&self, sweep: u64) -> Nanos {
+        (sweep as f64 * NANOS_PER_SECOND as f64 / self.rate_hz).round() as Nanos
+    }
+
+    /// Number of whole sweeps that start and end within `[0, duration]`.
+    pub fn sweeps_in(&self, duration: Nanos) -> u64 {
+        let mut n = (duration as f64 * self.rate_hz / NANOS_PER_SECOND as f64).floor() as u64;
+        while n > 0 && self.sweep_start(n) > duration {
+            n -= 1;
+        }
+        n
+    }
+
+    /// Start time of column `column` of sweep `sweep`.
+    pub fn column_start(&self, sweep: u64, column: usize) -> Nanos {
+        let per_sweep = NANOS_PER_SECOND as f64 / self.rate_hz;
+        ((sweep as f64 + column as f64 / self.columns as f64) * per_sweep).round() as Nanos
+    }
+
+    /// Head angle ψ at `t_nanos`, radians counter-clockwise from the sensor's +x, in (−π, π].
+    pub fn head_angle_rad(&self, t_nanos: Nanos) -> f32 {
+        // Revolutions since t = 0, fractional part only: the head is a pure function of time.
+        let revs = (t_nanos as f64 * self.rate_hz / NANOS_PER_SECOND as f64).fract();
+        let signed = match self.profile.spin {
+            Spin::Clockwise => -revs,
+            Spin::CounterClockwise => revs,
+        };
+        let a = std::f64::consts::PI + signed * std::f64::consts::TAU;
+        bodyscan_sim::geometry::wrap_angle(a as f32)
+    }
+
+    /// Origin and unit direction of `laser` when the head is at `head_angle_rad`, sensor frame.
+    #[inline]
+    pub fn beam(&self, laser: &Laser, head_angle_rad: f32) -> (Vec3, Vec3) {
+        let (sin_h, cos_h) = head_angle_rad.sin_cos();
+        let azimuth = head_angle_rad + laser.azimuth_offset_rad;
+        let (sin_a, cos_a) = azimuth.sin_cos();
+        let (sin_e, cos_e) = laser.elevation_rad.sin_cos();
+        let r = self.profile.beam_origin_radius_m;
+        let origin = Vec3::new(
+            r * cos_h,
+            r * sin_h,
+            self.profile.lidar_frame_z_m + laser.vertical_offset_m,
+        );
+        (origin, Vec3::new(cos_e * cos_a, cos_e * sin_a, sin_e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lidar(name: &str, rate_hz: f64) -> RotatingLidar {
+        RotatingLidar::new(
+            RotatingLidarProfile::built_in(name).unwrap(),
+            &LidarSettings {
+                rate_hz,
+                columns: None,
+                noise: false,
+            },
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn beams_come_out_at_table_elevations() {
+        for name in RotatingLidarProfile::built_in_names() {
+            let l = lidar(name, 10.0);
+            let table = &l.profile().elevation_deg;
+            for laser in l.lasers() {
+                for head in [-3.0f32, -1.0, 0.0, 0.5, 2.9] {
+                    let (_, d) = l.beam(laser, head);
+                    assert!((d.length() - 1.0).abs() < 1e-6);
+                    let elevation_deg = d.z.asin().to_degrees();
+                    assert!(
+                        (elevation_deg - table[laser.id]).abs() < 1e-3,
+                        "{name} laser {}: {elevation_deg} vs {}",
+                        laser.id,
+                        table[laser.id]
+                    );
+                }
+            }
+            // Rings are ordered by elevation.
+            let mut by_ring = l.lasers().to_vec();
+            by_ring.sort_by_key(|x| x.ring);
+            assert!(by_ring.windows(2).all(|w| w[0].elevation_rad <= w[1].elevation_rad));
+        }
+    }
+
+    #[test]
+    fn head_turns_once_per_sweep_clockwise_from_behind() {
+        let l = lidar("velodyne_hdl32e", 10.0);
+        assert_eq!(l.columns(), 2170);
+        assert_eq!(l.sweep_start(3), 300_000_000);
+        assert!((l.head_angle_rad(0).abs() - std::f32::consts::PI).abs() < 1e-6);
+        // A quarter revolution later, clockwise from −x is +y.
+        let a = l.head_angle_rad(25_000_000);
+        assert!((a - std::f32::consts::FRAC_PI_2).abs() < 1e-5, "{a}");
+        // Mid sweep it faces forward.
+        assert!(l.head_angle_rad(50_000_000).abs() < 1e-5);
+        // Column spacing: the head turns 360°/columns between column starts.
+        let step = l.head_angle_rad(l.column_start(0, 100)) - l.head_angle_rad(l.column_start(0, 101));
+        assert!((step.to_degrees() - 360.0 / 2170.0).abs() < 1e-3);
+        assert_eq!(l.sweeps_in(2_000_000_000), 20);
+        assert_eq!(l.column_start(1, 0), l.sweep_start(1));
+    }
+
+    #[test]
+    fn ouster_beams_start_off_axis() {
+        let l = lidar("ouster_os0_32", 10.0);
+        let (o, _) = l.beam(&l.lasers()[0], 0.0);
+        assert!((o.x - 0.02767).abs() < 1e-6 && (o.z - 0.03618).abs() < 1e-6);
+        assert!((l.max_abs_azimuth_offset_rad().to_degrees() - 4.48).abs() < 1e-4);
+    }
+
+    #[test]
+    fn settings_are_checked_against_the_profile() {
+        let p = RotatingLidarProfile::built_in("ouster_os0_32").unwrap();
+        let bad = LidarSettings {
+            rate_hz: 15.0,
+            columns: None,
+            noise: false,
+        };
+        assert!(RotatingLidar::new(p.clone(), &bad).unwrap_err().to_string().contains("15"));
+        let bad_cols = LidarSettings {
+            rate_hz: 10.0,
+            columns: Some(1000),
+            noise: false,
+        };
+        assert!(RotatingLidar::new(p, &bad_cols).is_err());
+    }
+}

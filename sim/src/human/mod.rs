@@ -1,0 +1,1 @@
+//! Human bodies: skeleton, skinned mesh, body-part labels, poses.

@@ -1,0 +1,17 @@
+//! bodyscan-sim: the world bodyscan's sensors look at — geometry, BVH ray casting, posed people, time
+//! and seeded randomness.
+//!
+//! Frames: the world is metres with +Z up (REP-103). Time is `u64` nanoseconds from the scenario start
+//! ([`time::Nanos`]).
+
+pub mod bvh;
+pub mod geometry;
+pub mod human;
+pub mod motion;
+pub mod props;
+pub mod rng;
+pub mod time;
+// pub mod world; (enabled once human is in)
+
+pub use geometry::{Aabb, Ray, TriangleMesh};
+// pub use world::{CastScene, Hit, Motion, Person, PosedPerson, Posture, StaticScene, StaticSceneBuilder, World};

@@ -1,0 +1,345 @@
+//! The world a sensor looks at: static geometry built once, people posed at the instant a ray needs them,
+//! and the closest-hit query that ties them together.
+
+use std::sync::Arc;
+
+use glam::{Affine3A, Vec2, Vec3};
+
+use crate::bvh::{BuildQuality, MeshBvh};
+use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
+use crate::human::{gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, Joint, Pose};
+use crate::motion::PlanarPath;
+use crate::time::{seconds_from_nanos, Nanos};
+
+/// Everything that does not move: floor, walls, props. One BVH, built once.
+pub struct StaticScene {
+    mesh: TriangleMesh,
+    /// Diffuse reflectance in [0, 1] of each triangle.
+    triangle_reflectance: Vec<f32>,
+    bvh: MeshBvh,
+}
+
+/// Collects static geometry before the BVH is built.
+#[derive(Default)]
+pub struct StaticSceneBuilder {
+    mesh: TriangleMesh,
+    triangle_reflectance: Vec<f32>,
+}
+
+impl StaticSceneBuilder {
+    /// Adds `mesh` placed by `world_from_mesh`, with diffuse `reflectance` in [0, 1].
+    pub fn add(&mut self, mesh: &TriangleMesh, world_from_mesh: &Affine3A, reflectance: f32) {
+        self.mesh.append(mesh, world_from_mesh);
+        self.triangle_reflectance
+            .extend(std::iter::repeat_n(reflectance, mesh.triangle_count()));
+    }
+
+    /// Builds the BVH.
+    pub fn build(self) -> StaticScene {
+        let bvh = MeshBvh::build(&self.mesh.positions, &self.mesh.triangles, BuildQuality::High);
+        StaticScene {
+            mesh: self.mesh,
+            triangle_reflectance: self.triangle_reflectance,
+            bvh,
+        }
+    }
+}
+
+impl StaticScene {
+    /// All static triangles, world frame.
+    pub fn mesh(&self) -> &TriangleMesh {
+        &self.mesh
+    }
+}
+
+/// How a person moves.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Motion {
+    /// Standing still at a floor point, facing `yaw_rad` (counter-clockwise from world +x).
+    Standing { position: Vec2, yaw_rad: f32 },
+    /// Walking along a path, facing the direction of travel; stands at the end of an open path.
+    Walking(PlanarPath),
+}
+
+/// What a person does at an instant (labels use these names).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Posture {
+    /// Upright, not moving.
+    Standing,
+    /// Walking gait.
+    Walking,
+}
+
+impl Posture {
+    /// Label name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Posture::Standing => "standing",
+            Posture::Walking => "walking",
+        }
+    }
+}
+
+/// A person in the scenario: a body, how it moves, how it reflects.
+pub struct Person {
+    /// Instance id in every label and point (≥ 1; 0 is the background).
+    pub id: u32,
+    /// The body, shared between the posed copies made of it.
+    pub body: Arc<BodyModel>,
+    /// How the person moves.
+    pub motion: Motion,
+    /// Diffuse reflectance of exposed skin (head, neck, hands), [0, 1].
+    pub skin_reflectance: f32,
+    /// Diffuse reflectance of clothing (everything else), [0, 1].
+    pub clothing_reflectance: f32,
+}
+
+/// A person's state at one instant.
+#[derive(Clone, Debug)]
+pub struct PersonState {
+    /// Body-frame origin (floor point between the feet) in the world, metres.
+    pub position: Vec3,
+    /// Heading of the body's +x axis, radians counter-clockwise from world +x.
+    pub yaw_rad: f32,
+    /// Walking speed, m/s.
+    pub speed_mps: f32,
+    /// What the person is doing.
+    pub posture: Posture,
+    /// Joint rotations.
+    pub pose: Pose,
+}
+
+impl PersonState {
+    /// `world_from_body` at this instant.
+    pub fn world_from_body(&self) -> Affine3A {
+        yaw_translation(self.yaw_rad, self.position)
+    }
+}
+
+impl Person {
+    /// State at `t_nanos`.
+    pub fn state_at(&self, t_nanos: Nanos) -> PersonState {
+        let stature = self.body.phenotype.stature_m;
+        match &self.motion {
+            Motion::Standing { position, yaw_rad } => PersonState {
+                position: position.extend(0.0),
+                yaw_rad: *yaw_rad,
+                speed_mps: 0.0,
+                posture: Posture::Standing,
+                pose: standing_pose(),
+            },
+            Motion::Walking(path) => {
+                let s = path.state_at(seconds_from_nanos(t_nanos));
+                let (posture, pose) = if s.speed_mps > 0.0 {
+                    let stride = gait_stride_m(s.speed_mps, stature);
+                    let phase = (s.distance_m / stride).fract();
+                    (Posture::Walking, walking_pose(phase, s.speed_mps, stature))
+                } else {
+                    (Posture::Standing, standing_pose())
+                };
+                PersonState {
+                    position: s.position.extend(0.0),
+                    yaw_rad: s.yaw_rad,
+                    speed_mps: s.speed_mps,
+                    posture,
+                    pose,
+                }
+            }
+        }
+    }
+
+    /// Radius of a sphere centred half a stature above the body origin that holds the body in every pose
+    /// bodyscan produces (walking strides, reaching up, lying down), metres. Used to decide cheaply which
+    /// people a group of rays can reach; too small would lose hits, so it is generous.
+    pub fn reach_radius_m(&self) -> f32 {
+        0.8 * self.body.phenotype.stature_m + 0.05
+    }
+
+    /// Centre of the reach sphere at a state, world frame.
+    pub fn reach_center(&self, state: &PersonState) -> Vec3 {
+        state.position + Vec3::Z * (0.5 * self.body.phenotype.stature_m)
+    }
+
+    /// Reflectance of a body part of this person.
+    pub fn reflectance(&self, part: BodyPart) -> f32 {
+        match part {
+            BodyPart::Head
+            | BodyPart::Neck
+            | BodyPart::LeftHand
+            | BodyPart::RightHand => self.skin_reflectance,
+            _ => self.clothing_reflectance,
+        }
+    }
+}
+
+/// A person's skin posed at one instant, world frame, with its own BVH.
+pub struct PosedPerson {
+    /// Index into the world's people.
+    pub person: usize,
+    /// Instance id.
+    pub id: u32,
+    /// The instant the pose is for.
+    pub t_nanos: Nanos,
+    /// The state it was posed from.
+    pub state: PersonState,
+    /// Joint centres, world frame, metres.
+    pub joints: [Vec3; Joint::COUNT],
+    /// Skinned vertex positions, world frame.
+    pub positions: Vec<Vec3>,
+    bvh: MeshBvh,
+    /// Reflectance per triangle.
+    triangle_reflectance: Vec<f32>,
+    body: Arc<BodyModel>,
+}
+
+impl PosedPerson {
+    /// Poses `person` (index `index` in the world) at `t_nanos` and builds its BVH.
+    pub fn new(index: usize, person: &Person, t_nanos: Nanos) -> PosedPerson {
+        let state = person.state_at(t_nanos);
+        let body = &person.body;
+        let skeleton = body.pose_skeleton(&state.pose);
+        let world_from_body = state.world_from_body();
+        let mut positions = Vec::with_capacity(body.positions.len());
+        body.skin_into(&skeleton, &world_from_body, &mut positions);
+        let joints = skeleton
+            .joints
+            .map(|j| world_from_body.transform_point3(j));
+        let bvh = MeshBvh::build(&positions, &body.triangles, BuildQuality::Fast);
+        let triangle_reflectance = body
+            .triangle_parts
+            .iter()
+            .map(|&p| person.reflectance(p))
+            .collect();
+        PosedPerson {
+            person: index,
+            id: person.id,
+            t_nanos,
+            state,
+            joints,
+            positions,
+            bvh,
+            triangle_reflectance,
+            body: Arc::clone(body),
+        }
+    }
+
+    /// Bounding box of the posed skin, world frame.
+    pub fn bounds(&self) -> Aabb {
+        self.bvh.bounds()
+    }
+
+    /// The posed skin's triangles (indices into `positions`).
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.body.triangles
+    }
+}
+
+/// What a ray hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// Distance from the ray origin, metres.
+    pub t: f32,
+    /// 0 = background (static world), else the person's id.
+    pub instance: u32,
+    /// Body part id (`BodyPart::id`), 0 for the background.
+    pub part: u16,
+    /// Diffuse reflectance of the surface, [0, 1].
+    pub reflectance: f32,
+    /// Unit surface normal facing the ray's origin, world frame.
+    pub normal: Vec3,
+    /// Cosine of the angle between the ray and the surface normal, (0, 1].
+    pub cos_incidence: f32,
+}
+
+/// One query scene: the static world plus the people posed for a group of rays.
+///
+/// The people are a short list (those a group of rays can reach), tested by bounding box before their
+/// BVH: a flat top level is the fastest one for the handful of people a sensor sees at once.
+pub struct CastScene<'a> {
+    statics: &'a StaticScene,
+    people: Vec<(&'a PosedPerson, Aabb)>,
+}
+
+impl<'a> CastScene<'a> {
+    /// A scene of the static world and `people`, in the order given (ties in distance go to the earlier one).
+    pub fn new(statics: &'a StaticScene, people: impl IntoIterator<Item = &'a PosedPerson>) -> Self {
+        CastScene {
+            statics,
+            people: people.into_iter().map(|p| (p, p.bounds())).collect(),
+        }
+    }
+
+    /// The closest hit along `ray` within `(0, ray.t_max]`.
+    #[inline]
+    pub fn cast(&self, ray: &Ray) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        let mut limit = *ray;
+        if let Some(h) = self.statics.bvh.cast(&limit) {
+            limit.t_max = h.t;
+            best = Some(finish_hit(ray, h.t, h.normal, 0, 0, self.statics.triangle_reflectance[h.triangle as usize]));
+        }
+        if self.people.is_empty() {
+            return best;
+        }
+        let inv_direction = ray.direction.recip();
+        for (person, bounds) in &self.people {
+            if bounds.ray_entry(&limit, inv_direction).is_none() {
+                continue;
+            }
+            if let Some(h) = person.bvh.cast(&limit) {
+                if h.t < limit.t_max || best.is_none() {
+                    limit.t_max = h.t;
+                    let tri = h.triangle as usize;
+                    best = Some(finish_hit(
+                        ray,
+                        h.t,
+                        h.normal,
+                        person.id,
+                        person.body.triangle_parts[tri].id(),
+                        person.triangle_reflectance[tri],
+                    ));
+                }
+            }
+        }
+        best
+    }
+}
+
+fn finish_hit(ray: &Ray, t: f32, normal: Vec3, instance: u32, part: u16, reflectance: f32) -> Hit {
+    let facing = if normal.dot(ray.direction) > 0.0 { -normal } else { normal };
+    Hit {
+        t,
+        instance,
+        part,
+        reflectance,
+        normal: facing,
+        cos_incidence: (-facing.dot(ray.direction)).clamp(1e-6, 1.0),
+    }
+}
+
+/// The scenario's world: static geometry and people.
+pub struct World {
+    /// Floor, walls, props.
+    pub statics: StaticScene,
+    /// People, in id order.
+    pub people: Vec<Person>,
+}
+
+impl World {
+    /// Every triangle of the world with people posed at `t_nanos` (for `--dump-world` and the peer
+    /// benchmark): positions and triangles, world frame.
+    pub fn triangles_at(&self, t_nanos: Nanos) -> TriangleMesh {
+        let mut all = self.statics.mesh.clone();
+        for (i, person) in self.people.iter().enumerate() {
+            let posed = PosedPerson::new(i, person, t_nanos);
+            all.append(
+                &TriangleMesh {
+                    positions: posed.positions,
+                    triangles: person.body.triangles.clone(),
+                },
+                &Affine3A::IDENTITY,
+            );
+        }
+        all
+    }
+}
