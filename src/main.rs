@@ -1,1 +1,231 @@
-fn main() {}
+//! `bodyscan`: scenario file → posed people → ray-cast sensors → labelled MCAP.
+
+mod bench;
+mod run;
+mod scenario;
+mod setup;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use anyhow::Context as _;
+use clap::{Parser, Subcommand};
+
+use bodyscan_sensors::{LidarSettings, RotatingLidar, RotatingLidarProfile};
+use bodyscan_sim::time::nanos_from_seconds;
+
+/// Sensor simulator and synthetic-data generator for people seen by LiDARs and cameras.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Runs a scenario and writes a labelled MCAP file.
+    Run {
+        /// Scenario file (TOML), e.g. scenes/quickstart.toml.
+        scenario: PathBuf,
+        /// Output MCAP file.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Overrides the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Overrides a scenario value, e.g. --set sensors[0].rate_hz=20 (repeatable).
+        #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
+        set: Vec<String>,
+        /// Also writes every triangle of the world, people posed at T seconds, to a binary glTF file.
+        #[arg(long, num_args = 2, value_names = ["T", "OUT.glb"])]
+        dump_world: Vec<String>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Lists the built-in sensor profiles and their key numbers.
+    Profiles,
+    /// Lists the channels, schemas, message counts and time range of an MCAP file.
+    Inspect {
+        /// The MCAP file.
+        file: PathBuf,
+    },
+    /// Casting speed on scenes/bench_hall.toml; --dump DIR writes one sweep for the Embree comparison.
+    Bench {
+        /// Folder for world.glb, rays.bin, hits.bin, time.txt.
+        #[arg(long)]
+        dump: Option<PathBuf>,
+        /// Benchmark scenario.
+        #[arg(long, default_value = "scenes/bench_hall.toml")]
+        scenario: PathBuf,
+    },
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
+        .with_writer(std::io::stderr)
+        .init();
+    match dispatch(Cli::parse().command) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
+    match command {
+        Command::Run {
+            scenario,
+            output,
+            seed,
+            set,
+            dump_world,
+            quiet,
+        } => {
+            let overrides = set
+                .iter()
+                .map(|s| scenario::Override::parse(s))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(anyhow::Error::msg)?;
+            let dump_world = match dump_world.as_slice() {
+                [] => None,
+                [t, path] => {
+                    let t: f64 = t
+                        .parse()
+                        .ok()
+                        .filter(|t: &f64| t.is_finite() && *t >= 0.0)
+                        .with_context(|| {
+                            format!("--dump-world: `{t}` is not a time in seconds ≥ 0")
+                        })?;
+                    Some((t, PathBuf::from(path)))
+                }
+                _ => anyhow::bail!("--dump-world takes a time in seconds and a .glb path"),
+            };
+            let loaded = scenario::load(&scenario, &overrides, seed)?;
+            let setup = setup::build(&loaded)?;
+            if let Some((t, path)) = &dump_world {
+                let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
+                bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
+                eprintln!(
+                    "wrote {} ({} triangles at t = {t} s)",
+                    path.display(),
+                    mesh.triangle_count()
+                );
+            }
+            let stop = Arc::new(AtomicBool::new(false));
+            {
+                let stop = Arc::clone(&stop);
+                ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
+                    .context("cannot install the Ctrl-C handler")?;
+            }
+            let report = run::run(&loaded, &setup, &output, &stop, !quiet)?;
+            println!(
+                "{}: {} sweeps, {} people, {} rays, {} returns ({} on people), {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
+                output.display(),
+                report.sweeps,
+                setup.world.people.len(),
+                report.rays,
+                report.returns,
+                report.person_points,
+                report.wall_s,
+                report.rays as f64 / report.wall_s.max(1e-9) / 1e6,
+                report.bytes as f64 / 1e6,
+                if report.interrupted {
+                    " — interrupted by Ctrl-C: the file holds the sweeps done so far"
+                } else {
+                    ""
+                }
+            );
+            Ok(if report.interrupted {
+                ExitCode::from(130)
+            } else {
+                ExitCode::SUCCESS
+            })
+        }
+        Command::Profiles => {
+            println!(
+                "{:<18} {:<22} {:>6} {:>14} {:>10} {:>12} {:>10} {:>9}",
+                "name",
+                "model",
+                "lasers",
+                "elevation °",
+                "rates Hz",
+                "cols@10Hz",
+                "range m",
+                "σ mm"
+            );
+            for name in RotatingLidarProfile::built_in_names() {
+                let p = RotatingLidarProfile::built_in(name)?;
+                let lidar = RotatingLidar::new(
+                    p.clone(),
+                    &LidarSettings {
+                        rate_hz: 10.0,
+                        columns: None,
+                        noise: true,
+                    },
+                )?;
+                let (lo, hi) = p
+                    .elevation_deg
+                    .iter()
+                    .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &e| {
+                        (a.min(e), b.max(e))
+                    });
+                println!(
+                    "{:<18} {:<22} {:>6} {:>14} {:>10} {:>12} {:>10} {:>9.0}",
+                    p.name,
+                    p.model,
+                    p.elevation_deg.len(),
+                    format!("{lo:+.2}..{hi:+.2}"),
+                    p.rates_hz
+                        .iter()
+                        .map(|r| r.to_string())
+                        .collect::<Vec<_>>()
+                        .join("/"),
+                    lidar.columns(),
+                    format!("{}..{}", p.min_range_m, p.max_range_m),
+                    p.range_noise_sigma_m * 1000.0,
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Inspect { file } => {
+            let info = bodyscan_export::inspect(&file)?;
+            println!(
+                "{}: {} bytes, {} messages, {} chunks ({}), time {:.3} .. {:.3} s",
+                info.path.display(),
+                info.file_size_bytes,
+                info.message_count,
+                info.chunk_count,
+                info.compression.join(", "),
+                info.start_time_ns as f64 / 1e9,
+                info.end_time_ns as f64 / 1e9,
+            );
+            println!(
+                "{:<4} {:<28} {:<28} {:<12} {:>9}",
+                "id", "topic", "schema", "encoding", "messages"
+            );
+            for c in &info.channels {
+                println!(
+                    "{:<4} {:<28} {:<28} {:<12} {:>9}",
+                    c.id, c.topic, c.schema_name, c.message_encoding, c.message_count
+                );
+            }
+            if !info.metadata_names.is_empty() {
+                println!("metadata: {}", info.metadata_names.join(", "));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Bench { dump, scenario } => {
+            let loaded = scenario::load(&scenario, &[], None)?;
+            let setup = setup::build(&loaded)?;
+            bench::bench(&setup, dump.as_deref())?;
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}

@@ -138,7 +138,10 @@ mod tests {
         assert!(f32_at(8).is_nan());
         assert_eq!(f32_at(12), 0.25);
         assert_eq!(f32_at(16), 0.05);
-        assert_eq!(u32::from_le_bytes([rec[20], rec[21], rec[22], rec[23]]), 70_000);
+        assert_eq!(
+            u32::from_le_bytes([rec[20], rec[21], rec[22], rec[23]]),
+            70_000
+        );
         assert_eq!(u16::from_le_bytes([rec[24], rec[25]]), 513);
         assert_eq!(u16::from_le_bytes([rec[26], rec[27]]), 9);
     }

@@ -42,25 +42,44 @@ fn padded(n: usize) -> usize {
 ///
 /// Writes `<path>.partial` and renames it, so `path` is never half-written. Fails without
 /// writing for an empty mesh, a non-finite position or an index past the positions.
-pub fn write_glb(path: &Path, positions: &[glam::Vec3], triangles: &[[u32; 3]]) -> Result<(), ExportError> {
+pub fn write_glb(
+    path: &Path,
+    positions: &[glam::Vec3],
+    triangles: &[[u32; 3]],
+) -> Result<(), ExportError> {
     if positions.is_empty() || triangles.is_empty() {
         // glTF accessors must have count ≥ 1.
-        return Err(ExportError::invalid(path, "a glTF mesh needs at least one triangle"));
-    }
-    if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
-        return Err(ExportError::invalid(path, format!("position {i} is not finite")));
-    }
-    let n = positions.len();
-    if let Some(t) = triangles.iter().position(|t| t.iter().any(|&v| v as usize >= n)) {
         return Err(ExportError::invalid(
             path,
-            format!("triangle {t} {:?} indexes past the {n} positions", triangles[t]),
+            "a glTF mesh needs at least one triangle",
+        ));
+    }
+    if let Some(i) = positions.iter().position(|p| !p.is_finite()) {
+        return Err(ExportError::invalid(
+            path,
+            format!("position {i} is not finite"),
+        ));
+    }
+    let n = positions.len();
+    if let Some(t) = triangles
+        .iter()
+        .position(|t| t.iter().any(|&v| v as usize >= n))
+    {
+        return Err(ExportError::invalid(
+            path,
+            format!(
+                "triangle {t} {:?} indexes past the {n} positions",
+                triangles[t]
+            ),
         ));
     }
 
     let converted: Vec<glam::Vec3> = positions.iter().copied().map(world_to_gltf).collect();
     let (min, max) = converted.iter().fold(
-        (glam::Vec3::splat(f32::INFINITY), glam::Vec3::splat(f32::NEG_INFINITY)),
+        (
+            glam::Vec3::splat(f32::INFINITY),
+            glam::Vec3::splat(f32::NEG_INFINITY),
+        ),
         |(lo, hi), &p| (lo.min(p), hi.max(p)),
     );
 

@@ -76,8 +76,9 @@ pub fn inspect(path: &Path) -> Result<McapInfo, ExportError> {
 
     // Telling the reader the size lets it reject record lengths that point past the end of a
     // corrupt file instead of allocating them.
-    let mut reader =
-        SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(file_size_bytes));
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default().with_file_size(file_size_bytes),
+    );
     while let Some(event) = reader.next_event() {
         match event.map_err(mcap_error)? {
             SummaryReadEvent::ReadRequest(n) => {
@@ -106,14 +107,22 @@ pub fn inspect(path: &Path) -> Result<McapInfo, ExportError> {
         .map(|c| ChannelInfo {
             id: c.id,
             topic: c.topic.clone(),
-            schema_name: c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+            schema_name: c
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default(),
             schema_encoding: c
                 .schema
                 .as_ref()
                 .map(|s| s.encoding.clone())
                 .unwrap_or_default(),
             message_encoding: c.message_encoding.clone(),
-            message_count: stats.channel_message_counts.get(&c.id).copied().unwrap_or(0),
+            message_count: stats
+                .channel_message_counts
+                .get(&c.id)
+                .copied()
+                .unwrap_or(0),
         })
         .collect();
     // The summary keeps channels in a HashMap; sort so output never depends on hashing.

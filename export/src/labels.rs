@@ -26,6 +26,9 @@ pub const PEOPLE_LABELS_SCHEMA_NAME: &str = "bodyscan.PeopleLabels";
 pub struct PersonLabel {
     /// Person id, ≥ 1; equals the `instance` value of this person's points.
     pub id: u32,
+    /// The instant this label describes: when the sweep's head points at the person, nanoseconds since
+    /// the scenario start (so a walking person's label matches their points).
+    pub t_ns: u64,
     /// `"female"` or `"male"`.
     pub sex: String,
     /// Age, years.
@@ -65,7 +68,7 @@ pub struct PeopleLabels {
     pub sweep: u64,
     /// Time of the sweep's first ray, nanoseconds since the scenario start.
     pub t_start_ns: u64,
-    /// Time of the sweep's last ray, nanoseconds since the scenario start.
+    /// End of the sweep (the next sweep's start), nanoseconds since the scenario start.
     pub t_end_ns: u64,
     /// The people in the world during this sweep, sorted by id (seen or not: see `num_points`).
     pub people: Vec<PersonLabel>,
@@ -127,7 +130,7 @@ pub fn people_labels_json_schema() -> Value {
         "description": "One person's ground truth for one sweep. The position point is the body-frame origin: the floor point between the feet.",
         "additionalProperties": false,
         "required": [
-            "id", "sex", "age_years", "stature_m", "mass_kg", "position_world", "position_sensor",
+            "id", "t_ns", "sex", "age_years", "stature_m", "mass_kg", "position_world", "position_sensor",
             "distance_m", "ground_distance_m", "yaw_world_rad", "body_angle_rad", "posture",
             "num_points", "joints"
         ],
@@ -137,6 +140,7 @@ pub fn people_labels_json_schema() -> Value {
                 "description": "Person id (unitless); equals the `instance` field of this person's points."
             },
             "sex": { "type": "string", "enum": ["female", "male"], "description": "Sex of the body model (unitless)." },
+            "t_ns": { "type": "integer", "minimum": 0, "description": "Instant the label describes (when the sweep's head points at the person), nanoseconds since the scenario start." },
             "age_years": { "type": "number", "description": "Age, years." },
             "stature_m": { "type": "number", "description": "Standing height, metres." },
             "mass_kg": { "type": "number", "description": "Body mass, kilograms." },
@@ -167,7 +171,7 @@ pub fn people_labels_json_schema() -> Value {
             "sensor": { "type": "string", "description": "Sensor name (unitless), as in the topic /sensors/<sensor>/points." },
             "sweep": { "type": "integer", "minimum": 0, "description": "Sweep index of this sensor, from 0 (count)." },
             "t_start_ns": { "type": "integer", "minimum": 0, "description": "Time of the sweep's first ray, nanoseconds since the scenario start." },
-            "t_end_ns": { "type": "integer", "minimum": 0, "description": "Time of the sweep's last ray, nanoseconds since the scenario start." },
+            "t_end_ns": { "type": "integer", "minimum": 0, "description": "End of the sweep (the next sweep's start), nanoseconds since the scenario start." },
             "people": {
                 "type": "array",
                 "description": "The people in the world during this sweep, sorted by id.",
@@ -192,6 +196,7 @@ mod tests {
             t_end_ns: 399_999_000,
             people: vec![PersonLabel {
                 id: 1,
+                t_ns: 350_000_000,
                 sex: "female".to_string(),
                 age_years: 34.0,
                 stature_m: 1.68,
@@ -248,7 +253,9 @@ mod tests {
                         compare(v, item, &format!("{at}.{key}"), problems);
                     }
                 } else {
-                    problems.push(format!("{at} is an object but the schema has no properties"));
+                    problems.push(format!(
+                        "{at} is an object but the schema has no properties"
+                    ));
                 }
             }
             Value::Array(items) => match schema.get("items") {

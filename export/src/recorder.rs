@@ -239,7 +239,10 @@ fn partial_path_of(path: &Path) -> Result<PathBuf, ExportError> {
 fn timestamp(path: &Path, t_nanos: u64) -> Result<Timestamp, ExportError> {
     const NANOS_PER_S: u64 = 1_000_000_000;
     let sec = u32::try_from(t_nanos / NANOS_PER_S).map_err(|_| {
-        ExportError::invalid(path, format!("time {t_nanos} ns does not fit foxglove's u32 seconds"))
+        ExportError::invalid(
+            path,
+            format!("time {t_nanos} ns does not fit foxglove's u32 seconds"),
+        )
     })?;
     // The remainder is < 10^9, so it always fits u32.
     Ok(Timestamp::new(sec, (t_nanos % NANOS_PER_S) as u32))
@@ -261,11 +264,18 @@ fn check_name(path: &Path, what: &str, name: &str) -> Result<(), ExportError> {
     }
 }
 
-fn check_finite(path: &Path, what: impl FnOnce() -> String, values: &[f32]) -> Result<(), ExportError> {
+fn check_finite(
+    path: &Path,
+    what: impl FnOnce() -> String,
+    values: &[f32],
+) -> Result<(), ExportError> {
     if values.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
-        Err(ExportError::invalid(path, format!("{} is not finite", what())))
+        Err(ExportError::invalid(
+            path,
+            format!("{} is not finite", what()),
+        ))
     }
 }
 
@@ -323,8 +333,8 @@ impl Recorder {
     /// `path` is replaced only at finish.
     pub fn create(path: &Path, options: &RecorderOptions) -> Result<Recorder, ExportError> {
         let partial_path = partial_path_of(path)?;
-        let file = File::create(&partial_path)
-            .map_err(|e| ExportError::io(&partial_path, "create", e))?;
+        let file =
+            File::create(&partial_path).map_err(|e| ExportError::io(&partial_path, "create", e))?;
         let io_error = IoErrorSlot::default();
         let tracked = TrackedFile {
             inner: BufWriter::new(file),
@@ -398,7 +408,11 @@ impl Recorder {
     }
 
     /// An SDK error, unless the file itself failed first (then that is the real cause).
-    fn write_error(path: &Path, slot: &IoErrorSlot, source: foxglove::FoxgloveError) -> ExportError {
+    fn write_error(
+        path: &Path,
+        slot: &IoErrorSlot,
+        source: foxglove::FoxgloveError,
+    ) -> ExportError {
         match lock(slot).as_ref() {
             Some((kind, msg)) => ExportError::io(path, "write", io::Error::new(*kind, msg.clone())),
             None => ExportError::McapWrite {
@@ -523,7 +537,11 @@ impl Recorder {
     /// entities have no lifetime (they stay until the next update). So people who leave vanish
     /// at the next update, and the view is right at any sweep rate (a fixed lifetime would
     /// flicker below its rate and smear above it).
-    pub fn log_scene(&mut self, t_nanos: u64, people: &[PersonGeometry]) -> Result<(), ExportError> {
+    pub fn log_scene(
+        &mut self,
+        t_nanos: u64,
+        people: &[PersonGeometry],
+    ) -> Result<(), ExportError> {
         let stamp = timestamp(&self.path, t_nanos)?;
         let mut ids: Vec<u32> = people.iter().map(|p| p.id).collect();
         ids.sort_unstable();
@@ -553,7 +571,11 @@ impl Recorder {
             }
             let mut points = Vec::with_capacity(person.joints.len());
             for (name, p) in person.joints {
-                check_finite(&self.path, || format!("person {id} joint {name}"), &p.to_array())?;
+                check_finite(
+                    &self.path,
+                    || format!("person {id} joint {name}"),
+                    &p.to_array(),
+                )?;
                 points.push(Point3 {
                     x: p.x.into(),
                     y: p.y.into(),

@@ -2,9 +2,15 @@
 //! functions of time over a [`bodyscan_sim::world::World`]; this crate does no I/O.
 
 pub mod mount;
+pub mod observe;
 pub mod profile;
 pub mod rotating;
+pub mod sweep;
 
 pub use mount::{Mount, PlatformMotion, SensorTrack};
+pub use observe::{observe_people, PersonObservation};
 pub use profile::{Laser, ProfileError, RotatingLidarProfile};
 pub use rotating::{LidarSettings, RotatingLidar};
+pub use sweep::{
+    scan_sweep, ScanSettings, Sweep, SweepPoint, SweepStats, DEFAULT_MAX_POSE_ERROR_NANOS,
+};

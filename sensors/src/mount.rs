@@ -85,10 +85,14 @@ mod tests {
             mount: Mount::from_position_rpy_deg(Vec3::new(0.2, 0.0, 1.35), Vec3::ZERO),
         };
         // After 2 s the platform is at (0, 2) facing +y; the sensor sits 0.2 m ahead of it.
-        let p = track.world_from_sensor(2_000_000_000).transform_point3(Vec3::ZERO);
+        let p = track
+            .world_from_sensor(2_000_000_000)
+            .transform_point3(Vec3::ZERO);
         assert!((p - Vec3::new(0.0, 2.2, 1.35)).length() < 1e-5, "{p}");
         // Sensor +x points along world +y.
-        let x = track.world_from_sensor(2_000_000_000).transform_vector3(Vec3::X);
+        let x = track
+            .world_from_sensor(2_000_000_000)
+            .transform_vector3(Vec3::X);
         assert!((x - Vec3::Y).length() < 1e-5);
     }
 

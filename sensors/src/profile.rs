@@ -135,22 +135,24 @@ impl RotatingLidarProfile {
 
     /// A built-in profile by name.
     pub fn built_in(name: &str) -> Result<RotatingLidarProfile, ProfileError> {
-        let (_, text) = BUILT_IN
-            .iter()
-            .find(|(n, _)| *n == name)
-            .ok_or_else(|| ProfileError::Unknown {
-                name: name.to_string(),
-                known: Self::built_in_names().collect::<Vec<_>>().join(", "),
-            })?;
+        let (_, text) =
+            BUILT_IN
+                .iter()
+                .find(|(n, _)| *n == name)
+                .ok_or_else(|| ProfileError::Unknown {
+                    name: name.to_string(),
+                    known: Self::built_in_names().collect::<Vec<_>>().join(", "),
+                })?;
         Self::from_toml(text, &format!("built-in {name}"))
     }
 
     /// Parses and validates a profile; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<RotatingLidarProfile, ProfileError> {
-        let mut p: RotatingLidarProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
+        let mut p: RotatingLidarProfile =
+            toml::from_str(text).map_err(|e| ProfileError::Parse {
+                origin: origin.to_string(),
+                message: e.to_string(),
+            })?;
         let invalid = |message: String| ProfileError::Invalid {
             origin: origin.to_string(),
             message,
@@ -176,11 +178,10 @@ impl RotatingLidarProfile {
         match (&p.firing_cycle_us, &p.columns_per_revolution) {
             (Some(c), None) if *c > 0.0 => {}
             (None, Some(cols)) if !cols.is_empty() && cols.iter().all(|&c| c > 0) => {}
-            _ => {
-                return Err(invalid(
-                    "give exactly one of firing_cycle_us (> 0) and columns_per_revolution (non-empty)".into(),
-                ))
-            }
+            _ => return Err(invalid(
+                "give exactly one of firing_cycle_us (> 0) and columns_per_revolution (non-empty)"
+                    .into(),
+            )),
         }
         if p.rates_hz.is_empty() || p.rates_hz.iter().any(|&r| !(r > 0.0 && r <= 100.0)) {
             return Err(invalid("rates_hz must list rates in (0, 100] Hz".into()));
@@ -299,7 +300,9 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("firing offsets"), "{e}");
-        let e = RotatingLidarProfile::built_in("hdl64").unwrap_err().to_string();
+        let e = RotatingLidarProfile::built_in("hdl64")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("velodyne_hdl32e"), "{e}");
     }
 }

@@ -36,7 +36,10 @@ pub struct RotatingLidar {
 
 impl RotatingLidar {
     /// Checks the settings against the profile.
-    pub fn new(profile: RotatingLidarProfile, settings: &LidarSettings) -> Result<RotatingLidar, ProfileError> {
+    pub fn new(
+        profile: RotatingLidarProfile,
+        settings: &LidarSettings,
+    ) -> Result<RotatingLidar, ProfileError> {
         let invalid = |message: String| ProfileError::Invalid {
             origin: profile.name.clone(),
             message,
@@ -60,11 +63,19 @@ impl RotatingLidar {
                 )))
             }
             (Some(c), None) if (1..=100_000).contains(&c) => c,
-            (Some(c), None) => return Err(invalid(format!("{c} columns per revolution is out of range 1..=100000"))),
+            (Some(c), None) => {
+                return Err(invalid(format!(
+                    "{c} columns per revolution is out of range 1..=100000"
+                )))
+            }
         };
         let lasers = profile.lasers();
         let column_nanos = NANOS_PER_SECOND as f64 / (settings.rate_hz * columns as f64);
-        let last_fire = lasers.iter().map(|l| l.firing_offset_nanos).max().unwrap_or(0);
+        let last_fire = lasers
+            .iter()
+            .map(|l| l.firing_offset_nanos)
+            .max()
+            .unwrap_or(0);
         if last_fire as f64 >= column_nanos {
             return Err(invalid(format!(
                 "{columns} columns at {} Hz leave {column_nanos:.0} ns per column, less than the lasers' firing sequence ({last_fire} ns)",
@@ -152,6 +163,31 @@ impl RotatingLidar {
         bodyscan_sim::geometry::wrap_angle(a as f32)
     }
 
+    /// Latest firing offset of any laser after its column's start, nanoseconds.
+    pub fn max_firing_offset_nanos(&self) -> Nanos {
+        self.lasers
+            .iter()
+            .map(|l| l.firing_offset_nanos)
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The instant within sweep `sweep` at which the head points at `azimuth_rad` (sensor frame,
+    /// counter-clockwise from +x): when the sweep passes over something in that direction.
+    pub fn time_facing(&self, sweep: u64, azimuth_rad: f32) -> Nanos {
+        use std::f64::consts::{PI, TAU};
+        // Head angle at fraction f of the sweep: π − 2πf (clockwise) or π + 2πf, so f follows directly.
+        let a = azimuth_rad as f64;
+        let f = match self.profile.spin {
+            Spin::Clockwise => (PI - a) / TAU,
+            Spin::CounterClockwise => (a - PI) / TAU,
+        }
+        .rem_euclid(1.0);
+        let start = self.sweep_start(sweep);
+        let length = self.sweep_start(sweep + 1) - start;
+        start + ((f * length as f64).round() as Nanos).min(length.saturating_sub(1))
+    }
+
     /// Origin and unit direction of `laser` when the head is at `head_angle_rad`, sensor frame.
     #[inline]
     pub fn beam(&self, laser: &Laser, head_angle_rad: f32) -> (Vec3, Vec3) {
@@ -206,7 +242,9 @@ mod tests {
             // Rings are ordered by elevation.
             let mut by_ring = l.lasers().to_vec();
             by_ring.sort_by_key(|x| x.ring);
-            assert!(by_ring.windows(2).all(|w| w[0].elevation_rad <= w[1].elevation_rad));
+            assert!(by_ring
+                .windows(2)
+                .all(|w| w[0].elevation_rad <= w[1].elevation_rad));
         }
     }
 
@@ -222,7 +260,8 @@ mod tests {
         // Mid sweep it faces forward.
         assert!(l.head_angle_rad(50_000_000).abs() < 1e-5);
         // Column spacing: the head turns 360°/columns between column starts.
-        let step = l.head_angle_rad(l.column_start(0, 100)) - l.head_angle_rad(l.column_start(0, 101));
+        let step =
+            l.head_angle_rad(l.column_start(0, 100)) - l.head_angle_rad(l.column_start(0, 101));
         assert!((step.to_degrees() - 360.0 / 2170.0).abs() < 1e-3);
         assert_eq!(l.sweeps_in(2_000_000_000), 20);
         assert_eq!(l.column_start(1, 0), l.sweep_start(1));
@@ -244,7 +283,10 @@ mod tests {
             columns: None,
             noise: false,
         };
-        assert!(RotatingLidar::new(p.clone(), &bad).unwrap_err().to_string().contains("15"));
+        assert!(RotatingLidar::new(p.clone(), &bad)
+            .unwrap_err()
+            .to_string()
+            .contains("15"));
         let bad_cols = LidarSettings {
             rate_hz: 10.0,
             columns: Some(1000),

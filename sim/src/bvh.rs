@@ -152,7 +152,9 @@ mod tests {
         for v in mesh.positions.iter().step_by(7) {
             let target = centre + *v;
             let dir = (target - origin).normalize();
-            let hit = bvh.cast(&Ray::new(origin, dir, 100.0)).expect("ray aimed at the sphere");
+            let hit = bvh
+                .cast(&Ray::new(origin, dir, 100.0))
+                .expect("ray aimed at the sphere");
             // The first surface the ray meets is at or before the aimed vertex.
             assert!(hit.t <= (target - origin).length() + 1e-5);
             // The hit lies between the inscribed polyhedron and the sphere.
@@ -174,7 +176,10 @@ mod tests {
             &TriangleMesh::cuboid(Vec3::new(0.5, 1.0, 2.0)),
             &Affine3A::from_translation(Vec3::new(10.0, 0.0, 2.0)),
         );
-        world.append(&TriangleMesh::floor_rectangle(100.0, 100.0), &Affine3A::IDENTITY);
+        world.append(
+            &TriangleMesh::floor_rectangle(100.0, 100.0),
+            &Affine3A::IDENTITY,
+        );
         let bvh = MeshBvh::build(&world.positions, &world.triangles, BuildQuality::High);
         let origin = Vec3::new(0.0, 0.0, 1.35);
         // Horizontal ray at the box's -x face (x = 9.5).
@@ -225,8 +230,6 @@ mod tests {
     #[test]
     fn empty_mesh_never_hits() {
         let bvh = MeshBvh::build(&[], &[], BuildQuality::Fast);
-        assert!(bvh
-            .cast(&Ray::new(Vec3::ZERO, Vec3::X, 10.0))
-            .is_none());
+        assert!(bvh.cast(&Ray::new(Vec3::ZERO, Vec3::X, 10.0)).is_none());
     }
 }

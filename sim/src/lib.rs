@@ -11,7 +11,9 @@ pub mod motion;
 pub mod props;
 pub mod rng;
 pub mod time;
-// pub mod world; (enabled once human is in)
+pub mod world;
 
 pub use geometry::{Aabb, Ray, TriangleMesh};
-// pub use world::{CastScene, Hit, Motion, Person, PosedPerson, Posture, StaticScene, StaticSceneBuilder, World};
+pub use world::{
+    CastScene, Hit, Motion, Person, PosedPerson, Posture, StaticScene, StaticSceneBuilder, World,
+};

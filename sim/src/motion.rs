@@ -85,7 +85,8 @@ impl PlanarPath {
             .unwrap_or(self.cumulative_m.len() - 2);
         let a = self.waypoints[leg];
         let b = self.waypoints[(leg + 1) % n];
-        let f = (along - self.cumulative_m[leg]) / (self.cumulative_m[leg + 1] - self.cumulative_m[leg]);
+        let f = (along - self.cumulative_m[leg])
+            / (self.cumulative_m[leg + 1] - self.cumulative_m[leg]);
         let d = b - a;
         PlanarState {
             position: a + d * f.clamp(0.0, 1.0),
@@ -102,8 +103,12 @@ mod tests {
 
     #[test]
     fn open_path_walks_then_stops() {
-        let p = PlanarPath::new(vec![Vec2::ZERO, Vec2::new(2.0, 0.0), Vec2::new(2.0, 2.0)], 1.0, false)
-            .expect("valid path");
+        let p = PlanarPath::new(
+            vec![Vec2::ZERO, Vec2::new(2.0, 0.0), Vec2::new(2.0, 2.0)],
+            1.0,
+            false,
+        )
+        .expect("valid path");
         let s = p.state_at(1.0);
         assert!((s.position - Vec2::new(1.0, 0.0)).length() < 1e-6);
         assert!(s.yaw_rad.abs() < 1e-6);

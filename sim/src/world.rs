@@ -36,7 +36,11 @@ impl StaticSceneBuilder {
 
     /// Builds the BVH.
     pub fn build(self) -> StaticScene {
-        let bvh = MeshBvh::build(&self.mesh.positions, &self.mesh.triangles, BuildQuality::High);
+        let bvh = MeshBvh::build(
+            &self.mesh.positions,
+            &self.mesh.triangles,
+            BuildQuality::High,
+        );
         StaticScene {
             mesh: self.mesh,
             triangle_reflectance: self.triangle_reflectance,
@@ -160,13 +164,21 @@ impl Person {
         state.position + Vec3::Z * (0.5 * self.body.phenotype.stature_m)
     }
 
+    /// Joint centres at a state, world frame, metres (no skinning: cheap enough for every label).
+    pub fn joints_world(&self, state: &PersonState) -> [Vec3; Joint::COUNT] {
+        let world_from_body = state.world_from_body();
+        self.body
+            .pose_skeleton(&state.pose)
+            .joints
+            .map(|j| world_from_body.transform_point3(j))
+    }
+
     /// Reflectance of a body part of this person.
     pub fn reflectance(&self, part: BodyPart) -> f32 {
         match part {
-            BodyPart::Head
-            | BodyPart::Neck
-            | BodyPart::LeftHand
-            | BodyPart::RightHand => self.skin_reflectance,
+            BodyPart::Head | BodyPart::Neck | BodyPart::LeftHand | BodyPart::RightHand => {
+                self.skin_reflectance
+            }
             _ => self.clothing_reflectance,
         }
     }
@@ -201,9 +213,7 @@ impl PosedPerson {
         let world_from_body = state.world_from_body();
         let mut positions = Vec::with_capacity(body.positions.len());
         body.skin_into(&skeleton, &world_from_body, &mut positions);
-        let joints = skeleton
-            .joints
-            .map(|j| world_from_body.transform_point3(j));
+        let joints = skeleton.joints.map(|j| world_from_body.transform_point3(j));
         let bvh = MeshBvh::build(&positions, &body.triangles, BuildQuality::Fast);
         let triangle_reflectance = body
             .triangle_parts
@@ -262,7 +272,10 @@ pub struct CastScene<'a> {
 
 impl<'a> CastScene<'a> {
     /// A scene of the static world and `people`, in the order given (ties in distance go to the earlier one).
-    pub fn new(statics: &'a StaticScene, people: impl IntoIterator<Item = &'a PosedPerson>) -> Self {
+    pub fn new(
+        statics: &'a StaticScene,
+        people: impl IntoIterator<Item = &'a PosedPerson>,
+    ) -> Self {
         CastScene {
             statics,
             people: people.into_iter().map(|p| (p, p.bounds())).collect(),
@@ -276,7 +289,14 @@ impl<'a> CastScene<'a> {
         let mut limit = *ray;
         if let Some(h) = self.statics.bvh.cast(&limit) {
             limit.t_max = h.t;
-            best = Some(finish_hit(ray, h.t, h.normal, 0, 0, self.statics.triangle_reflectance[h.triangle as usize]));
+            best = Some(finish_hit(
+                ray,
+                h.t,
+                h.normal,
+                0,
+                0,
+                self.statics.triangle_reflectance[h.triangle as usize],
+            ));
         }
         if self.people.is_empty() {
             return best;
@@ -286,19 +306,18 @@ impl<'a> CastScene<'a> {
             if bounds.ray_entry(&limit, inv_direction).is_none() {
                 continue;
             }
+            // The BVH only reports hits closer than `limit.t_max`, so any hit is the new closest.
             if let Some(h) = person.bvh.cast(&limit) {
-                if h.t < limit.t_max || best.is_none() {
-                    limit.t_max = h.t;
-                    let tri = h.triangle as usize;
-                    best = Some(finish_hit(
-                        ray,
-                        h.t,
-                        h.normal,
-                        person.id,
-                        person.body.triangle_parts[tri].id(),
-                        person.triangle_reflectance[tri],
-                    ));
-                }
+                limit.t_max = h.t;
+                let tri = h.triangle as usize;
+                best = Some(finish_hit(
+                    ray,
+                    h.t,
+                    h.normal,
+                    person.id,
+                    person.body.triangle_parts[tri].id(),
+                    person.triangle_reflectance[tri],
+                ));
             }
         }
         best
@@ -306,7 +325,11 @@ impl<'a> CastScene<'a> {
 }
 
 fn finish_hit(ray: &Ray, t: f32, normal: Vec3, instance: u32, part: u16, reflectance: f32) -> Hit {
-    let facing = if normal.dot(ray.direction) > 0.0 { -normal } else { normal };
+    let facing = if normal.dot(ray.direction) > 0.0 {
+        -normal
+    } else {
+        normal
+    };
     Hit {
         t,
         instance,

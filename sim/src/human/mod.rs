@@ -1,1 +1,30 @@
 //! Human bodies: skeleton, skinned mesh, body-part labels, poses.
+//!
+//! Body frame: metres, origin on the floor midway between the feet, +x forward (the way the person
+//! faces), +y the person's left, +z up. A [`BodyModel`] is a rest-pose skin in that frame; a [`Pose`]
+//! turns its joints, [`BodyModel::pose_skeleton`] runs the forward kinematics, and
+//! [`BodyModel::skin_into`] places the skinned vertices in the world.
+//!
+//! [`ProceduralBody`] builds bodies from a [`Phenotype`] alone (sex, age, stature, mass), sized from
+//! anthropometric ratios and ANSUR II means; [`measure`] reads survey-comparable measurements back off a
+//! body.
+
+mod body;
+mod gait;
+mod loft;
+mod measure;
+mod phenotype;
+mod pose;
+mod proportions;
+mod shape;
+mod skeleton;
+#[cfg(test)]
+mod tests;
+
+pub use body::BodyModel;
+pub use gait::{gait_stride_m, standing_pose, walking_pose};
+pub use measure::{measure, BodyMeasurements};
+pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
+pub use pose::{Pose, PosedSkeleton};
+pub use shape::ProceduralBody;
+pub use skeleton::{BodyPart, Joint};

@@ -1,0 +1,89 @@
+//! Ground truth about each person for one sweep: where they are relative to the sensor, which way they face,
+//! how many points they got. Taken at the instant the head sweeps past them, so a label and its points agree
+//! even for a person walking fast.
+
+use glam::Vec3;
+
+use bodyscan_sim::geometry::wrap_angle;
+use bodyscan_sim::human::Joint;
+use bodyscan_sim::time::Nanos;
+use bodyscan_sim::world::{PersonState, World};
+
+use crate::mount::SensorTrack;
+use crate::rotating::RotatingLidar;
+use crate::sweep::Sweep;
+
+/// One person as seen by one sweep.
+#[derive(Clone, Debug)]
+pub struct PersonObservation {
+    /// Index into `World::people`.
+    pub person: usize,
+    /// Instance id of the person's points.
+    pub id: u32,
+    /// When the head points at the person during the sweep, ns.
+    pub t_nanos: Nanos,
+    /// The person's state then.
+    pub state: PersonState,
+    /// Joint centres then, world frame, metres.
+    pub joints_world: [Vec3; Joint::COUNT],
+    /// Body-frame origin (floor point between the feet), world frame, metres.
+    pub position_world: Vec3,
+    /// The same point in the sensor frame then, metres.
+    pub position_sensor: Vec3,
+    /// 3D distance from the sensor origin to the position point, metres.
+    pub distance_m: f32,
+    /// Distance in the world xy plane from the sensor origin to the position point, metres.
+    pub ground_distance_m: f32,
+    /// Facing relative to the line of sight from the person to the sensor, radians in (−π, π]; 0 = facing
+    /// the sensor, positive when the person is turned counter-clockwise (seen from above) from it.
+    pub body_angle_rad: f32,
+    /// Points of this sweep on this person.
+    pub num_points: u32,
+}
+
+/// Observations of every person in the world for `sweep`, in the world's person order.
+pub fn observe_people(
+    lidar: &RotatingLidar,
+    track: &SensorTrack,
+    world: &World,
+    sweep: &Sweep,
+) -> Vec<PersonObservation> {
+    world
+        .people
+        .iter()
+        .enumerate()
+        .map(|(i, person)| {
+            // The crossing time depends on where the person is then; two fixed-point steps from the sweep's
+            // middle settle it to well under a column for walking speeds.
+            let mut t = sweep.t_start + (sweep.t_end - sweep.t_start) / 2;
+            for _ in 0..2 {
+                let centre = person.reach_center(&person.state_at(t));
+                let p = track
+                    .world_from_sensor(t)
+                    .inverse()
+                    .transform_point3(centre);
+                t = lidar.time_facing(sweep.index, p.y.atan2(p.x));
+            }
+            let state = person.state_at(t);
+            let world_from_sensor = track.world_from_sensor(t);
+            let sensor_origin: Vec3 = world_from_sensor.translation.into();
+            let position_world = state.position;
+            let position_sensor = world_from_sensor.inverse().transform_point3(position_world);
+            let to_sensor: Vec3 = sensor_origin - position_world;
+            let bearing_to_sensor = to_sensor.y.atan2(to_sensor.x);
+            PersonObservation {
+                person: i,
+                id: person.id,
+                t_nanos: t,
+                joints_world: person.joints_world(&state),
+                position_world,
+                position_sensor,
+                distance_m: to_sensor.length(),
+                ground_distance_m: to_sensor.truncate().length(),
+                body_angle_rad: wrap_angle(state.yaw_rad - bearing_to_sensor),
+                num_points: sweep.points_per_person[i],
+                state,
+            }
+        })
+        .collect()
+}

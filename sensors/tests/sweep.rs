@@ -1,0 +1,376 @@
+//! Sweeps cast against small worlds whose answers are known in closed form.
+
+use std::f32::consts::PI;
+use std::sync::Arc;
+
+use glam::{Affine3A, Vec2, Vec3};
+
+use bodyscan_sensors::{
+    observe_people, scan_sweep, LidarSettings, Mount, PlatformMotion, RotatingLidar,
+    RotatingLidarProfile, ScanSettings, SensorTrack, Sweep,
+};
+use bodyscan_sim::geometry::TriangleMesh;
+use bodyscan_sim::human::{BodyPart, Phenotype, ProceduralBody, Sex};
+use bodyscan_sim::motion::PlanarPath;
+use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
+
+const SENSOR_HEIGHT_M: f32 = 1.35;
+
+fn lidar(name: &str, rate_hz: f64, noise: bool) -> RotatingLidar {
+    RotatingLidar::new(
+        RotatingLidarProfile::built_in(name).unwrap(),
+        &LidarSettings {
+            rate_hz,
+            columns: None,
+            noise,
+        },
+    )
+    .unwrap()
+}
+
+fn static_track() -> SensorTrack {
+    SensorTrack {
+        platform: PlatformMotion::Static {
+            world_from_platform: Affine3A::IDENTITY,
+        },
+        mount: Mount::from_position_rpy_deg(Vec3::new(0.0, 0.0, SENSOR_HEIGHT_M), Vec3::ZERO),
+    }
+}
+
+fn person(id: u32, sex: Sex, motion: Motion) -> Person {
+    Person {
+        id,
+        body: Arc::new(ProceduralBody::build(&Phenotype::average(sex)).unwrap()),
+        motion,
+        skin_reflectance: 0.5,
+        clothing_reflectance: 0.4,
+    }
+}
+
+/// A floor of 40 x 40 m and nothing else, plus `people`.
+fn floor_world(people: Vec<Person>) -> World {
+    let mut statics = StaticSceneBuilder::default();
+    statics.add(
+        &TriangleMesh::floor_rectangle(40.0, 40.0),
+        &Affine3A::IDENTITY,
+        0.3,
+    );
+    World {
+        statics: statics.build(),
+        people,
+    }
+}
+
+fn settings() -> ScanSettings {
+    ScanSettings::new(7, 0)
+}
+
+fn person_points(sweep: &Sweep, id: u32) -> Vec<(Vec3, f32, u16)> {
+    sweep
+        .points
+        .iter()
+        .filter(|p| p.instance == id)
+        .map(|p| (p.position, p.time_s, p.part))
+        .collect()
+}
+
+#[test]
+fn columns_per_sweep_follow_the_rate() {
+    // HDL-32E: one column per 46.08 µs firing cycle.
+    for (rate, columns) in [(5.0, 4340), (10.0, 2170), (20.0, 1085)] {
+        let l = lidar("velodyne_hdl32e", rate, false);
+        let sweep = scan_sweep(&l, &static_track(), &floor_world(vec![]), 0, &settings());
+        assert_eq!(sweep.columns, columns, "{rate} Hz");
+        assert_eq!(sweep.points.len(), 32 * columns);
+        // Firing times span the sweep: last column starts one column before the sweep's end.
+        let last = sweep.points[sweep.columns - 1].time_s as f64;
+        let period = 1.0 / rate;
+        assert!((last - period * (columns as f64 - 1.0) / columns as f64).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn floor_returns_match_the_closed_form_and_table_elevations() {
+    // A sensor at height h sees a flat floor at r = h / sin(−elevation) for every downward laser.
+    for name in RotatingLidarProfile::built_in_names() {
+        let l = lidar(name, 10.0, false);
+        let sweep = scan_sweep(&l, &static_track(), &floor_world(vec![]), 0, &settings());
+        let table = &l.profile().elevation_deg;
+        let resolution = l.profile().range_resolution_m;
+        let mut checked = 0;
+        for laser in l.lasers() {
+            let e = laser.elevation_rad;
+            let ring = laser.ring as usize;
+            let row = &sweep.points[ring * sweep.columns..(ring + 1) * sweep.columns];
+            assert!(row.iter().all(|p| p.ring == laser.ring));
+            // Height of this laser's origin above the floor.
+            let h = SENSOR_HEIGHT_M + l.profile().lidar_frame_z_m + laser.vertical_offset_m;
+            let expected = h / (-e).sin();
+            if e >= -0.01
+                || expected > 0.95 * l.profile().max_range_m
+                || expected < l.profile().min_range_m
+            {
+                // Up, level, or out of range: no floor return.
+                assert!(
+                    row.iter()
+                        .all(|p| p.range_m.is_nan() && p.position.x.is_nan()),
+                    "{name} ring {ring}"
+                );
+                continue;
+            }
+            for p in row.iter().step_by(97) {
+                assert!(
+                    (p.range_m - expected).abs() <= resolution * 0.5 + 1e-4 * expected,
+                    "{name} laser {}: {} vs {expected}",
+                    laser.id,
+                    p.range_m
+                );
+                // The point's elevation seen from the laser origin is the table's.
+                let r_xy = l.profile().beam_origin_radius_m;
+                let origin_z = l.profile().lidar_frame_z_m + laser.vertical_offset_m;
+                let horizontal = (p.position.truncate().length() - r_xy).max(0.0);
+                let elevation = (p.position.z - origin_z).atan2(horizontal).to_degrees();
+                assert!(
+                    (elevation - table[laser.id]).abs() < 0.02,
+                    "{name} laser {}: {elevation}° vs table {}°",
+                    laser.id,
+                    table[laser.id]
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 50, "{name}: only {checked} floor points checked");
+    }
+}
+
+#[test]
+fn a_person_gets_labels_consistent_with_their_points() {
+    // A man 5 m ahead on +x, facing the sensor (yaw π): body angle 0.
+    let world = floor_world(vec![person(
+        1,
+        Sex::Male,
+        Motion::Standing {
+            position: Vec2::new(5.0, 0.0),
+            yaw_rad: PI,
+        },
+    )]);
+    let l = lidar("velodyne_hdl32e", 10.0, false);
+    let track = static_track();
+    let sweep = scan_sweep(&l, &track, &world, 0, &settings());
+    let seen = observe_people(&l, &track, &world, &sweep);
+    assert_eq!(seen.len(), 1);
+    let o = &seen[0];
+    let points = person_points(&sweep, 1);
+    assert_eq!(o.num_points as usize, points.len());
+    assert!(points.len() > 300, "{} points", points.len());
+    assert!(
+        o.body_angle_rad.abs() < 1e-5,
+        "body angle {}",
+        o.body_angle_rad
+    );
+    assert!((o.ground_distance_m - 5.0).abs() < 1e-5);
+    assert!((o.distance_m - (25.0f32 + SENSOR_HEIGHT_M * SENSOR_HEIGHT_M).sqrt()).abs() < 1e-4);
+    assert!((o.position_sensor - Vec3::new(5.0, 0.0, -SENSOR_HEIGHT_M)).length() < 1e-5);
+    // Mid-sweep the head faces +x: that is when the label is taken.
+    assert!(
+        (o.t_nanos as f64 - 50e6).abs() < 1e5,
+        "label at {} ns",
+        o.t_nanos
+    );
+    // The points lie on the person's front: centroid a little nearer than the body origin, straight ahead.
+    let centroid = points.iter().map(|p| p.0).sum::<Vec3>() / points.len() as f32;
+    let ground = centroid.truncate().length();
+    assert!(
+        (4.75..5.0).contains(&ground),
+        "centroid ground distance {ground}"
+    );
+    assert!(centroid.y.abs() < 0.05, "centroid y {}", centroid.y);
+    // Every person point carries a body part; both legs and the torso are seen.
+    assert!(points.iter().all(|p| BodyPart::from_id(p.2).is_some()));
+    for part in [
+        BodyPart::Torso,
+        BodyPart::LeftUpperLeg,
+        BodyPart::RightUpperLeg,
+    ] {
+        assert!(
+            points.iter().any(|p| p.2 == part.id()),
+            "no {part:?} points"
+        );
+    }
+    // Nothing else got that instance, and the floor (instance 0) is everywhere else.
+    assert!(sweep.points.iter().all(|p| p.instance <= 1));
+}
+
+#[test]
+fn body_angle_follows_the_facing() {
+    // Facing away from the sensor: |angle| = π; turned left by 90°: +π/2.
+    for (yaw, expected) in [(0.0, PI), (-PI / 2.0, PI / 2.0), (PI / 2.0, -PI / 2.0)] {
+        let world = floor_world(vec![person(
+            3,
+            Sex::Female,
+            Motion::Standing {
+                position: Vec2::new(4.0, 0.0),
+                yaw_rad: yaw,
+            },
+        )]);
+        let l = lidar("velodyne_vlp16", 10.0, false);
+        let sweep = scan_sweep(&l, &static_track(), &world, 0, &settings());
+        let o = &observe_people(&l, &static_track(), &world, &sweep)[0];
+        let d = bodyscan_sim::geometry::wrap_angle(o.body_angle_rad - expected).abs();
+        assert!(
+            d < 1e-5,
+            "yaw {yaw}: body angle {} vs {expected}",
+            o.body_angle_rad
+        );
+    }
+}
+
+#[test]
+fn a_fast_sideways_walker_is_skewed_as_the_firing_times_predict() {
+    // A man 5 m ahead walks along +y at 5 m/s, crossing y = 0 at mid-sweep (t = 50 ms).
+    let speed = 5.0;
+    let y0 = -speed * 0.05;
+    let walker = Motion::Walking(
+        PlanarPath::new(
+            vec![Vec2::new(5.0, y0), Vec2::new(5.0, y0 + 10.0)],
+            speed,
+            false,
+        )
+        .unwrap(),
+    );
+    let world = floor_world(vec![person(1, Sex::Male, walker)]);
+    let l = lidar("velodyne_hdl32e", 10.0, false);
+    let s = settings();
+    let sweep = scan_sweep(&l, &static_track(), &world, 0, &s);
+    assert!(sweep.stats.max_pose_error_nanos <= s.max_pose_error_nanos);
+    let torso: Vec<(Vec3, f32)> = person_points(&sweep, 1)
+        .into_iter()
+        .filter(|p| p.2 == BodyPart::Torso.id())
+        .map(|p| (p.0, p.1))
+        .collect();
+    assert!(torso.len() > 50);
+    // Each torso point sits where the body was at its own firing time (within the pose bound's 2.5 cm and
+    // the torso's half-width), not where it was at the sweep's start (25 cm behind).
+    let offsets: Vec<f32> = torso.iter().map(|(p, t)| p.y - (y0 + speed * t)).collect();
+    let mean = offsets.iter().sum::<f32>() / offsets.len() as f32;
+    assert!(
+        mean.abs() < 0.03,
+        "mean torso offset from the body at firing time: {mean} m"
+    );
+    let from_start: f32 = torso.iter().map(|(p, _)| p.y - y0).sum::<f32>() / torso.len() as f32;
+    assert!(
+        from_start > 0.2,
+        "points should lead the sweep-start pose by ≈ 25 cm, got {from_start}"
+    );
+    // The sweep meets the walker earlier than a static person at the same crossing point: clockwise, the
+    // beam comes from +y, towards which they walk. Times of torso points cluster at the crossing.
+    let t_mean = torso.iter().map(|p| p.1).sum::<f32>() / torso.len() as f32;
+    assert!((t_mean - 0.05).abs() < 0.002, "torso seen at {t_mean} s");
+}
+
+#[test]
+fn same_sweep_on_one_thread_and_on_four() {
+    let world = floor_world(vec![
+        person(
+            1,
+            Sex::Male,
+            Motion::Standing {
+                position: Vec2::new(3.0, 1.0),
+                yaw_rad: 0.3,
+            },
+        ),
+        person(
+            2,
+            Sex::Female,
+            Motion::Walking(
+                PlanarPath::new(vec![Vec2::new(-2.0, -3.0), Vec2::new(-2.0, 3.0)], 1.3, true)
+                    .unwrap(),
+            ),
+        ),
+    ]);
+    let l = lidar("ouster_os0_32", 10.0, true);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| scan_sweep(&l, &static_track(), &world, 3, &settings()))
+    };
+    let (a, b) = (run(1), run(4));
+    assert_eq!(a.points.len(), b.points.len());
+    for (p, q) in a.points.iter().zip(&b.points) {
+        assert_eq!(p.range_m.to_bits(), q.range_m.to_bits());
+        assert_eq!(
+            p.position.to_array().map(f32::to_bits),
+            q.position.to_array().map(f32::to_bits)
+        );
+        assert_eq!((p.instance, p.part, p.ring), (q.instance, q.part, q.ring));
+    }
+    assert_eq!(a.points_per_person, b.points_per_person);
+}
+
+#[test]
+fn noise_has_the_profile_sigma_and_is_off_when_asked() {
+    let world = floor_world(vec![]);
+    let exact = scan_sweep(
+        &lidar("velodyne_hdl32e", 10.0, false),
+        &static_track(),
+        &world,
+        0,
+        &settings(),
+    );
+    let noisy = scan_sweep(
+        &lidar("velodyne_hdl32e", 10.0, true),
+        &static_track(),
+        &world,
+        0,
+        &settings(),
+    );
+    let diffs: Vec<f64> = exact
+        .points
+        .iter()
+        .zip(&noisy.points)
+        .filter(|(a, b)| a.range_m.is_finite() && b.range_m.is_finite())
+        .map(|(a, b)| (b.range_m - a.range_m) as f64)
+        .collect();
+    assert!(diffs.len() > 10_000);
+    let mean = diffs.iter().sum::<f64>() / diffs.len() as f64;
+    let sd = (diffs.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / diffs.len() as f64).sqrt();
+    let sigma = 0.02;
+    assert!(mean.abs() < 0.002, "noise mean {mean}");
+    assert!((sd - sigma).abs() < 0.1 * sigma, "noise sd {sd} vs {sigma}");
+    // Dropouts: the exact sweep has returns where the noisy one lost them, at about the profile's rate.
+    let lost = exact
+        .points
+        .iter()
+        .zip(&noisy.points)
+        .filter(|(a, b)| a.range_m.is_finite() && b.range_m.is_nan())
+        .count() as f64;
+    let returns = exact
+        .points
+        .iter()
+        .filter(|p| p.range_m.is_finite())
+        .count() as f64;
+    assert!((lost / returns) < 0.004, "dropout rate {}", lost / returns);
+}
+
+#[test]
+fn intensity_is_reflectance_times_cosine_over_range_squared() {
+    let l = lidar("velodyne_hdl32e", 10.0, false);
+    let sweep = scan_sweep(&l, &static_track(), &floor_world(vec![]), 0, &settings());
+    let mut checked = 0;
+    for (p, t) in sweep.points.iter().zip(&sweep.hit_distance_m) {
+        if !p.range_m.is_finite() {
+            continue;
+        }
+        // Floor: cos(incidence) = height / range.
+        let expected = 0.3 * (SENSOR_HEIGHT_M / t) / (t * t);
+        assert!(
+            (p.intensity - expected).abs() < 1e-3 * expected,
+            "{} vs {expected}",
+            p.intensity
+        );
+        checked += 1;
+    }
+    assert!(checked > 10_000);
+}

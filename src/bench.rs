@@ -1,0 +1,136 @@
+//! `bodyscan bench`: casting speed on the standard benchmark scene, and the dump the Embree peer comparison
+//! reads (`world.glb`, `rays.bin`, `hits.bin`, `time.txt`).
+
+use std::io::Write as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::Context as _;
+
+use bodyscan_sensors::{scan_sweep, ScanSettings};
+use bodyscan_sim::time::seconds_from_nanos;
+
+use crate::setup::Setup;
+
+/// Sweeps timed for the rays/s figure.
+const TIMED_SWEEPS: u64 = 10;
+/// Repeats of the dumped sweep; the best is reported, as the peer script does for Embree.
+const DUMP_REPEATS: usize = 5;
+
+/// Runs the benchmark on sensor 0 of `setup`; with `dump`, writes the peer-comparison files there.
+pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
+    let sensor = setup
+        .sensors
+        .first()
+        .context("the benchmark scenario has no sensor")?;
+    let sweeps = sensor.lidar.sweeps_in(setup.duration).max(1);
+    let settings = ScanSettings {
+        max_pose_error_nanos: setup.max_pose_error_nanos,
+        ..ScanSettings::new(setup.seed, 0)
+    };
+    let triangles: usize = setup
+        .world
+        .people
+        .iter()
+        .map(|p| p.body.triangle_count())
+        .sum();
+    println!(
+        "bench: {} people ({} person triangles), {} static triangles, {} {} at {} Hz ({} x {} rays/sweep), {} threads",
+        setup.world.people.len(),
+        triangles,
+        setup.world.statics.mesh().triangle_count(),
+        sensor.name,
+        sensor.lidar.profile().model,
+        sensor.lidar.rate_hz(),
+        sensor.lidar.rings(),
+        sensor.lidar.columns(),
+        rayon::current_num_threads(),
+    );
+
+    // Warm-up: page in the static BVH and the thread pool.
+    let _ = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, 0, &settings);
+    let started = Instant::now();
+    let mut rays = 0;
+    let mut poses = 0;
+    let n = TIMED_SWEEPS.min(sweeps);
+    for k in 0..n {
+        let sweep = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, k, &settings);
+        rays += sweep.stats.rays;
+        poses += sweep.stats.poses_built;
+    }
+    let wall = started.elapsed().as_secs_f64();
+    println!(
+        "moving people (pose error ≤ {:.1} ms): {n} sweeps in {wall:.3} s = {:.1} sweeps/s, {:.2} Mrays/s, {:.1} poses built per sweep",
+        setup.max_pose_error_nanos as f64 / 1e6,
+        n as f64 / wall,
+        rays as f64 / wall / 1e6,
+        poses as f64 / n as f64,
+    );
+
+    let Some(dir) = dump else {
+        return Ok(());
+    };
+    // The dumped sweep: people frozen at its start, so world.glb is exactly what was cast.
+    let k = sweeps / 2;
+    let frozen = ScanSettings {
+        freeze_people: true,
+        ..settings.clone()
+    };
+    let mut best = f64::INFINITY;
+    for _ in 0..DUMP_REPEATS {
+        let t0 = Instant::now();
+        let sweep = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, k, &frozen);
+        best = best.min(t0.elapsed().as_secs_f64());
+        std::hint::black_box(&sweep);
+    }
+    let sweep = scan_sweep(
+        &sensor.lidar,
+        &sensor.track,
+        &setup.world,
+        k,
+        &ScanSettings {
+            keep_rays: true,
+            ..frozen
+        },
+    );
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let world = setup.world.triangles_at(sweep.t_start);
+    bodyscan_export::write_glb(&dir.join("world.glb"), &world.positions, &world.triangles)?;
+    let mut ray_bytes = Vec::with_capacity(sweep.rays.len() * 24);
+    for r in &sweep.rays {
+        for v in r
+            .origin
+            .to_array()
+            .into_iter()
+            .chain(r.direction.to_array())
+        {
+            ray_bytes.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    write_file(&dir.join("rays.bin"), &ray_bytes)?;
+    let hit_bytes: Vec<u8> = sweep
+        .hit_distance_m
+        .iter()
+        .flat_map(|t| t.to_le_bytes())
+        .collect();
+    write_file(&dir.join("hits.bin"), &hit_bytes)?;
+    write_file(&dir.join("time.txt"), format!("{best:.6}\n").as_bytes())?;
+    println!(
+        "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays, {} triangles, {} poses built, best of {DUMP_REPEATS}: {best:.4} s = {:.2} Mrays/s -> {}",
+        seconds_from_nanos(sweep.t_start),
+        sweep.rays.len(),
+        world.triangle_count(),
+        sweep.stats.poses_built,
+        sweep.rays.len() as f64 / best / 1e6,
+        dir.display()
+    );
+    Ok(())
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let mut f =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    f.write_all(bytes)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}

@@ -1,0 +1,310 @@
+//! Scenario files: what a run simulates, as TOML. This module reads and checks them; `build` turns a checked
+//! scenario into a world and sensors.
+//!
+//! Every problem is reported with the file, line and column and the key path, and all problems of a file
+//! are reported at once. `--set key.path=value` overrides are applied before checking, so they are checked
+//! exactly like the file.
+
+mod locate;
+mod spec;
+
+use std::path::{Path, PathBuf};
+
+pub use locate::KeyPath;
+pub use spec::*;
+
+use locate::{line_column, span_of, Segment};
+
+/// One thing wrong with a scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// Where: the key path, e.g. `people[1].stature_m` (empty for the whole file).
+    pub path: KeyPath,
+    /// What is wrong and how to fix it.
+    pub message: String,
+}
+
+impl Problem {
+    /// A problem at `path`.
+    pub fn new(path: KeyPath, message: impl Into<String>) -> Problem {
+        Problem {
+            path,
+            message: message.into(),
+        }
+    }
+}
+
+/// A scenario that cannot be run, with every problem found and where it is.
+#[derive(Debug)]
+pub struct ScenarioError {
+    /// The scenario file.
+    pub file: PathBuf,
+    /// Rendered problems, one line each: `file:line:col: key: message`.
+    pub lines: Vec<String>,
+}
+
+impl std::fmt::Display for ScenarioError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = self.lines.len();
+        writeln!(
+            f,
+            "scenario {} has {n} problem{}:",
+            self.file.display(),
+            if n == 1 { "" } else { "s" }
+        )?;
+        for line in &self.lines {
+            writeln!(f, "  {line}")?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ScenarioError {}
+
+/// An override from the command line: `key.path=value`.
+#[derive(Clone, Debug)]
+pub struct Override {
+    /// The path it sets.
+    pub path: KeyPath,
+    /// The value as TOML.
+    pub value: toml_edit::Value,
+    /// As the user typed it.
+    pub text: String,
+}
+
+impl Override {
+    /// Parses `key.path=value`; the value is TOML (`20`, `true`, `"x"`, `[1, 2]`), else taken as a string.
+    pub fn parse(text: &str) -> Result<Override, String> {
+        let (key, value) = text.split_once('=').ok_or_else(|| {
+            format!("--set {text}: expected key.path=value, e.g. --set sensors[0].rate_hz=20")
+        })?;
+        let path = KeyPath::parse(key.trim()).ok_or_else(|| {
+            format!("--set {text}: `{key}` is not a key path (use names and [index], e.g. people[0].stature_m)")
+        })?;
+        let raw = value.trim();
+        let value = raw
+            .parse::<toml_edit::Value>()
+            .unwrap_or_else(|_| toml_edit::Value::from(raw));
+        Ok(Override {
+            path,
+            value,
+            text: text.to_string(),
+        })
+    }
+}
+
+/// A scenario read from a file and checked.
+#[derive(Clone, Debug)]
+pub struct LoadedScenario {
+    /// The file.
+    pub file: PathBuf,
+    /// Folder that relative asset paths are resolved against (the file's folder).
+    pub base_dir: PathBuf,
+    /// The scenario as run (file + overrides), as TOML text; recorded into the output.
+    pub effective_toml: String,
+    /// The checked scenario.
+    pub scenario: Scenario,
+}
+
+/// Reads `file`, applies `overrides` (and `seed` if given), and checks everything.
+pub fn load(
+    file: &Path,
+    overrides: &[Override],
+    seed: Option<u64>,
+) -> Result<LoadedScenario, ScenarioError> {
+    let fail = |lines: Vec<String>| ScenarioError {
+        file: file.to_path_buf(),
+        lines,
+    };
+    let text = std::fs::read_to_string(file).map_err(|e| {
+        fail(vec![format!(
+            "{}: cannot read the scenario file: {e} (check the path; scenarios live in scenes/)",
+            file.display()
+        )])
+    })?;
+    let original = toml_edit::ImDocument::parse(text.clone()).map_err(|e| {
+        let (line, col) = e.span().map_or((1, 1), |s| line_column(&text, s.start));
+        fail(vec![format!(
+            "{}:{line}:{col}: not valid TOML: {}",
+            file.display(),
+            e.message()
+        )])
+    })?;
+
+    let mut overrides = overrides.to_vec();
+    if let Some(seed) = seed {
+        overrides.push(Override {
+            path: KeyPath(vec![Segment::Key("seed".into())]),
+            value: toml_edit::Value::from(seed as i64),
+            text: format!("seed={seed} (from --seed)"),
+        });
+    }
+    let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| {
+        fail(vec![format!("{}: {}", file.display(), e.message())])
+    })?;
+    let mut problems = Vec::new();
+    for o in &overrides {
+        if let Err(message) = apply_override(&mut doc, o) {
+            problems.push(format!("--set {}: {message}", o.text));
+        }
+    }
+    if !problems.is_empty() {
+        return Err(fail(problems));
+    }
+    let effective_toml = doc.to_string();
+
+    let render = |p: &Problem| -> String {
+        if let Some(o) = overrides.iter().find(|o| p.path.starts_with(&o.path)) {
+            return format!("--set {}: `{}`: {}", o.text, p.path, p.message);
+        }
+        let (line, col) =
+            span_of(&original, &p.path).map_or((1, 1), |s| line_column(&text, s.start));
+        if p.path.0.is_empty() {
+            format!("{}:{line}:{col}: {}", file.display(), p.message)
+        } else {
+            format!(
+                "{}:{line}:{col}: `{}`: {}",
+                file.display(),
+                p.path,
+                p.message
+            )
+        }
+    };
+
+    let scenario: Scenario =
+        match serde_path_to_error::deserialize(toml::Deserializer::new(&effective_toml)) {
+            Ok(s) => s,
+            Err(e) => {
+                let mut path = KeyPath(
+                    e.path()
+                        .iter()
+                        .filter_map(|s| match s {
+                            serde_path_to_error::Segment::Seq { index } => {
+                                Some(Segment::Index(*index))
+                            }
+                            serde_path_to_error::Segment::Map { key } => {
+                                Some(Segment::Key(key.clone()))
+                            }
+                            _ => None,
+                        })
+                        .collect(),
+                );
+                let message = e.inner().message().trim().to_string();
+                // For an unknown key serde reports the table it is in; point at the key itself.
+                if let Some(name) = message
+                    .strip_prefix("unknown field `")
+                    .and_then(|rest| rest.split('`').next())
+                {
+                    if !path
+                        .0
+                        .last()
+                        .is_some_and(|s| *s == Segment::Key(name.to_string()))
+                    {
+                        path = path.key(name);
+                    }
+                }
+                let hint = if message.starts_with("unknown field") {
+                    " (check the spelling; the scenario reference is in README.md)"
+                } else {
+                    ""
+                };
+                return Err(fail(vec![render(&Problem::new(
+                    path,
+                    format!("{message}{hint}"),
+                ))]));
+            }
+        };
+
+    let base_dir = file
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("."));
+    let problems = scenario.check(&base_dir);
+    if !problems.is_empty() {
+        return Err(fail(problems.iter().map(render).collect()));
+    }
+    Ok(LoadedScenario {
+        file: file.to_path_buf(),
+        base_dir,
+        effective_toml,
+        scenario,
+    })
+}
+
+/// Sets `o.path` in `doc`, creating tables on the way; indices must exist.
+fn apply_override(doc: &mut toml_edit::DocumentMut, o: &Override) -> Result<(), String> {
+    use toml_edit::{Item, Value};
+    let segments = &o.path.0;
+    let mut item: &mut Item = doc.as_item_mut();
+    for (i, segment) in segments.iter().enumerate() {
+        let last = i + 1 == segments.len();
+        let here = KeyPath(segments[..i].to_vec());
+        item = match segment {
+            Segment::Key(k) => {
+                if item.is_none() {
+                    *item = Item::Table(toml_edit::Table::new());
+                }
+                let table = item
+                    .as_table_like_mut()
+                    .ok_or_else(|| format!("`{here}` is not a table, so it has no key `{k}`"))?;
+                if last {
+                    table.insert(k, Item::Value(o.value.clone()));
+                    return Ok(());
+                }
+                if table.get(k).is_none() {
+                    table.insert(k, Item::Table(toml_edit::Table::new()));
+                }
+                table
+                    .get_mut(k)
+                    .ok_or_else(|| format!("cannot set `{k}`"))?
+            }
+            Segment::Index(n) => match item {
+                Item::ArrayOfTables(a) => {
+                    let len = a.len();
+                    let t = a.get_mut(*n).ok_or_else(|| {
+                        format!("`{here}` has {len} entries, so [{n}] does not exist")
+                    })?;
+                    if last {
+                        return Err(
+                            "a whole table cannot be replaced by --set; set its keys".into()
+                        );
+                    }
+                    // Continue inside the table through a temporary Item view.
+                    return set_in_table(t, &segments[i + 1..], o);
+                }
+                Item::Value(Value::Array(a)) => {
+                    let len = a.len();
+                    if *n >= len {
+                        return Err(format!(
+                            "`{here}` has {len} entries, so [{n}] does not exist"
+                        ));
+                    }
+                    if last {
+                        a.replace(*n, o.value.clone());
+                        return Ok(());
+                    }
+                    return Err("only the last step of a path may index into a value array".into());
+                }
+                _ => return Err(format!("`{here}` is not an array")),
+            },
+        };
+    }
+    Ok(())
+}
+
+/// The rest of an override inside a table of an array of tables.
+fn set_in_table(
+    table: &mut toml_edit::Table,
+    rest: &[Segment],
+    o: &Override,
+) -> Result<(), String> {
+    let mut doc = toml_edit::DocumentMut::from(std::mem::take(table));
+    let inner = Override {
+        path: KeyPath(rest.to_vec()),
+        value: o.value.clone(),
+        text: o.text.clone(),
+    };
+    let result = apply_override(&mut doc, &inner);
+    *table = doc.as_table().clone();
+    result
+}

@@ -1,0 +1,602 @@
+//! The scenario file's keys, their defaults, units and allowed ranges. README.md's scenario reference
+//! documents the same keys; keep the two together.
+
+use std::path::Path;
+
+use serde::Deserialize;
+
+use bodyscan_sensors::RotatingLidarProfile;
+use bodyscan_sim::human::Sex;
+
+use super::{KeyPath, Problem};
+
+/// A whole scenario.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Simulated time, seconds.
+    pub duration_s: f64,
+    /// Seed of every random stream (crowd, noise).
+    #[serde(default)]
+    pub seed: u64,
+    /// Floor, walls, props.
+    #[serde(default)]
+    pub environment: Environment,
+    /// People listed one by one.
+    #[serde(default)]
+    pub people: Vec<PersonSpec>,
+    /// People drawn at random (after the listed ones).
+    #[serde(default)]
+    pub crowd: Option<CrowdSpec>,
+    /// What carries the sensors.
+    #[serde(default)]
+    pub platform: PlatformSpec,
+    /// Rotating LiDARs.
+    pub sensors: Vec<SensorSpec>,
+    /// What is written.
+    #[serde(default)]
+    pub output: OutputSpec,
+}
+
+/// Kind of space.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum EnvironmentKind {
+    /// A floor only.
+    Open,
+    /// A floor with four walls.
+    #[default]
+    Room,
+    /// A large room (the same geometry; the name documents intent).
+    Hall,
+}
+
+/// The static world. The floor is centred on the world origin.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Environment {
+    /// `open`, `room` or `hall`.
+    #[serde(default)]
+    pub kind: EnvironmentKind,
+    /// Floor size along world x and y, metres (walls stand on its edges).
+    #[serde(default = "default_room_size")]
+    pub size_m: [f32; 2],
+    /// Wall height, metres.
+    #[serde(default = "default_wall_height")]
+    pub wall_height_m: f32,
+    /// Wall thickness, metres.
+    #[serde(default = "default_wall_thickness")]
+    pub wall_thickness_m: f32,
+    /// Floor diffuse reflectance, [0, 1].
+    #[serde(default = "default_floor_reflectance")]
+    pub floor_reflectance: f32,
+    /// Wall diffuse reflectance, [0, 1].
+    #[serde(default = "default_wall_reflectance")]
+    pub wall_reflectance: f32,
+    /// Static meshes from glTF files.
+    #[serde(default)]
+    pub props: Vec<PropSpec>,
+}
+
+impl Default for Environment {
+    fn default() -> Self {
+        Environment {
+            kind: EnvironmentKind::Room,
+            size_m: default_room_size(),
+            wall_height_m: default_wall_height(),
+            wall_thickness_m: default_wall_thickness(),
+            floor_reflectance: default_floor_reflectance(),
+            wall_reflectance: default_wall_reflectance(),
+            props: Vec::new(),
+        }
+    }
+}
+
+fn default_room_size() -> [f32; 2] {
+    [10.0, 8.0]
+}
+fn default_wall_height() -> f32 {
+    3.0
+}
+fn default_wall_thickness() -> f32 {
+    0.2
+}
+fn default_floor_reflectance() -> f32 {
+    0.3
+}
+fn default_wall_reflectance() -> f32 {
+    0.6
+}
+
+/// A static mesh from a glTF 2.0 file (`.glb` or `.gltf`, +Y up as glTF defines; converted to +Z up).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropSpec {
+    /// Path, relative to the scenario file's folder.
+    pub file: String,
+    /// Position of the mesh origin, world frame, metres.
+    #[serde(default)]
+    pub position_m: [f32; 3],
+    /// Turn about world +Z, degrees.
+    #[serde(default)]
+    pub yaw_deg: f32,
+    /// Uniform scale.
+    #[serde(default = "one")]
+    pub scale: f32,
+    /// Diffuse reflectance, [0, 1].
+    #[serde(default = "half")]
+    pub reflectance: f32,
+}
+
+fn one() -> f32 {
+    1.0
+}
+fn half() -> f32 {
+    0.5
+}
+
+/// A path on the floor walked at constant speed.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WalkSpec {
+    /// Floor points (world x, y), metres; at least two.
+    pub waypoints_m: Vec<[f32; 2]>,
+    /// Speed, m/s.
+    pub speed_mps: f32,
+    /// Return to the first waypoint and loop (else stop at the last).
+    #[serde(default)]
+    pub closed: bool,
+}
+
+/// One listed person.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PersonSpec {
+    /// `female` or `male`.
+    pub sex: Sex,
+    /// Standing height, metres; default the ANSUR II mean for the sex.
+    #[serde(default)]
+    pub stature_m: Option<f32>,
+    /// Mass, kg; default the ANSUR II mean BMI for the sex at this stature.
+    #[serde(default)]
+    pub mass_kg: Option<f32>,
+    /// Age, years.
+    #[serde(default = "default_age")]
+    pub age_years: f32,
+    /// Where a standing person stands (world x, y), metres. Exactly one of this and `walk`.
+    #[serde(default)]
+    pub position_m: Option<[f32; 2]>,
+    /// Facing of a standing person, degrees counter-clockwise from world +x.
+    #[serde(default)]
+    pub yaw_deg: f32,
+    /// A walked path. Exactly one of this and `position_m`.
+    #[serde(default)]
+    pub walk: Option<WalkSpec>,
+    /// Diffuse reflectance of clothing, [0, 1].
+    #[serde(default = "default_clothing")]
+    pub clothing_reflectance: f32,
+    /// Diffuse reflectance of skin, [0, 1].
+    #[serde(default = "default_skin")]
+    pub skin_reflectance: f32,
+}
+
+fn default_age() -> f32 {
+    35.0
+}
+fn default_clothing() -> f32 {
+    0.4
+}
+fn default_skin() -> f32 {
+    0.5
+}
+
+/// People drawn from the seed: ANSUR II statures and BMIs per sex, positions uniform in an area at least
+/// `min_separation_m` apart, walkers pacing between two random points of the area.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CrowdSpec {
+    /// How many.
+    pub count: u32,
+    /// Corner of the area with the smallest x and y (world), metres.
+    pub area_min_m: [f32; 2],
+    /// Opposite corner, metres.
+    pub area_max_m: [f32; 2],
+    /// Share of women, [0, 1].
+    #[serde(default = "half")]
+    pub female_fraction: f32,
+    /// Share of walkers, [0, 1] (the rest stand).
+    #[serde(default = "half")]
+    pub walking_fraction: f32,
+    /// Walking speeds are uniform in this range, m/s.
+    #[serde(default = "default_speeds")]
+    pub speed_mps: [f32; 2],
+    /// Smallest distance between two people's start points, metres.
+    #[serde(default = "default_separation")]
+    pub min_separation_m: f32,
+    /// Nobody starts closer than this to the platform's start, metres.
+    #[serde(default = "default_clearance")]
+    pub sensor_clearance_m: f32,
+}
+
+fn default_speeds() -> [f32; 2] {
+    [0.8, 1.6]
+}
+fn default_separation() -> f32 {
+    0.8
+}
+fn default_clearance() -> f32 {
+    1.0
+}
+
+/// The platform the sensors are mounted on (its frame: x forward, y left, z up; origin on the floor).
+#[derive(Clone, Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PlatformSpec {
+    /// Where a static platform stands (world x, y), metres.
+    #[serde(default)]
+    pub position_m: [f32; 2],
+    /// Heading of a static platform, degrees counter-clockwise from world +x.
+    #[serde(default)]
+    pub yaw_deg: f32,
+    /// A path driven at constant speed, facing the direction of travel (replaces position and yaw).
+    #[serde(default)]
+    pub path: Option<WalkSpec>,
+}
+
+/// One rotating LiDAR.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSpec {
+    /// Frame and topic name: `/sensors/<name>/points` (letters, digits, `_`, `-`).
+    pub name: String,
+    /// Built-in profile name (see `bodyscan profiles`) or a path to a profile TOML relative to the scenario.
+    pub profile: String,
+    /// Rotation rate, Hz (one of the profile's rates).
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+    /// Columns per revolution; default what the rate gives.
+    #[serde(default)]
+    pub columns: Option<u32>,
+    /// Range noise and dropout.
+    #[serde(default = "yes")]
+    pub noise: bool,
+    /// Mount position on the platform, metres.
+    pub position_m: [f32; 3],
+    /// Mount orientation: roll, pitch, yaw in degrees (ROS rpy).
+    #[serde(default)]
+    pub rpy_deg: [f32; 3],
+}
+
+fn default_rate() -> f64 {
+    10.0
+}
+fn yes() -> bool {
+    true
+}
+
+/// What a run writes.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Bound on |pose time − firing time| for rays that meet people, milliseconds.
+    #[serde(default = "default_pose_error")]
+    pub max_pose_error_ms: f64,
+    /// Write the `/scene` channel (skeletons and boxes).
+    #[serde(default = "yes")]
+    pub scene: bool,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            max_pose_error_ms: default_pose_error(),
+            scene: true,
+        }
+    }
+}
+
+fn default_pose_error() -> f64 {
+    5.0
+}
+
+fn root(key: &str) -> KeyPath {
+    KeyPath::default().key(key)
+}
+
+/// Collects range problems.
+struct Checker {
+    problems: Vec<Problem>,
+}
+
+impl Checker {
+    fn range(&mut self, path: KeyPath, value: f64, lo: f64, hi: f64, unit: &str) {
+        if !(value.is_finite() && (lo..=hi).contains(&value)) {
+            self.problems.push(Problem::new(
+                path,
+                format!("{value} is out of range: use {lo} to {hi}{unit}"),
+            ));
+        }
+    }
+
+    fn finite(&mut self, path: KeyPath, values: &[f32]) {
+        if values.iter().any(|v| !v.is_finite() || v.abs() > 1e5) {
+            self.problems.push(Problem::new(
+                path,
+                format!("{values:?} must be finite and within ±100 km"),
+            ));
+        }
+    }
+
+    fn walk(&mut self, path: &KeyPath, w: &WalkSpec, max_speed: f64) {
+        if w.waypoints_m.len() < 2 {
+            self.problems.push(Problem::new(
+                path.key("waypoints_m"),
+                format!(
+                    "{} waypoint(s): a path needs at least two",
+                    w.waypoints_m.len()
+                ),
+            ));
+        }
+        for (i, p) in w.waypoints_m.iter().enumerate() {
+            self.finite(path.key("waypoints_m").index(i), p);
+        }
+        let length: f32 = w
+            .waypoints_m
+            .windows(2)
+            .map(|p| (glam::Vec2::from(p[1]) - glam::Vec2::from(p[0])).length())
+            .sum();
+        if w.waypoints_m.len() >= 2 && length <= 1e-3 {
+            self.problems.push(Problem::new(
+                path.key("waypoints_m"),
+                "the waypoints are all at one place: a path needs length",
+            ));
+        }
+        self.range(
+            path.key("speed_mps"),
+            w.speed_mps as f64,
+            0.01,
+            max_speed,
+            " m/s",
+        );
+    }
+}
+
+impl Scenario {
+    /// Every range and consistency problem; empty if the scenario can run. `base_dir` resolves asset paths.
+    pub fn check(&self, base_dir: &Path) -> Vec<Problem> {
+        let mut c = Checker {
+            problems: Vec::new(),
+        };
+        c.range(root("duration_s"), self.duration_s, 0.001, 86_400.0, " s");
+
+        let e = &self.environment;
+        let env = root("environment");
+        for (i, s) in e.size_m.iter().enumerate() {
+            c.range(env.key("size_m").index(i), *s as f64, 0.5, 10_000.0, " m");
+        }
+        c.range(
+            env.key("wall_height_m"),
+            e.wall_height_m as f64,
+            0.1,
+            100.0,
+            " m",
+        );
+        c.range(
+            env.key("wall_thickness_m"),
+            e.wall_thickness_m as f64,
+            0.01,
+            10.0,
+            " m",
+        );
+        c.range(
+            env.key("floor_reflectance"),
+            e.floor_reflectance as f64,
+            0.0,
+            1.0,
+            "",
+        );
+        c.range(
+            env.key("wall_reflectance"),
+            e.wall_reflectance as f64,
+            0.0,
+            1.0,
+            "",
+        );
+        for (i, p) in e.props.iter().enumerate() {
+            let path = env.key("props").index(i);
+            let file = base_dir.join(&p.file);
+            if !file.is_file() {
+                c.problems.push(Problem::new(
+                    path.key("file"),
+                    format!(
+                        "prop file {} does not exist (paths are relative to the scenario's folder)",
+                        file.display()
+                    ),
+                ));
+            }
+            c.finite(path.key("position_m"), &p.position_m);
+            c.range(path.key("scale"), p.scale as f64, 1e-4, 1e4, "");
+            c.range(path.key("reflectance"), p.reflectance as f64, 0.0, 1.0, "");
+        }
+
+        for (i, p) in self.people.iter().enumerate() {
+            let path = root("people").index(i);
+            if let Some(s) = p.stature_m {
+                c.range(path.key("stature_m"), s as f64, 0.9, 2.3, " m");
+            }
+            if let Some(m) = p.mass_kg {
+                c.range(path.key("mass_kg"), m as f64, 15.0, 250.0, " kg");
+            }
+            c.range(
+                path.key("age_years"),
+                p.age_years as f64,
+                2.0,
+                100.0,
+                " years",
+            );
+            c.range(
+                path.key("clothing_reflectance"),
+                p.clothing_reflectance as f64,
+                0.0,
+                1.0,
+                "",
+            );
+            c.range(
+                path.key("skin_reflectance"),
+                p.skin_reflectance as f64,
+                0.0,
+                1.0,
+                "",
+            );
+            match (&p.position_m, &p.walk) {
+                (Some(pos), None) => c.finite(path.key("position_m"), pos),
+                (None, Some(w)) => c.walk(&path.key("walk"), w, 4.0),
+                (Some(_), Some(_)) => c.problems.push(Problem::new(
+                    path.key("walk"),
+                    "give either position_m (standing) or walk (walking), not both",
+                )),
+                (None, None) => c.problems.push(Problem::new(
+                    path,
+                    "a person needs position_m (standing) or walk (walking)",
+                )),
+            }
+        }
+
+        if let Some(crowd) = &self.crowd {
+            let path = root("crowd");
+            c.range(path.key("count"), crowd.count as f64, 0.0, 10_000.0, "");
+            c.finite(path.key("area_min_m"), &crowd.area_min_m);
+            c.finite(path.key("area_max_m"), &crowd.area_max_m);
+            if crowd.area_max_m[0] <= crowd.area_min_m[0]
+                || crowd.area_max_m[1] <= crowd.area_min_m[1]
+            {
+                c.problems.push(Problem::new(
+                    path.key("area_max_m"),
+                    "must be larger than area_min_m in both x and y",
+                ));
+            }
+            c.range(
+                path.key("female_fraction"),
+                crowd.female_fraction as f64,
+                0.0,
+                1.0,
+                "",
+            );
+            c.range(
+                path.key("walking_fraction"),
+                crowd.walking_fraction as f64,
+                0.0,
+                1.0,
+                "",
+            );
+            c.range(
+                path.key("speed_mps").index(0),
+                crowd.speed_mps[0] as f64,
+                0.1,
+                4.0,
+                " m/s",
+            );
+            c.range(
+                path.key("speed_mps").index(1),
+                crowd.speed_mps[1] as f64,
+                crowd.speed_mps[0] as f64,
+                4.0,
+                " m/s",
+            );
+            c.range(
+                path.key("min_separation_m"),
+                crowd.min_separation_m as f64,
+                0.0,
+                100.0,
+                " m",
+            );
+            c.range(
+                path.key("sensor_clearance_m"),
+                crowd.sensor_clearance_m as f64,
+                0.0,
+                100.0,
+                " m",
+            );
+        }
+
+        let platform = root("platform");
+        c.finite(platform.key("position_m"), &self.platform.position_m);
+        if let Some(w) = &self.platform.path {
+            c.walk(&platform.key("path"), w, 30.0);
+        }
+
+        if self.sensors.is_empty() {
+            c.problems.push(Problem::new(
+                root("sensors"),
+                "add at least one [[sensors]] entry",
+            ));
+        }
+        for (i, s) in self.sensors.iter().enumerate() {
+            let path = root("sensors").index(i);
+            let name_ok = !s.name.is_empty()
+                && s.name
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
+            if !name_ok {
+                c.problems.push(Problem::new(
+                    path.key("name"),
+                    format!(
+                        "{:?}: use letters, digits, _ and - only (it becomes a topic and a frame)",
+                        s.name
+                    ),
+                ));
+            }
+            if self.sensors[..i].iter().any(|o| o.name == s.name) {
+                c.problems.push(Problem::new(
+                    path.key("name"),
+                    format!("`{}` is used by an earlier sensor", s.name),
+                ));
+            }
+            c.finite(path.key("position_m"), &s.position_m);
+            c.finite(path.key("rpy_deg"), &s.rpy_deg);
+            match self.sensor_profile(s, base_dir) {
+                Err(message) => c.problems.push(Problem::new(path.key("profile"), message)),
+                Ok(profile) => {
+                    let settings = bodyscan_sensors::LidarSettings {
+                        rate_hz: s.rate_hz,
+                        columns: s.columns,
+                        noise: s.noise,
+                    };
+                    if let Err(e) = bodyscan_sensors::RotatingLidar::new(profile, &settings) {
+                        let key = if s.columns.is_some() && e.to_string().contains("column") {
+                            "columns"
+                        } else {
+                            "rate_hz"
+                        };
+                        c.problems.push(Problem::new(path.key(key), e.to_string()));
+                    }
+                }
+            }
+        }
+        c.range(
+            root("output").key("max_pose_error_ms"),
+            self.output.max_pose_error_ms,
+            0.01,
+            1000.0,
+            " ms",
+        );
+        c.problems
+    }
+
+    /// The profile a sensor names: built-in, or a TOML file relative to `base_dir`.
+    pub fn sensor_profile(
+        &self,
+        s: &SensorSpec,
+        base_dir: &Path,
+    ) -> Result<RotatingLidarProfile, String> {
+        if s.profile.ends_with(".toml") {
+            let file = base_dir.join(&s.profile);
+            let text = std::fs::read_to_string(&file)
+                .map_err(|e| format!("cannot read profile file {}: {e}", file.display()))?;
+            RotatingLidarProfile::from_toml(&text, &file.display().to_string())
+                .map_err(|e| e.to_string())
+        } else {
+            RotatingLidarProfile::built_in(&s.profile).map_err(|e| e.to_string())
+        }
+    }
+}

@@ -1,0 +1,264 @@
+//! A checked scenario turned into the things a run needs: the world (static BVH, people with their bodies)
+//! and the sensors with their tracks.
+
+use std::sync::Arc;
+
+use anyhow::Context as _;
+use glam::{Affine3A, Quat, Vec2, Vec3};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+use bodyscan_sensors::{LidarSettings, Mount, PlatformMotion, RotatingLidar, SensorTrack};
+use bodyscan_sim::geometry::TriangleMesh;
+use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};
+use bodyscan_sim::motion::PlanarPath;
+use bodyscan_sim::rng::{stream, StreamPurpose};
+use bodyscan_sim::time::{nanos_from_seconds, Nanos};
+use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
+
+use crate::scenario::{CrowdSpec, EnvironmentKind, LoadedScenario, PersonSpec, WalkSpec};
+
+/// One sensor of the run.
+pub struct SensorSetup {
+    /// Name: frame id and topic component.
+    pub name: String,
+    /// Index in the scenario (keys its noise).
+    pub index: u64,
+    /// The sensor model.
+    pub lidar: RotatingLidar,
+    /// Where it is over time.
+    pub track: SensorTrack,
+}
+
+/// Everything a run needs.
+pub struct Setup {
+    /// The world.
+    pub world: World,
+    /// The sensors, in scenario order.
+    pub sensors: Vec<SensorSetup>,
+    /// Simulated time, ns.
+    pub duration: Nanos,
+    /// The seed.
+    pub seed: u64,
+    /// Pose-time bound, ns.
+    pub max_pose_error_nanos: Nanos,
+    /// Write `/scene`.
+    pub scene: bool,
+}
+
+/// ANSUR II (2012) means and standard deviations: stature (m) and BMI (kg/m²); see shared facts.
+fn ansur(sex: Sex) -> (f32, f32, f32, f32) {
+    match sex {
+        Sex::Male => (1.756, 0.069, 27.7, 4.0),
+        Sex::Female => (1.629, 0.064, 25.5, 3.5),
+    }
+}
+
+fn path_of(w: &WalkSpec) -> PlanarPath {
+    let points = w.waypoints_m.iter().map(|&p| Vec2::from(p)).collect();
+    // Checked in `Scenario::check`: at least two points, non-zero length, positive speed.
+    PlanarPath::new(points, w.speed_mps, w.closed)
+        .expect("walk paths are checked when the scenario loads")
+}
+
+/// Builds the world and sensors of a checked scenario.
+pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
+    let s = &loaded.scenario;
+    let statics = build_statics(loaded)?;
+
+    let platform = match &s.platform.path {
+        Some(w) => PlatformMotion::Path(path_of(w)),
+        None => PlatformMotion::Static {
+            world_from_platform: Affine3A::from_rotation_translation(
+                Quat::from_rotation_z(s.platform.yaw_deg.to_radians()),
+                Vec2::from(s.platform.position_m).extend(0.0),
+            ),
+        },
+    };
+    let platform_start = platform.world_from_platform(0).translation.truncate();
+
+    let mut people = Vec::new();
+    for (i, p) in s.people.iter().enumerate() {
+        people.push(listed_person(p, i as u32 + 1).with_context(|| format!("people[{i}]"))?);
+    }
+    if let Some(crowd) = &s.crowd {
+        let placed: Vec<Vec2> = people
+            .iter()
+            .map(|p: &Person| p.state_at(0).position.truncate())
+            .collect();
+        people.extend(crowd_people(
+            crowd,
+            s.seed,
+            people.len() as u32 + 1,
+            placed,
+            platform_start,
+        )?);
+    }
+
+    let mut sensors = Vec::new();
+    for (i, spec) in s.sensors.iter().enumerate() {
+        let profile = s
+            .sensor_profile(spec, &loaded.base_dir)
+            .map_err(anyhow::Error::msg)?;
+        let lidar = RotatingLidar::new(
+            profile,
+            &LidarSettings {
+                rate_hz: spec.rate_hz,
+                columns: spec.columns,
+                noise: spec.noise,
+            },
+        )?;
+        sensors.push(SensorSetup {
+            name: spec.name.clone(),
+            index: i as u64,
+            lidar,
+            track: SensorTrack {
+                platform: platform.clone(),
+                mount: Mount::from_position_rpy_deg(
+                    Vec3::from(spec.position_m),
+                    Vec3::from(spec.rpy_deg),
+                ),
+            },
+        });
+    }
+    Ok(Setup {
+        world: World { statics, people },
+        sensors,
+        duration: nanos_from_seconds(s.duration_s),
+        seed: s.seed,
+        max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),
+        scene: s.output.scene,
+    })
+}
+
+fn build_statics(loaded: &LoadedScenario) -> anyhow::Result<bodyscan_sim::world::StaticScene> {
+    let e = &loaded.scenario.environment;
+    let mut builder = StaticSceneBuilder::default();
+    let [sx, sy] = e.size_m;
+    builder.add(
+        &TriangleMesh::floor_rectangle(sx, sy),
+        &Affine3A::IDENTITY,
+        e.floor_reflectance,
+    );
+    if matches!(e.kind, EnvironmentKind::Room | EnvironmentKind::Hall) {
+        let (t, h) = (e.wall_thickness_m, e.wall_height_m);
+        // Walls stand outside the floor's edges, so the floor's size is the free inner size.
+        let along_x = TriangleMesh::cuboid(Vec3::new(sx * 0.5 + t, t * 0.5, h * 0.5));
+        let along_y = TriangleMesh::cuboid(Vec3::new(t * 0.5, sy * 0.5 + t, h * 0.5));
+        for side in [-1.0f32, 1.0] {
+            let at_y = Affine3A::from_translation(Vec3::new(0.0, side * (sy + t) * 0.5, h * 0.5));
+            builder.add(&along_x, &at_y, e.wall_reflectance);
+            let at_x = Affine3A::from_translation(Vec3::new(side * (sx + t) * 0.5, 0.0, h * 0.5));
+            builder.add(&along_y, &at_x, e.wall_reflectance);
+        }
+    }
+    for (i, prop) in e.props.iter().enumerate() {
+        let file = loaded.base_dir.join(&prop.file);
+        let mesh = bodyscan_sim::props::load_gltf(&file)
+            .with_context(|| format!("{}: environment.props[{i}].file", loaded.file.display()))?;
+        let placement = Affine3A::from_scale_rotation_translation(
+            Vec3::splat(prop.scale),
+            Quat::from_rotation_z(prop.yaw_deg.to_radians()),
+            Vec3::from(prop.position_m),
+        );
+        builder.add(&mesh, &placement, prop.reflectance);
+    }
+    Ok(builder.build())
+}
+
+fn listed_person(p: &PersonSpec, id: u32) -> anyhow::Result<Person> {
+    let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
+    let stature_m = p.stature_m.unwrap_or(mean_stature);
+    let phenotype = Phenotype {
+        sex: p.sex,
+        age_years: p.age_years,
+        stature_m,
+        mass_kg: p.mass_kg.unwrap_or(mean_bmi * stature_m * stature_m),
+    };
+    let motion = match (&p.walk, p.position_m) {
+        (Some(w), _) => Motion::Walking(path_of(w)),
+        (None, Some(pos)) => Motion::Standing {
+            position: Vec2::from(pos),
+            yaw_rad: p.yaw_deg.to_radians(),
+        },
+        (None, None) => anyhow::bail!("a person needs position_m or walk"),
+    };
+    Ok(Person {
+        id,
+        body: Arc::new(ProceduralBody::build(&phenotype)?),
+        motion,
+        skin_reflectance: p.skin_reflectance,
+        clothing_reflectance: p.clothing_reflectance,
+    })
+}
+
+/// Draws `crowd.count` people from the seed. Positions are rejection-sampled; a crowd that does not fit
+/// its area at the requested separation is an error, not a silently smaller crowd.
+fn crowd_people(
+    crowd: &CrowdSpec,
+    seed: u64,
+    first_id: u32,
+    mut placed: Vec<Vec2>,
+    platform_start: Vec2,
+) -> anyhow::Result<Vec<Person>> {
+    let mut rng = stream(seed, StreamPurpose::Crowd, [0, 0, 0]);
+    let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
+    let point = |rng: &mut bodyscan_sim::rng::SimRng| {
+        Vec2::new(rng.random_range(lo.x..=hi.x), rng.random_range(lo.y..=hi.y))
+    };
+    let mut people = Vec::new();
+    for k in 0..crowd.count {
+        let sex = if rng.random::<f32>() < crowd.female_fraction {
+            Sex::Female
+        } else {
+            Sex::Male
+        };
+        let (mean_h, sd_h, mean_bmi, sd_bmi) = ansur(sex);
+        let z_h: f32 = Normal::new(0.0, 1.0)?.sample(&mut rng);
+        let z_bmi: f32 = Normal::new(0.0, 1.0)?.sample(&mut rng);
+        let stature_m = mean_h + sd_h * z_h.clamp(-2.5, 2.5);
+        let bmi = (mean_bmi + sd_bmi * z_bmi).clamp(17.0, 40.0);
+        let phenotype = Phenotype {
+            sex,
+            age_years: rng.random_range(18.0..70.0),
+            stature_m,
+            mass_kg: bmi * stature_m * stature_m,
+        };
+        let start = (0..10_000)
+            .map(|_| point(&mut rng))
+            .find(|p| {
+                p.distance(platform_start) >= crowd.sensor_clearance_m
+                    && placed.iter().all(|q| q.distance(*p) >= crowd.min_separation_m)
+            })
+            .with_context(|| {
+                format!(
+                    "crowd: person {} of {} does not fit in the area at min_separation_m = {} (enlarge the area or lower count)",
+                    k + 1,
+                    crowd.count,
+                    crowd.min_separation_m
+                )
+            })?;
+        placed.push(start);
+        let walking = rng.random::<f32>() < crowd.walking_fraction;
+        let yaw_rad = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+        let speed = rng.random_range(crowd.speed_mps[0]..=crowd.speed_mps[1]);
+        let turn = point(&mut rng);
+        let motion = match (walking, PlanarPath::new(vec![start, turn], speed, true)) {
+            (true, Some(path)) => Motion::Walking(path),
+            _ => Motion::Standing {
+                position: start,
+                yaw_rad,
+            },
+        };
+        let skin = rng.random_range(0.35..0.65);
+        let clothing = rng.random_range(0.1..0.8);
+        people.push(Person {
+            id: first_id + k,
+            body: Arc::new(ProceduralBody::build(&phenotype)?),
+            motion,
+            skin_reflectance: skin,
+            clothing_reflectance: clothing,
+        });
+    }
+    Ok(people)
+}

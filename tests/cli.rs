@@ -1,0 +1,411 @@
+//! End-to-end tests of the `bodyscan` command: real scenario files in, real MCAP files out.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bodyscan() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_bodyscan"))
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A short scenario: a room, three people (one walking), an HDL-32E, 0.3 s.
+const SMALL: &str = r#"
+duration_s = 0.3
+seed = 5
+
+[environment]
+kind = "room"
+size_m = [8.0, 6.0]
+
+[[sensors]]
+name = "front"
+profile = "velodyne_hdl32e"
+rate_hz = 10.0
+noise = true
+position_m = [0.0, 0.0, 1.35]
+
+[[people]]
+sex = "male"
+position_m = [3.0, 0.0]
+yaw_deg = 180.0
+
+[[people]]
+sex = "female"
+position_m = [-2.0, 1.5]
+
+[[people]]
+sex = "male"
+walk = { waypoints_m = [[1.0, -2.0], [1.0, 2.0]], speed_mps = 1.4 }
+"#;
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn run(args: &[&str], threads: Option<usize>) -> Output {
+    let mut c = bodyscan();
+    c.args(args);
+    if let Some(n) = threads {
+        c.env("RAYON_NUM_THREADS", n.to_string());
+    }
+    c.output().unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Messages per topic of an MCAP file, read with the `mcap` crate (summary and all chunks).
+fn topic_counts(path: &Path) -> std::collections::BTreeMap<String, usize> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut counts = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        *counts.entry(m.unwrap().channel.topic.clone()).or_insert(0) += 1;
+    }
+    counts
+}
+
+#[test]
+fn run_writes_every_channel_with_labels_that_match_the_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let out = dir.path().join("out.mcap");
+    let o = run(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let counts = topic_counts(&out);
+    assert_eq!(counts["/sensors/front/points"], 3);
+    assert_eq!(counts["/labels/people"], 3);
+    assert_eq!(counts["/tf"], 3);
+    assert_eq!(counts["/scene"], 3);
+    assert!(!dir.path().join("out.mcap.partial").exists());
+
+    // Labels: every person every sweep, a known person at a known place.
+    let bytes = std::fs::read(&out).unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != "/labels/people" {
+            continue;
+        }
+        assert_eq!(m.channel.message_encoding, "json");
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let people = v["people"].as_array().unwrap();
+        assert_eq!(people.len(), 3);
+        let first = &people[0];
+        assert_eq!(first["id"], 1);
+        assert_eq!(first["sex"], "male");
+        assert!((first["ground_distance_m"].as_f64().unwrap() - 3.0).abs() < 1e-4);
+        assert!(first["body_angle_rad"].as_f64().unwrap().abs() < 1e-4);
+        assert!(first["num_points"].as_u64().unwrap() > 300);
+        assert_eq!(first["joints"].as_object().unwrap().len(), 21);
+        assert_eq!(people[2]["posture"], "walking");
+    }
+
+    let o = run(&["inspect", out.to_str().unwrap()], None);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    for needle in [
+        "foxglove.PointCloud",
+        "foxglove.FrameTransforms",
+        "foxglove.SceneUpdate",
+        "bodyscan.PeopleLabels",
+    ] {
+        assert!(
+            text.contains(needle),
+            "inspect output lacks {needle}:\n{text}"
+        );
+    }
+}
+
+#[test]
+fn same_scenario_and_seed_give_identical_bytes_on_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let mut files = Vec::new();
+    for threads in [1, 3] {
+        let out = dir.path().join(format!("t{threads}.mcap"));
+        let o = run(
+            &[
+                "run",
+                scenario.to_str().unwrap(),
+                "-o",
+                out.to_str().unwrap(),
+                "--quiet",
+            ],
+            Some(threads),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        files.push(std::fs::read(&out).unwrap());
+    }
+    assert!(
+        files[0] == files[1],
+        "MCAP bytes differ between 1 and 3 threads"
+    );
+    // A different seed changes the noise, so the file.
+    let out = dir.path().join("seed.mcap");
+    let o = run(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+            "--seed",
+            "6",
+        ],
+        None,
+    );
+    assert!(o.status.success());
+    assert!(std::fs::read(&out).unwrap() != files[0]);
+}
+
+/// Runs a bad scenario and checks the error names `needles` and that no output was left.
+fn rejects(text: &str, extra: &[&str], needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "bad.toml", text);
+    let out = dir.path().join("bad.mcap");
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let o = run(&args, None);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "accepted: {text}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "error lacks `{n}`:\n{err}");
+    }
+    assert!(!out.exists() && !dir.path().join("bad.mcap.partial").exists());
+}
+
+#[test]
+fn bad_scenarios_are_rejected_with_file_line_column_and_key() {
+    // Unknown key (line 12 of SMALL with `rate_hz` misspelt).
+    rejects(
+        &SMALL.replace("rate_hz = 10.0", "rate_hzz = 10.0"),
+        &[],
+        &["bad.toml:12:1", "sensors[0].rate_hzz", "unknown field"],
+    );
+    // Wrong type.
+    rejects(
+        &SMALL.replace("duration_s = 0.3", "duration_s = \"long\""),
+        &[],
+        &["bad.toml:2:", "duration_s", "invalid type"],
+    );
+    // Out of range, two at once: both reported.
+    rejects(
+        &SMALL
+            .replace(
+                "position_m = [3.0, 0.0]",
+                "position_m = [3.0, 0.0]\nstature_m = 3.1",
+            )
+            .replace("rate_hz = 10.0", "rate_hz = 12.0"),
+        &[],
+        &[
+            "people[0].stature_m",
+            "3.1",
+            "0.9 to 2.3",
+            "sensors[0].rate_hz",
+            "12",
+            "2 problems",
+        ],
+    );
+    // Missing prop file.
+    rejects(
+        &SMALL.replace(
+            "size_m = [8.0, 6.0]",
+            "size_m = [8.0, 6.0]\nprops = [{ file = \"no_such_chair.glb\" }]",
+        ),
+        &[],
+        &[
+            "environment.props[0].file",
+            "no_such_chair.glb",
+            "does not exist",
+        ],
+    );
+    // Unknown sensor profile.
+    rejects(
+        &SMALL.replace("velodyne_hdl32e", "velodyne_hdl64"),
+        &[],
+        &["sensors[0].profile", "velodyne_hdl64", "velodyne_vlp16"],
+    );
+    // A person who neither stands nor walks.
+    rejects(
+        &SMALL.replace("position_m = [-2.0, 1.5]", ""),
+        &[],
+        &["people[1]", "position_m"],
+    );
+    // Not TOML at all.
+    rejects("duration_s = = 2", &[], &["bad.toml:1:", "not valid TOML"]);
+    // Overrides are checked like the file and named as such.
+    rejects(
+        SMALL,
+        &["--set", "sensors[0].noise=maybe"],
+        &["--set sensors[0].noise=maybe", "invalid type"],
+    );
+    rejects(
+        SMALL,
+        &["--set", "people[7].stature_m=1.7"],
+        &["people", "[7] does not exist"],
+    );
+}
+
+#[test]
+fn a_missing_scenario_file_is_a_clear_error() {
+    let o = run(
+        &["run", "scenes/does_not_exist.toml", "-o", "/tmp/never.mcap"],
+        None,
+    );
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("does_not_exist.toml: cannot read the scenario file"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn set_overrides_a_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let out = dir.path().join("o.mcap");
+    let o = run(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+            "--set",
+            "sensors[0].rate_hz=20",
+            "--set",
+            "duration_s=0.2",
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(topic_counts(&out)["/sensors/front/points"], 4);
+}
+
+#[test]
+fn dump_world_writes_the_posed_world_as_gltf() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let glb = dir.path().join("world.glb");
+    let out = dir.path().join("o.mcap");
+    let o = run(
+        &[
+            "run",
+            scenario.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+            "--dump-world",
+            "0.1",
+            glb.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (doc, buffers, _) = gltf::import(&glb).unwrap();
+    let mesh = doc.meshes().next().unwrap();
+    let prim = mesh.primitives().next().unwrap();
+    let reader = prim.reader(|b| Some(&buffers[b.index()]));
+    let ys: Vec<f32> = reader.read_positions().unwrap().map(|p| p[1]).collect();
+    // glTF is +Y up: the floor is at y = 0 and people stand up to ~1.9 m.
+    let top = ys.iter().cloned().fold(f32::MIN, f32::max);
+    assert!((1.5..3.5).contains(&top), "top {top}");
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_leaves_a_finished_readable_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(
+        dir.path(),
+        "long.toml",
+        &SMALL.replace("duration_s = 0.3", "duration_s = 60.0"),
+    );
+    let out = dir.path().join("long.mcap");
+    let mut child = bodyscan()
+        .args([
+            "run",
+            scenario.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--quiet",
+        ])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130));
+    let counts = topic_counts(&out);
+    let sweeps = counts["/sensors/front/points"];
+    assert!(sweeps >= 1 && sweeps < 600, "{sweeps} sweeps");
+    assert_eq!(counts["/labels/people"], sweeps);
+    // The summary is there: the file was finished, not cut.
+    let bytes = std::fs::read(&out).unwrap();
+    assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+}
+
+#[test]
+fn profiles_lists_the_built_in_sensors() {
+    let o = run(&["profiles"], None);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    for name in [
+        "velodyne_hdl32e",
+        "velodyne_vlp16",
+        "ouster_os0_32",
+        "robosense_rs16",
+    ] {
+        assert!(text.contains(name), "{text}");
+    }
+    assert!(text.contains("2170"), "HDL-32E columns at 10 Hz:\n{text}");
+}
+
+#[test]
+fn shipped_scenarios_load() {
+    for scene in ["scenes/quickstart.toml", "scenes/bench_hall.toml"] {
+        let out =
+            std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));
+        let path = repo().join(scene);
+        let o = run(
+            &[
+                "run",
+                path.to_str().unwrap(),
+                "-o",
+                out.to_str().unwrap(),
+                "--quiet",
+                "--set",
+                "duration_s=0.1",
+            ],
+            None,
+        );
+        assert!(o.status.success(), "{scene}: {}", stderr(&o));
+        std::fs::remove_file(&out).ok();
+    }
+}

@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Reads a bodyscan MCAP file with the public Python readers (`mcap` + `mcap-protobuf-support`) and checks
+that every channel decodes and that labels and points agree.
+
+Set-up once:  python3 -m pip install mcap mcap-protobuf-support
+Run:          python3 tests/python/check_mcap.py FILE.mcap
+Exit status 0 when every check holds; otherwise it prints what failed.
+"""
+import json
+import math
+import struct
+import sys
+from collections import Counter
+
+from mcap.decoder import DecoderFactory as McapDecoderFactory
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+EXPECTED_FIELDS = {  # name: (offset, Foxglove NumericType)
+    "x": (0, 7), "y": (4, 7), "z": (8, 7), "intensity": (12, 7),
+    "time": (16, 7), "instance": (20, 5), "ring": (24, 3), "part": (26, 3),
+}
+
+
+class JsonDecoderFactory(McapDecoderFactory):
+    """Decodes `json` channels (the label channels)."""
+
+    def decoder_for(self, message_encoding, schema):
+        if message_encoding == "json":
+            return lambda data: json.loads(data)
+        return None
+
+
+def fail(msg):
+    print(f"FAIL: {msg}")
+    sys.exit(1)
+
+
+def main(path):
+    counts = Counter()
+    people_points = {}  # (sensor, sweep) -> Counter(instance -> points)
+    labels = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
+        summary = reader.get_summary()
+        if summary is None:
+            fail("no summary section (file not finished?)")
+        sweep_of_sensor = Counter()
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            counts[channel.topic] += 1
+            if schema.name == "foxglove.PointCloud":
+                fields = {fl.name: (fl.offset, fl.type) for fl in decoded.fields}
+                if fields != EXPECTED_FIELDS:
+                    fail(f"{channel.topic}: fields {fields}")
+                if decoded.point_stride != 28 or len(decoded.data) % 28:
+                    fail(f"{channel.topic}: stride {decoded.point_stride}, {len(decoded.data)} bytes")
+                sensor = channel.topic.split("/")[2]
+                if decoded.frame_id != sensor:
+                    fail(f"{channel.topic}: frame_id {decoded.frame_id}")
+                per = Counter()
+                for i in range(0, len(decoded.data), 28):
+                    x, y, z, inten, t, inst, ring, part = struct.unpack_from("<5fIHH", decoded.data, i)
+                    if math.isnan(x):
+                        if inst != 0 or part != 0:
+                            fail(f"{channel.topic}: a miss carries instance {inst} part {part}")
+                        continue
+                    if inst:
+                        per[inst] += 1
+                        if not 1 <= part <= 16:
+                            fail(f"{channel.topic}: person point with part {part}")
+                k = sweep_of_sensor[sensor]
+                sweep_of_sensor[sensor] += 1
+                people_points[(sensor, k)] = per
+            elif channel.topic == "/labels/people":
+                if schema.encoding != "jsonschema" or channel.message_encoding != "json":
+                    fail("labels channel is not JSON with a JSON schema")
+                required = json.loads(schema.data)["required"]
+                v = decoded
+                missing = [r for r in required if r not in v]
+                if missing:
+                    fail(f"labels lack {missing}")
+                labels[(v["sensor"], v["sweep"])] = {p["id"]: p for p in v["people"]}
+            elif schema.name in ("foxglove.FrameTransforms", "foxglove.SceneUpdate"):
+                pass  # decoding without an exception is the check
+    if not counts:
+        fail("no messages")
+    for key, per in people_points.items():
+        lab = labels.get(key)
+        if lab is None:
+            fail(f"no labels for sensor {key[0]} sweep {key[1]}")
+        for pid, person in lab.items():
+            if person["num_points"] != per.get(pid, 0):
+                fail(f"{key}: person {pid} labelled {person['num_points']} points, cloud has {per.get(pid, 0)}")
+        extra = set(per) - set(lab)
+        if extra:
+            fail(f"{key}: points on unlabelled instances {extra}")
+    print(f"ok: {path}: " + ", ".join(f"{t} {n}" for t, n in sorted(counts.items())))
+    print(f"ok: {len(people_points)} clouds decoded, labels agree with points for every person and sweep")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    main(sys.argv[1])
