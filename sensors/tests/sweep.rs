@@ -47,11 +47,11 @@ fn person(id: u32, sex: Sex, motion: Motion) -> Person {
     }
 }
 
-/// A floor of 40 x 40 m and nothing else, plus `people`.
+/// A floor of 400 x 400 m (past every profile's range) and nothing else, plus `people`.
 fn floor_world(people: Vec<Person>) -> World {
     let mut statics = StaticSceneBuilder::default();
     statics.add(
-        &TriangleMesh::floor_rectangle(40.0, 40.0),
+        &TriangleMesh::floor_rectangle(400.0, 400.0),
         &Affine3A::IDENTITY,
         0.3,
     );
@@ -177,11 +177,12 @@ fn a_person_gets_labels_consistent_with_their_points() {
         "label at {} ns",
         o.t_nanos
     );
-    // The points lie on the person's front: centroid a little nearer than the body origin, straight ahead.
+    // The points lie on the person: the body origin is the floor point between the feet, the trunk stands a
+    // few cm behind it, and the front surface faces the sensor.
     let centroid = points.iter().map(|p| p.0).sum::<Vec3>() / points.len() as f32;
     let ground = centroid.truncate().length();
     assert!(
-        (4.75..5.0).contains(&ground),
+        (4.8..5.1).contains(&ground),
         "centroid ground distance {ground}"
     );
     assert!(centroid.y.abs() < 0.05, "centroid y {}", centroid.y);
@@ -243,12 +244,20 @@ fn a_fast_sideways_walker_is_skewed_as_the_firing_times_predict() {
     let s = settings();
     let sweep = scan_sweep(&l, &static_track(), &world, 0, &s);
     assert!(sweep.stats.max_pose_error_nanos <= s.max_pose_error_nanos);
+    // Head, neck, torso and pelvis move with the body origin; limbs swing about it.
+    let trunk = [
+        BodyPart::Head,
+        BodyPart::Neck,
+        BodyPart::Torso,
+        BodyPart::Pelvis,
+    ]
+    .map(BodyPart::id);
     let torso: Vec<(Vec3, f32)> = person_points(&sweep, 1)
         .into_iter()
-        .filter(|p| p.2 == BodyPart::Torso.id())
+        .filter(|p| trunk.contains(&p.2))
         .map(|p| (p.0, p.1))
         .collect();
-    assert!(torso.len() > 50);
+    assert!(torso.len() > 50, "{} trunk points", torso.len());
     // Each torso point sits where the body was at its own firing time (within the pose bound's 2.5 cm and
     // the torso's half-width), not where it was at the sweep's start (25 cm behind).
     let offsets: Vec<f32> = torso.iter().map(|(p, t)| p.y - (y0 + speed * t)).collect();

@@ -140,27 +140,50 @@ mod tests {
 
     #[test]
     fn sphere_distances_match_closed_form() {
-        // A fine icosphere is inscribed in the true sphere; the closed form for the polyhedron at a vertex
-        // direction equals the sphere's, so aim the rays at vertices and compare with |c - o| - r.
+        // A ray from outside a convex polyhedron enters it once, through a face that faces the ray's origin:
+        // aimed at such a face's centroid it hits at |centroid − origin|. (A subdivided icosphere is convex
+        // only to ~0.1 mm — its edges are not all the hull's — so a neighbour may shadow a centroid by that.)
         let r = 1.5;
         let mesh = TriangleMesh::icosphere(r, 3);
         let centre = Vec3::new(4.0, -2.0, 1.0);
         let mut world = TriangleMesh::default();
         world.append(&mesh, &Affine3A::from_translation(centre));
         let bvh = MeshBvh::build(&world.positions, &world.triangles, BuildQuality::High);
-        let origin = Vec3::new(-3.0, 1.0, 0.5);
-        for v in mesh.positions.iter().step_by(7) {
-            let target = centre + *v;
-            let dir = (target - origin).normalize();
+        let origin = centre + Vec3::new(-3.0, 1.0, 0.5);
+        let (mut front_faces, mut exact) = (0, 0);
+        for (i, t) in world.triangles.iter().enumerate() {
+            let [a, b, c] = t.map(|v| world.positions[v as usize]);
+            let centroid = (a + b + c) / 3.0;
+            let normal = (b - a).cross(c - a);
+            if normal.dot(centroid - origin) >= -1e-3 * normal.length() {
+                continue;
+            }
+            front_faces += 1;
+            let dir = (centroid - origin).normalize();
             let hit = bvh
                 .cast(&Ray::new(origin, dir, 100.0))
-                .expect("ray aimed at the sphere");
-            // The first surface the ray meets is at or before the aimed vertex.
-            assert!(hit.t <= (target - origin).length() + 1e-5);
-            // The hit lies between the inscribed polyhedron and the sphere.
+                .expect("ray aimed at a front face");
+            // The plane's closed form for this exact (f32) ray, evaluated in f64.
+            let (a64, o64, d64) = (a.as_dvec3(), origin.as_dvec3(), dir.as_dvec3());
+            let n64 = (b.as_dvec3() - a64).cross(c.as_dvec3() - a64);
+            let expected = (n64.dot(a64 - o64) / n64.dot(d64)) as f32;
+            assert!(
+                hit.t <= expected + 1e-5 && hit.t >= expected - 2e-4,
+                "{} vs {expected}",
+                hit.t
+            );
+            exact += usize::from(
+                hit.triangle as usize == i && (hit.t - expected).abs() <= 1e-5 * expected,
+            );
+            // Every hit lies between the inscribed polyhedron and the sphere.
             let d = (origin + dir * hit.t - centre).length();
             assert!(d <= r + 1e-5 && d >= r * 0.98, "hit radius {d}");
         }
+        assert!(front_faces > 200, "{front_faces} front faces");
+        assert!(
+            exact * 10 >= front_faces * 9,
+            "{exact} of {front_faces} exact"
+        );
         // Straight at the centre: through a face, the distance is bounded by the closed forms for the
         // sphere and for its inscribed polyhedron.
         let dir = (centre - origin).normalize();

@@ -309,8 +309,17 @@ struct Checker {
 }
 
 impl Checker {
-    fn range(&mut self, path: KeyPath, value: f64, lo: f64, hi: f64, unit: &str) {
-        if !(value.is_finite() && (lo..=hi).contains(&value)) {
+    /// `value` must lie in `[lo, hi]`; printed as the file has it (an f32 is not widened to 3.0999999…).
+    fn range<T: Into<f64> + std::fmt::Display + Copy>(
+        &mut self,
+        path: KeyPath,
+        value: T,
+        lo: f64,
+        hi: f64,
+        unit: &str,
+    ) {
+        let v: f64 = value.into();
+        if !(v.is_finite() && (lo..=hi).contains(&v)) {
             self.problems.push(Problem::new(
                 path,
                 format!("{value} is out of range: use {lo} to {hi}{unit}"),
@@ -351,13 +360,7 @@ impl Checker {
                 "the waypoints are all at one place: a path needs length",
             ));
         }
-        self.range(
-            path.key("speed_mps"),
-            w.speed_mps as f64,
-            0.01,
-            max_speed,
-            " m/s",
-        );
+        self.range(path.key("speed_mps"), w.speed_mps, 0.01, max_speed, " m/s");
     }
 }
 
@@ -372,32 +375,26 @@ impl Scenario {
         let e = &self.environment;
         let env = root("environment");
         for (i, s) in e.size_m.iter().enumerate() {
-            c.range(env.key("size_m").index(i), *s as f64, 0.5, 10_000.0, " m");
+            c.range(env.key("size_m").index(i), *s, 0.5, 10_000.0, " m");
         }
-        c.range(
-            env.key("wall_height_m"),
-            e.wall_height_m as f64,
-            0.1,
-            100.0,
-            " m",
-        );
+        c.range(env.key("wall_height_m"), e.wall_height_m, 0.1, 100.0, " m");
         c.range(
             env.key("wall_thickness_m"),
-            e.wall_thickness_m as f64,
+            e.wall_thickness_m,
             0.01,
             10.0,
             " m",
         );
         c.range(
             env.key("floor_reflectance"),
-            e.floor_reflectance as f64,
+            e.floor_reflectance,
             0.0,
             1.0,
             "",
         );
         c.range(
             env.key("wall_reflectance"),
-            e.wall_reflectance as f64,
+            e.wall_reflectance,
             0.0,
             1.0,
             "",
@@ -415,35 +412,29 @@ impl Scenario {
                 ));
             }
             c.finite(path.key("position_m"), &p.position_m);
-            c.range(path.key("scale"), p.scale as f64, 1e-4, 1e4, "");
-            c.range(path.key("reflectance"), p.reflectance as f64, 0.0, 1.0, "");
+            c.range(path.key("scale"), p.scale, 1e-4, 1e4, "");
+            c.range(path.key("reflectance"), p.reflectance, 0.0, 1.0, "");
         }
 
         for (i, p) in self.people.iter().enumerate() {
             let path = root("people").index(i);
             if let Some(s) = p.stature_m {
-                c.range(path.key("stature_m"), s as f64, 0.9, 2.3, " m");
+                c.range(path.key("stature_m"), s, 0.9, 2.3, " m");
             }
             if let Some(m) = p.mass_kg {
-                c.range(path.key("mass_kg"), m as f64, 15.0, 250.0, " kg");
+                c.range(path.key("mass_kg"), m, 15.0, 250.0, " kg");
             }
-            c.range(
-                path.key("age_years"),
-                p.age_years as f64,
-                2.0,
-                100.0,
-                " years",
-            );
+            c.range(path.key("age_years"), p.age_years, 2.0, 100.0, " years");
             c.range(
                 path.key("clothing_reflectance"),
-                p.clothing_reflectance as f64,
+                p.clothing_reflectance,
                 0.0,
                 1.0,
                 "",
             );
             c.range(
                 path.key("skin_reflectance"),
-                p.skin_reflectance as f64,
+                p.skin_reflectance,
                 0.0,
                 1.0,
                 "",
@@ -464,7 +455,7 @@ impl Scenario {
 
         if let Some(crowd) = &self.crowd {
             let path = root("crowd");
-            c.range(path.key("count"), crowd.count as f64, 0.0, 10_000.0, "");
+            c.range(path.key("count"), crowd.count, 0.0, 10_000.0, "");
             c.finite(path.key("area_min_m"), &crowd.area_min_m);
             c.finite(path.key("area_max_m"), &crowd.area_max_m);
             if crowd.area_max_m[0] <= crowd.area_min_m[0]
@@ -477,42 +468,42 @@ impl Scenario {
             }
             c.range(
                 path.key("female_fraction"),
-                crowd.female_fraction as f64,
+                crowd.female_fraction,
                 0.0,
                 1.0,
                 "",
             );
             c.range(
                 path.key("walking_fraction"),
-                crowd.walking_fraction as f64,
+                crowd.walking_fraction,
                 0.0,
                 1.0,
                 "",
             );
             c.range(
                 path.key("speed_mps").index(0),
-                crowd.speed_mps[0] as f64,
+                crowd.speed_mps[0],
                 0.1,
                 4.0,
                 " m/s",
             );
             c.range(
                 path.key("speed_mps").index(1),
-                crowd.speed_mps[1] as f64,
+                crowd.speed_mps[1],
                 crowd.speed_mps[0] as f64,
                 4.0,
                 " m/s",
             );
             c.range(
                 path.key("min_separation_m"),
-                crowd.min_separation_m as f64,
+                crowd.min_separation_m,
                 0.0,
                 100.0,
                 " m",
             );
             c.range(
                 path.key("sensor_clearance_m"),
-                crowd.sensor_clearance_m as f64,
+                crowd.sensor_clearance_m,
                 0.0,
                 100.0,
                 " m",
