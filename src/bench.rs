@@ -47,6 +47,20 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
         rayon::current_num_threads(),
     );
 
+    // One person's posing (skinning + BVH refit) on one core.
+    let t0 = Instant::now();
+    let mut posed = 0;
+    for _ in 0..5 {
+        for (i, p) in setup.world.people.iter().enumerate() {
+            std::hint::black_box(bodyscan_sim::world::PosedPerson::new(i, p, 1_000_000_000));
+            posed += 1;
+        }
+    }
+    println!(
+        "posing one person (skin + refit its BVH), one core: {:.3} ms",
+        t0.elapsed().as_secs_f64() * 1e3 / posed as f64
+    );
+
     // Warm-up: page in the static BVH and the thread pool.
     let _ = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, 0, &settings);
     let started = Instant::now();
@@ -116,9 +130,10 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     write_file(&dir.join("hits.bin"), &hit_bytes)?;
     write_file(&dir.join("time.txt"), format!("{best:.6}\n").as_bytes())?;
     println!(
-        "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays, {} triangles, {} poses built, best of {DUMP_REPEATS}: {best:.4} s = {:.2} Mrays/s -> {}",
+        "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays ({} near people), {} triangles, {} poses built, best of {DUMP_REPEATS}: {best:.4} s = {:.2} Mrays/s -> {}",
         seconds_from_nanos(sweep.t_start),
         sweep.rays.len(),
+        sweep.stats.rays_near_people,
         world.triangle_count(),
         sweep.stats.poses_built,
         sweep.rays.len() as f64 / best / 1e6,

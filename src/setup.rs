@@ -183,13 +183,13 @@ fn listed_person(p: &PersonSpec, id: u32) -> anyhow::Result<Person> {
         },
         (None, None) => anyhow::bail!("a person needs position_m or walk"),
     };
-    Ok(Person {
+    Ok(Person::new(
         id,
-        body: Arc::new(ProceduralBody::build(&phenotype)?),
+        Arc::new(ProceduralBody::build(&phenotype)?),
         motion,
-        skin_reflectance: p.skin_reflectance,
-        clothing_reflectance: p.clothing_reflectance,
-    })
+        p.skin_reflectance,
+        p.clothing_reflectance,
+    ))
 }
 
 /// Draws `crowd.count` people from the seed. Positions are rejection-sampled; a crowd that does not fit
@@ -252,13 +252,13 @@ fn crowd_people(
         };
         let skin = rng.random_range(0.35..0.65);
         let clothing = rng.random_range(0.1..0.8);
-        people.push(Person {
-            id: first_id + k,
-            body: Arc::new(ProceduralBody::build(&phenotype)?),
+        people.push(Person::new(
+            first_id + k,
+            Arc::new(ProceduralBody::build(&phenotype)?),
             motion,
-            skin_reflectance: skin,
-            clothing_reflectance: clothing,
-        });
+            skin,
+            clothing,
+        ));
     }
     Ok(people)
 }

@@ -71,6 +71,8 @@ pub struct Laser {
     pub ring: u16,
     /// Elevation, radians.
     pub elevation_rad: f32,
+    /// `(sin, cos)` of the elevation, kept because every ray needs them.
+    pub elevation_sin_cos: (f32, f32),
     /// Azimuth offset from the head angle, radians, counter-clockwise positive.
     pub azimuth_offset_rad: f32,
     /// Height of the laser's origin in the beam frame, metres.
@@ -223,6 +225,7 @@ impl RotatingLidarProfile {
                 id: i,
                 ring: ring[i],
                 elevation_rad: self.elevation_deg[i].to_radians(),
+                elevation_sin_cos: self.elevation_deg[i].to_radians().sin_cos(),
                 azimuth_offset_rad: self.azimuth_offset_deg[i].to_radians(),
                 vertical_offset_m: self.vertical_offset_m[i],
                 firing_offset_nanos: (self.firing_offset_us[i] * 1000.0).round() as u64,

@@ -191,16 +191,17 @@ impl RotatingLidar {
     /// Origin and unit direction of `laser` when the head is at `head_angle_rad`, sensor frame.
     #[inline]
     pub fn beam(&self, laser: &Laser, head_angle_rad: f32) -> (Vec3, Vec3) {
-        let (sin_h, cos_h) = head_angle_rad.sin_cos();
         let azimuth = head_angle_rad + laser.azimuth_offset_rad;
         let (sin_a, cos_a) = azimuth.sin_cos();
-        let (sin_e, cos_e) = laser.elevation_rad.sin_cos();
+        let (sin_e, cos_e) = laser.elevation_sin_cos;
         let r = self.profile.beam_origin_radius_m;
-        let origin = Vec3::new(
-            r * cos_h,
-            r * sin_h,
-            self.profile.lidar_frame_z_m + laser.vertical_offset_m,
-        );
+        let (x, y) = if r == 0.0 {
+            (0.0, 0.0)
+        } else {
+            let (sin_h, cos_h) = head_angle_rad.sin_cos();
+            (r * cos_h, r * sin_h)
+        };
+        let origin = Vec3::new(x, y, self.profile.lidar_frame_z_m + laser.vertical_offset_m);
         (origin, Vec3::new(cos_e * cos_a, cos_e * sin_a, sin_e))
     }
 }

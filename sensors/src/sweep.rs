@@ -352,12 +352,12 @@ pub fn scan_sweep(
         ..SweepStats::default()
     };
     let mut points_per_person = vec![0u32; world.people.len()];
-    let id_to_index: BTreeMap<u32, usize> = world
-        .people
-        .iter()
-        .enumerate()
-        .map(|(i, p)| (p.id, i))
-        .collect();
+    // Person ids are small integers: a table beats a map in this per-point loop.
+    let max_id = world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
+    let mut index_of_id = vec![usize::MAX; max_id + 1];
+    for (i, p) in world.people.iter().enumerate() {
+        index_of_id[p.id as usize] = i;
+    }
     for (c, column) in results.iter().enumerate() {
         if column.near_people {
             stats.rays_near_people += rings as u64;
@@ -373,10 +373,11 @@ pub fn scan_sweep(
             if p.range_m.is_finite() {
                 stats.returns += 1;
             }
-            if p.instance != 0 {
-                if let Some(&i) = id_to_index.get(&p.instance) {
-                    points_per_person[i] += 1;
-                }
+            if let Some(&i) = index_of_id
+                .get(p.instance as usize)
+                .filter(|_| p.instance != 0)
+            {
+                points_per_person[i] += 1;
             }
         }
     }

@@ -38,13 +38,13 @@ fn static_track() -> SensorTrack {
 }
 
 fn person(id: u32, sex: Sex, motion: Motion) -> Person {
-    Person {
+    Person::new(
         id,
-        body: Arc::new(ProceduralBody::build(&Phenotype::average(sex)).unwrap()),
+        Arc::new(ProceduralBody::build(&Phenotype::average(sex)).unwrap()),
         motion,
-        skin_reflectance: 0.5,
-        clothing_reflectance: 0.4,
-    }
+        0.5,
+        0.4,
+    )
 }
 
 /// A floor of 400 x 400 m (past every profile's range) and nothing else, plus `people`.

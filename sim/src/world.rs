@@ -5,7 +5,7 @@ use std::sync::Arc;
 
 use glam::{Affine3A, Vec2, Vec3};
 
-use crate::bvh::{BuildQuality, MeshBvh};
+use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
 use crate::human::{gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, Joint, Pose};
 use crate::motion::PlanarPath;
@@ -96,6 +96,10 @@ pub struct Person {
     pub skin_reflectance: f32,
     /// Diffuse reflectance of clothing (everything else), [0, 1].
     pub clothing_reflectance: f32,
+    /// The body's BVH tree, built once on the rest shape and refitted to every pose.
+    bvh: Arc<RefitBvh>,
+    /// Reflectance of each body triangle (from its part), shared by every pose.
+    triangle_reflectance: Arc<[f32]>,
 }
 
 /// A person's state at one instant.
@@ -121,6 +125,34 @@ impl PersonState {
 }
 
 impl Person {
+    /// A person with id `id` (≥ 1) wearing `body`, moving by `motion`; reflectances in [0, 1]. Builds the
+    /// body's BVH tree (a few ms for a 16 k-triangle body).
+    pub fn new(
+        id: u32,
+        body: Arc<BodyModel>,
+        motion: Motion,
+        skin_reflectance: f32,
+        clothing_reflectance: f32,
+    ) -> Person {
+        let bvh = Arc::new(RefitBvh::build(&body.positions, &body.triangles));
+        let mut person = Person {
+            id,
+            body,
+            motion,
+            skin_reflectance,
+            clothing_reflectance,
+            bvh,
+            triangle_reflectance: Arc::from(Vec::new()),
+        };
+        person.triangle_reflectance = person
+            .body
+            .triangle_parts
+            .iter()
+            .map(|&p| person.reflectance(p))
+            .collect();
+        person
+    }
+
     /// State at `t_nanos`.
     pub fn state_at(&self, t_nanos: Nanos) -> PersonState {
         let stature = self.body.phenotype.stature_m;
@@ -198,9 +230,9 @@ pub struct PosedPerson {
     pub joints: [Vec3; Joint::COUNT],
     /// Skinned vertex positions, world frame.
     pub positions: Vec<Vec3>,
-    bvh: MeshBvh,
+    bvh: PosedBvh,
     /// Reflectance per triangle.
-    triangle_reflectance: Vec<f32>,
+    triangle_reflectance: Arc<[f32]>,
     body: Arc<BodyModel>,
 }
 
@@ -214,12 +246,7 @@ impl PosedPerson {
         let mut positions = Vec::with_capacity(body.positions.len());
         body.skin_into(&skeleton, &world_from_body, &mut positions);
         let joints = skeleton.joints.map(|j| world_from_body.transform_point3(j));
-        let bvh = MeshBvh::build(&positions, &body.triangles, BuildQuality::Fast);
-        let triangle_reflectance = body
-            .triangle_parts
-            .iter()
-            .map(|&p| person.reflectance(p))
-            .collect();
+        let bvh = person.bvh.fit(&positions);
         PosedPerson {
             person: index,
             id: person.id,
@@ -228,7 +255,7 @@ impl PosedPerson {
             joints,
             positions,
             bvh,
-            triangle_reflectance,
+            triangle_reflectance: Arc::clone(&person.triangle_reflectance),
             body: Arc::clone(body),
         }
     }
