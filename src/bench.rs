@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 
-use bodyscan_sensors::{scan_sweep, ScanSettings};
+use bodyscan_sensors::{LidarCaster, ScanSettings, Sweep};
 use bodyscan_sim::time::seconds_from_nanos;
 
 use crate::setup::Setup;
@@ -62,13 +62,15 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     );
 
     // Warm-up: page in the static BVH and the thread pool.
-    let _ = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, 0, &settings);
+    let caster = || LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, settings.clone());
+    let _ = caster().sweep(0);
     let started = Instant::now();
     let mut rays = 0;
     let mut poses = 0;
     let n = TIMED_SWEEPS.min(sweeps);
+    let mut run = caster();
     for k in 0..n {
-        let sweep = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, k, &settings);
+        let sweep = run.sweep(k);
         rays += sweep.stats.rays;
         poses += sweep.stats.poses_built;
     }
@@ -84,29 +86,48 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     let Some(dir) = dump else {
         return Ok(());
     };
-    // The dumped sweep: people frozen at its start, so world.glb is exactly what was cast.
+    // The dumped sweep: people frozen at its start, so world.glb is exactly what was cast. It is timed as
+    // in a run, after the sweep before it: people who moved are posed anew, people standing keep their pose,
+    // and the static sensor keeps its rays' hits on the static world.
     let k = sweeps / 2;
     let frozen = ScanSettings {
         freeze_people: true,
         ..settings.clone()
     };
     let mut best = f64::INFINITY;
+    let mut sweep = None;
     for _ in 0..DUMP_REPEATS {
+        let mut run = LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, frozen.clone());
+        let _ = run.sweep(k - 1);
         let t0 = Instant::now();
-        let sweep = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, k, &frozen);
+        let s = run.sweep(k);
         best = best.min(t0.elapsed().as_secs_f64());
-        std::hint::black_box(&sweep);
+        sweep = Some(std::hint::black_box(s));
     }
-    let sweep = scan_sweep(
+    let sweep = sweep.context("no repeat ran")?;
+    // The same sweep once more with its rays kept, from scratch: it must give the same hits.
+    let check = LidarCaster::new(
         &sensor.lidar,
         &sensor.track,
         &setup.world,
-        k,
-        &ScanSettings {
+        ScanSettings {
             keep_rays: true,
             ..frozen
         },
+    )
+    .sweep(k);
+    anyhow::ensure!(
+        check
+            .hit_distance_m
+            .iter()
+            .map(|t| t.to_bits())
+            .eq(sweep.hit_distance_m.iter().map(|t| t.to_bits())),
+        "the kept-work sweep and the from-scratch sweep disagree"
     );
+    let sweep = Sweep {
+        rays: check.rays,
+        ..sweep
+    };
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let world = setup.world.triangles_at(sweep.t_start);
     bodyscan_export::write_glb(&dir.join("world.glb"), &world.positions, &world.triangles)?;

@@ -12,7 +12,7 @@ use bodyscan_export::{
     CloudPoint, FrameTransformRecord, PeopleLabels, PersonGeometry, PersonLabel, Recorder,
     RecorderOptions, WORLD_FRAME,
 };
-use bodyscan_sensors::{observe_people, scan_sweep, PersonObservation, ScanSettings, Sweep};
+use bodyscan_sensors::{observe_people, LidarCaster, PersonObservation, ScanSettings, Sweep};
 use bodyscan_sim::human::Joint;
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
 use bodyscan_sim::world::World;
@@ -115,6 +115,17 @@ fn record(
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
 
+    let mut casters: Vec<LidarCaster> = setup
+        .sensors
+        .iter()
+        .map(|sensor| {
+            let settings = ScanSettings {
+                max_pose_error_nanos: setup.max_pose_error_nanos,
+                ..ScanSettings::new(setup.seed, sensor.index)
+            };
+            LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, settings)
+        })
+        .collect();
     let mut report = RunReport::default();
     let started = Instant::now();
     for &(_, si, k) in &events {
@@ -123,11 +134,7 @@ fn record(
             break;
         }
         let sensor = &setup.sensors[si];
-        let settings = ScanSettings {
-            max_pose_error_nanos: setup.max_pose_error_nanos,
-            ..ScanSettings::new(setup.seed, sensor.index)
-        };
-        let sweep = scan_sweep(&sensor.lidar, &sensor.track, &setup.world, k, &settings);
+        let sweep = casters[si].sweep(k);
         let seen = observe_people(&sensor.lidar, &sensor.track, &setup.world, &sweep);
         write_sweep(&mut recorder, setup, sensor, &sweep, &seen, si == 0)
             .with_context(|| format!("writing {}", output.display()))?;

@@ -12,5 +12,6 @@ pub use observe::{observe_people, PersonObservation};
 pub use profile::{Laser, ProfileError, RotatingLidarProfile};
 pub use rotating::{LidarSettings, RotatingLidar};
 pub use sweep::{
-    scan_sweep, ScanSettings, Sweep, SweepPoint, SweepStats, DEFAULT_MAX_POSE_ERROR_NANOS,
+    scan_sweep, LidarCaster, ScanSettings, Sweep, SweepPoint, SweepStats,
+    DEFAULT_MAX_POSE_ERROR_NANOS,
 };

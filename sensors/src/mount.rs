@@ -66,6 +66,11 @@ pub struct SensorTrack {
 }
 
 impl SensorTrack {
+    /// The pose never changes (a static platform): rays repeat exactly from sweep to sweep.
+    pub fn is_static(&self) -> bool {
+        matches!(self.platform, PlatformMotion::Static { .. })
+    }
+
     /// `world_from_sensor` at `t_nanos`.
     pub fn world_from_sensor(&self, t_nanos: Nanos) -> Affine3A {
         self.platform.world_from_platform(t_nanos) * self.mount.platform_from_sensor

@@ -147,14 +147,37 @@ impl RotatingLidar {
 
     /// Start time of column `column` of sweep `sweep`.
     pub fn column_start(&self, sweep: u64, column: usize) -> Nanos {
-        let per_sweep = NANOS_PER_SECOND as f64 / self.rate_hz;
-        ((sweep as f64 + column as f64 / self.columns as f64) * per_sweep).round() as Nanos
+        self.sweep_start(sweep) + self.column_offset(column)
+    }
+
+    /// Start of column `column` after its sweep's start, nanoseconds. The same in every sweep, so a static
+    /// sensor casts bit-identical rays sweep after sweep.
+    pub fn column_offset(&self, column: usize) -> Nanos {
+        (column as f64 * NANOS_PER_SECOND as f64 / (self.rate_hz * self.columns as f64)).round()
+            as Nanos
+    }
+
+    /// The sweep that `t_nanos` falls in.
+    pub fn sweep_at(&self, t_nanos: Nanos) -> u64 {
+        let mut k = (t_nanos as f64 * self.rate_hz / NANOS_PER_SECOND as f64).floor() as u64;
+        while k > 0 && self.sweep_start(k) > t_nanos {
+            k -= 1;
+        }
+        while self.sweep_start(k + 1) <= t_nanos {
+            k += 1;
+        }
+        k
     }
 
     /// Head angle ψ at `t_nanos`, radians counter-clockwise from the sensor's +x, in (−π, π].
     pub fn head_angle_rad(&self, t_nanos: Nanos) -> f32 {
-        // Revolutions since t = 0, fractional part only: the head is a pure function of time.
-        let revs = (t_nanos as f64 * self.rate_hz / NANOS_PER_SECOND as f64).fract();
+        self.head_angle_in_sweep(t_nanos - self.sweep_start(self.sweep_at(t_nanos)))
+    }
+
+    /// Head angle ψ `offset_nanos` after a sweep's start (every sweep starts facing −x).
+    #[inline]
+    pub fn head_angle_in_sweep(&self, offset_nanos: Nanos) -> f32 {
+        let revs = offset_nanos as f64 * self.rate_hz / NANOS_PER_SECOND as f64;
         let signed = match self.profile.spin {
             Spin::Clockwise => -revs,
             Spin::CounterClockwise => revs,

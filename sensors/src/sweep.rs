@@ -11,8 +11,13 @@
 //! person's reach sphere, a ray can only meet that sphere if its horizontal projection passes within the
 //! radius of the sphere's centre, and the column's rays span a known azimuth range. People outside every
 //! column of a window are never posed, and a column's rays test only the people it can reach.
+//!
+//! A [`LidarCaster`] keeps what stays true between sweeps, so the work is exactly what full casting gives:
+//! a person whose state has not changed (standing still) keeps their posed mesh, and a static sensor, whose
+//! rays repeat bit for bit every sweep, keeps each ray's hit on the static world.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use glam::{Affine3A, Vec3};
 use rand::Rng;
@@ -22,7 +27,7 @@ use rayon::prelude::*;
 use bodyscan_sim::geometry::{wrap_angle, Ray};
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
-use bodyscan_sim::world::{CastScene, PosedPerson, World};
+use bodyscan_sim::world::{CastScene, Hit, PosedPerson, World};
 
 use crate::mount::SensorTrack;
 use crate::rotating::RotatingLidar;
@@ -119,16 +124,447 @@ pub struct Sweep {
     pub stats: SweepStats,
 }
 
+/// Where a person's reach circle lies from the sensor: azimuth and angular half-width (sensor frame), or
+/// `near` when the sensor is inside it (every azimuth can reach).
+#[derive(Clone, Copy)]
+struct Wedge {
+    azimuth: f32,
+    half_width: f32,
+    near: bool,
+}
+
+impl Wedge {
+    fn new(sensor_from_world: &Affine3A, centre: Vec3, radius: f32, spread: f32) -> Wedge {
+        let p = sensor_from_world.transform_point3(centre);
+        let d = p.truncate().length();
+        Wedge {
+            azimuth: p.y.atan2(p.x),
+            half_width: if d > radius {
+                (radius / d).asin() + spread
+            } else {
+                0.0
+            },
+            near: d <= radius,
+        }
+    }
+
+    #[inline]
+    fn contains(&self, head: f32) -> bool {
+        self.near || wrap_angle(self.azimuth - head).abs() <= self.half_width
+    }
+}
+
 /// What one column needs: its time, the sensor pose, and the people its rays can reach.
 struct ColumnPlan {
     t_nanos: Nanos,
     world_from_sensor: Affine3A,
+    sensor_from_world: Affine3A,
     window: usize,
     /// Indices into `World::people`.
     reachable: Vec<usize>,
 }
 
-/// Casts sweep `sweep` of `lidar` moving along `track` through `world`.
+/// One ray's outcome, in firing order within its column.
+#[derive(Clone, Copy)]
+struct RayOutcome {
+    point: SweepPoint,
+    hit_distance_m: f32,
+}
+
+/// What a static sensor's rays meet of the static world; the same every sweep.
+struct StaticRays {
+    /// Every ray, world frame, column-major in firing order.
+    rays: Vec<Ray>,
+    /// Each ray's hit on the static world.
+    background: Vec<Option<Hit>>,
+}
+
+/// Counters one column contributes.
+#[derive(Clone, Copy, Default)]
+struct ColumnCounts {
+    near_people: u64,
+    max_pose_error: Nanos,
+}
+
+/// Casts the sweeps of one rotating LiDAR, keeping what stays true from one sweep to the next.
+pub struct LidarCaster<'w> {
+    lidar: &'w RotatingLidar,
+    track: &'w SensorTrack,
+    world: &'w World,
+    settings: ScanSettings,
+    /// A static sensor's rays and their hits on the static world, from its first sweep on.
+    static_rays: Option<StaticRays>,
+    /// The latest pose of each person; reused while their state stays the same.
+    poses: Vec<Option<Arc<PosedPerson>>>,
+    /// Per-ray results of the sweep being cast (kept to save reallocating megabytes every sweep).
+    outcomes: Vec<RayOutcome>,
+}
+
+impl<'w> LidarCaster<'w> {
+    /// A caster for `lidar` moving along `track` through `world`.
+    pub fn new(
+        lidar: &'w RotatingLidar,
+        track: &'w SensorTrack,
+        world: &'w World,
+        settings: ScanSettings,
+    ) -> LidarCaster<'w> {
+        LidarCaster {
+            lidar,
+            track,
+            world,
+            settings,
+            static_rays: None,
+            poses: vec![None; world.people.len()],
+            outcomes: Vec::new(),
+        }
+    }
+
+    /// Casts sweep `sweep`.
+    pub fn sweep(&mut self, sweep: u64) -> Sweep {
+        let (lidar, track, world) = (self.lidar, self.track, self.world);
+        let settings = &self.settings;
+        let t_start = lidar.sweep_start(sweep);
+        let t_end = lidar.sweep_start(sweep + 1);
+        let columns = lidar.columns();
+        let rings = lidar.rings();
+        let max_fire = lidar.max_firing_offset_nanos();
+
+        // Windows: a firing at most `max_fire` after its column start stays within the bound of the middle.
+        let window_nanos = (2 * settings.max_pose_error_nanos)
+            .saturating_sub(2 * max_fire)
+            .max(1);
+        let window_count = (t_end - t_start).div_ceil(window_nanos).max(1) as usize;
+        let pose_time = |w: usize| -> Nanos {
+            if settings.freeze_people {
+                t_start
+            } else {
+                let a = t_start + w as u64 * window_nanos;
+                let b = (a + window_nanos).min(t_end);
+                a + (b - a) / 2
+            }
+        };
+        let states: Vec<Vec<bodyscan_sim::world::PersonState>> = (0..window_count)
+            .map(|w| {
+                world
+                    .people
+                    .iter()
+                    .map(|p| p.state_at(pose_time(w)))
+                    .collect()
+            })
+            .collect();
+
+        // Reach spheres per window (radius inflated by the beam origins' offset from the spin axis), and the
+        // azimuth the rays of one column span around the head angle at its start: the lasers' azimuth offsets,
+        // the head's turn during the firing sequence, and a margin for rounding.
+        let beam_radius = lidar.profile().beam_origin_radius_m;
+        let reach: Vec<Vec<(Vec3, f32)>> = states
+            .iter()
+            .map(|window| {
+                world
+                    .people
+                    .iter()
+                    .zip(window)
+                    .map(|(p, state)| (p.reach_center(state), p.reach_radius_m() + beam_radius))
+                    .collect()
+            })
+            .collect();
+        let spin_during_firing =
+            (std::f64::consts::TAU * lidar.rate_hz() * seconds_from_nanos(max_fire)) as f32;
+        let spread = lidar.max_abs_azimuth_offset_rad() + spin_during_firing + 1e-4;
+        // A static sensor sees each reach sphere under one wedge per window.
+        let static_pose = track.is_static().then(|| {
+            let pose = track.world_from_sensor(t_start);
+            (pose, pose.inverse())
+        });
+        let static_wedges: Option<Vec<Vec<Wedge>>> = static_pose.map(|(_, sensor_from_world)| {
+            reach
+                .iter()
+                .map(|w| {
+                    w.iter()
+                        .map(|&(c, r)| Wedge::new(&sensor_from_world, c, r, spread))
+                        .collect()
+                })
+                .collect()
+        });
+
+        let plans: Vec<ColumnPlan> = (0..columns)
+            .into_par_iter()
+            .map(|c| {
+                let t = lidar.column_start(sweep, c);
+                let window = (((t - t_start) / window_nanos) as usize).min(window_count - 1);
+                let head = lidar.head_angle_in_sweep(t - t_start);
+                let (world_from_sensor, sensor_from_world, reachable) =
+                    match (&static_wedges, static_pose) {
+                        (Some(wedges), Some((pose, inverse))) => (
+                            pose,
+                            inverse,
+                            (0..world.people.len())
+                                .filter(|&i| wedges[window][i].contains(head))
+                                .collect(),
+                        ),
+                        _ => {
+                            let world_from_sensor = track.world_from_sensor(t);
+                            let sensor_from_world = world_from_sensor.inverse();
+                            let reachable = reach[window]
+                                .iter()
+                                .enumerate()
+                                .filter(|(_, &(centre, radius))| {
+                                    Wedge::new(&sensor_from_world, centre, radius, spread)
+                                        .contains(head)
+                                })
+                                .map(|(i, _)| i)
+                                .collect();
+                            (world_from_sensor, sensor_from_world, reachable)
+                        }
+                    };
+                ColumnPlan {
+                    t_nanos: t,
+                    world_from_sensor,
+                    sensor_from_world,
+                    window,
+                    reachable,
+                }
+            })
+            .collect();
+
+        // Pose everyone some column can reach, once per pose time; keep a pose while the state is unchanged.
+        let mut slots: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+        for plan in &plans {
+            for &p in &plan.reachable {
+                let next = slots.len();
+                slots.entry((plan.window, p)).or_insert(next);
+            }
+        }
+        let mut jobs: Vec<((usize, usize), usize)> = slots.iter().map(|(&k, &v)| (k, v)).collect();
+        jobs.sort_by_key(|&(_, slot)| slot);
+        let posed: Vec<Arc<PosedPerson>> = jobs
+            .par_iter()
+            .map(|&((w, p), _)| {
+                let state = &states[w][p];
+                match &self.poses[p] {
+                    Some(cached) if cached.state == *state => Arc::clone(cached),
+                    _ => Arc::new(PosedPerson::from_state(
+                        p,
+                        &world.people[p],
+                        pose_time(w),
+                        state.clone(),
+                    )),
+                }
+            })
+            .collect();
+        let poses_built = posed
+            .iter()
+            .zip(&jobs)
+            .filter(|(pose, ((_, p), _))| {
+                !self.poses[*p]
+                    .as_ref()
+                    .is_some_and(|cached| Arc::ptr_eq(cached, pose))
+            })
+            .count() as u64;
+        // The latest window's pose of each person is the one the next sweep may reuse.
+        for (pose, ((_, p), _)) in posed.iter().zip(&jobs) {
+            let newer = self.poses[*p]
+                .as_ref()
+                .is_none_or(|cached| cached.t_nanos <= pose.t_nanos);
+            if newer {
+                self.poses[*p] = Some(Arc::clone(pose));
+            }
+        }
+
+        let profile = lidar.profile();
+        let noise = lidar.noise();
+        let resolution = profile.range_resolution_m;
+        let (min_range, max_range) = (profile.min_range_m, profile.max_range_m);
+        let normal = Normal::new(0.0f32, profile.range_noise_sigma_m.max(0.0)).ok();
+        let lasers = lidar.lasers();
+        let ray_of = |plan: &ColumnPlan, laser: &crate::profile::Laser| -> Ray {
+            let t_fire = plan.t_nanos + laser.firing_offset_nanos;
+            let (origin, direction) =
+                lidar.beam(laser, lidar.head_angle_in_sweep(t_fire - t_start));
+            Ray::new(
+                plan.world_from_sensor.transform_point3(origin),
+                plan.world_from_sensor.transform_vector3(direction),
+                max_range,
+            )
+        };
+        // A static sensor's first sweep records its rays and their static hits for all later sweeps.
+        if track.is_static() && self.static_rays.is_none() {
+            let rays: Vec<Ray> = plans
+                .par_iter()
+                .flat_map_iter(|plan| lasers.iter().map(move |l| ray_of(plan, l)))
+                .collect();
+            let scene = CastScene::new(&world.statics, std::iter::empty());
+            let background = rays.par_iter().map(|r| scene.cast_background(r)).collect();
+            self.static_rays = Some(StaticRays { rays, background });
+        }
+        let static_rays = self.static_rays.as_ref().filter(|_| track.is_static());
+
+        self.outcomes.clear();
+        self.outcomes.resize(
+            rings * columns,
+            RayOutcome {
+                point: SweepPoint {
+                    position: Vec3::NAN,
+                    range_m: f32::NAN,
+                    intensity: 0.0,
+                    time_s: 0.0,
+                    instance: 0,
+                    part: 0,
+                    ring: 0,
+                },
+                hit_distance_m: f32::INFINITY,
+            },
+        );
+        let counts = self
+            .outcomes
+            .par_chunks_mut(rings)
+            .zip(plans.par_iter())
+            .enumerate()
+            .map(|(c, (column, plan))| {
+                let pose_t = pose_time(plan.window);
+                let scene = CastScene::new(
+                    &world.statics,
+                    plan.reachable
+                        .iter()
+                        .map(|&p| &*posed[slots[&(plan.window, p)]]),
+                );
+                let mut rng = noise.then(|| {
+                    stream(
+                        settings.seed,
+                        StreamPurpose::RangeNoise,
+                        [settings.sensor_index, sweep, c as u64],
+                    )
+                });
+                let mut counts = ColumnCounts {
+                    near_people: if plan.reachable.is_empty() {
+                        0
+                    } else {
+                        rings as u64
+                    },
+                    max_pose_error: 0,
+                };
+                for (i, (laser, out)) in lasers.iter().zip(column.iter_mut()).enumerate() {
+                    let t_fire = plan.t_nanos + laser.firing_offset_nanos;
+                    out.point.ring = laser.ring;
+                    out.point.time_s = seconds_from_nanos(t_fire - t_start) as f32;
+                    let (ray, back) = match static_rays {
+                        Some(s) => (s.rays[c * rings + i], s.background[c * rings + i]),
+                        None => {
+                            let ray = ray_of(plan, laser);
+                            (ray, scene.cast_background(&ray))
+                        }
+                    };
+                    let Some(hit) = scene.cast_people(&ray, back) else {
+                        continue;
+                    };
+                    out.hit_distance_m = hit.t;
+                    let mut range = hit.t;
+                    if let Some(rng) = rng.as_mut() {
+                        // Draw both numbers whatever happens, so one ray's outcome never shifts the next's draws.
+                        let lost = rng.random::<f32>() < profile.dropout_probability;
+                        let error = normal.map_or(0.0, |n| n.sample(rng));
+                        if lost {
+                            continue;
+                        }
+                        range += error;
+                    }
+                    if resolution > 0.0 {
+                        range = (range / resolution).round() * resolution;
+                    }
+                    if !(min_range..=max_range).contains(&range) {
+                        continue;
+                    }
+                    if hit.instance != 0 {
+                        counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
+                    }
+                    out.point = SweepPoint {
+                        // In the sensor frame at the firing instant.
+                        position: plan.sensor_from_world.transform_point3(ray.at(range)),
+                        range_m: range,
+                        intensity: hit.reflectance * hit.cos_incidence / (hit.t * hit.t),
+                        time_s: out.point.time_s,
+                        instance: hit.instance,
+                        part: hit.part,
+                        ring: laser.ring,
+                    };
+                }
+                counts
+            })
+            .reduce(ColumnCounts::default, |a, b| ColumnCounts {
+                near_people: a.near_people + b.near_people,
+                max_pose_error: a.max_pose_error.max(b.max_pose_error),
+            });
+
+        // Ring-major assembly, one ring per task; counts summed in a fixed order, whatever the thread count.
+        let mut laser_of_ring = vec![0usize; rings];
+        for (i, l) in lasers.iter().enumerate() {
+            laser_of_ring[l.ring as usize] = i;
+        }
+        let outcomes = &self.outcomes;
+        let mut points = vec![outcomes[0].point; rings * columns];
+        let mut hit_distance_m = vec![f32::INFINITY; rings * columns];
+        points
+            .par_chunks_mut(columns)
+            .zip(hit_distance_m.par_chunks_mut(columns))
+            .enumerate()
+            .for_each(|(ring, (row, distances))| {
+                let i = laser_of_ring[ring];
+                for (c, (p, d)) in row.iter_mut().zip(distances.iter_mut()).enumerate() {
+                    let o = &outcomes[c * rings + i];
+                    *p = o.point;
+                    *d = o.hit_distance_m;
+                }
+            });
+        let rays = if settings.keep_rays {
+            laser_of_ring
+                .iter()
+                .flat_map(|&i| plans.iter().map(move |plan| ray_of(plan, &lasers[i])))
+                .collect()
+        } else {
+            Vec::new()
+        };
+        // Person ids are small integers: a table beats a map in this per-point loop.
+        let max_id = world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
+        let mut index_of_id = vec![usize::MAX; max_id + 1];
+        for (i, p) in world.people.iter().enumerate() {
+            index_of_id[p.id as usize] = i;
+        }
+        let mut points_per_person = vec![0u32; world.people.len()];
+        let mut returns = 0;
+        for p in &points {
+            returns += u64::from(p.range_m.is_finite());
+            if p.instance != 0 {
+                if let Some(&i) = index_of_id
+                    .get(p.instance as usize)
+                    .filter(|&&i| i != usize::MAX)
+                {
+                    points_per_person[i] += 1;
+                }
+            }
+        }
+        Sweep {
+            index: sweep,
+            t_start,
+            t_end,
+            rings,
+            columns,
+            points,
+            hit_distance_m,
+            rays,
+            points_per_person,
+            stats: SweepStats {
+                rays: (rings * columns) as u64,
+                returns,
+                rays_near_people: counts.near_people,
+                poses_built,
+                max_pose_error_nanos: counts.max_pose_error,
+            },
+        }
+    }
+}
+
+/// Casts sweep `sweep` of `lidar` moving along `track` through `world`, from scratch (a [`LidarCaster`]
+/// keeps work between sweeps; the result is the same).
 pub fn scan_sweep(
     lidar: &RotatingLidar,
     track: &SensorTrack,
@@ -136,261 +572,5 @@ pub fn scan_sweep(
     sweep: u64,
     settings: &ScanSettings,
 ) -> Sweep {
-    let t_start = lidar.sweep_start(sweep);
-    let t_end = lidar.sweep_start(sweep + 1);
-    let columns = lidar.columns();
-    let rings = lidar.rings();
-    let max_fire = lidar.max_firing_offset_nanos();
-
-    // Windows: a firing at most `max_fire` after its column start stays within the bound of the middle.
-    let window_nanos = (2 * settings.max_pose_error_nanos)
-        .saturating_sub(2 * max_fire)
-        .max(1);
-    let window_count = (t_end - t_start).div_ceil(window_nanos).max(1) as usize;
-    let pose_time = |w: usize| -> Nanos {
-        if settings.freeze_people {
-            t_start
-        } else {
-            let a = t_start + w as u64 * window_nanos;
-            let b = (a + window_nanos).min(t_end);
-            a + (b - a) / 2
-        }
-    };
-
-    // Reach spheres per window (centre world frame, radius inflated by the beam origins' offset from the axis).
-    let beam_radius = lidar.profile().beam_origin_radius_m;
-    let reach: Vec<Vec<(Vec3, f32)>> = (0..window_count)
-        .map(|w| {
-            let t = pose_time(w);
-            world
-                .people
-                .iter()
-                .map(|p| {
-                    let state = p.state_at(t);
-                    (p.reach_center(&state), p.reach_radius_m() + beam_radius)
-                })
-                .collect()
-        })
-        .collect();
-
-    // Azimuth the rays of one column can span around the head angle at its start: the lasers' azimuth
-    // offsets, the head's turn during the firing sequence, and a margin for rounding.
-    let spin_during_firing =
-        (std::f64::consts::TAU * lidar.rate_hz() * seconds_from_nanos(max_fire)) as f32;
-    let azimuth_spread = lidar.max_abs_azimuth_offset_rad() + spin_during_firing + 1e-4;
-
-    let plans: Vec<ColumnPlan> = (0..columns)
-        .into_par_iter()
-        .map(|c| {
-            let t = lidar.column_start(sweep, c);
-            let window = (((t - t_start) / window_nanos) as usize).min(window_count - 1);
-            let world_from_sensor = track.world_from_sensor(t);
-            let sensor_from_world = world_from_sensor.inverse();
-            let head = lidar.head_angle_rad(t);
-            let reachable = reach[window]
-                .iter()
-                .enumerate()
-                .filter(|(_, (center, radius))| {
-                    let p = sensor_from_world.transform_point3(*center);
-                    let d = p.truncate().length();
-                    if d <= *radius {
-                        return true;
-                    }
-                    let half_width = (radius / d).asin() + azimuth_spread;
-                    wrap_angle(p.y.atan2(p.x) - head).abs() <= half_width
-                })
-                .map(|(i, _)| i)
-                .collect();
-            ColumnPlan {
-                t_nanos: t,
-                world_from_sensor,
-                window,
-                reachable,
-            }
-        })
-        .collect();
-
-    // Pose everyone some column can reach, once per pose time, in parallel.
-    let mut jobs: BTreeMap<(Nanos, usize), usize> = BTreeMap::new();
-    for plan in &plans {
-        for &p in &plan.reachable {
-            let key = (pose_time(plan.window), p);
-            let next = jobs.len();
-            jobs.entry(key).or_insert(next);
-        }
-    }
-    let mut job_list: Vec<((Nanos, usize), usize)> = jobs.iter().map(|(&k, &v)| (k, v)).collect();
-    job_list.sort_by_key(|&(_, slot)| slot);
-    let posed: Vec<PosedPerson> = job_list
-        .par_iter()
-        .map(|&((t, p), _)| PosedPerson::new(p, &world.people[p], t))
-        .collect();
-
-    let profile = lidar.profile();
-    let noise = lidar.noise();
-    let sigma = profile.range_noise_sigma_m;
-    let resolution = profile.range_resolution_m;
-    let (min_range, max_range) = (profile.min_range_m, profile.max_range_m);
-    let normal = Normal::new(0.0f32, sigma.max(0.0)).ok();
-
-    struct ColumnResult {
-        points: Vec<SweepPoint>,
-        hit_distance_m: Vec<f32>,
-        rays: Vec<Ray>,
-        near_people: bool,
-        max_pose_error: Nanos,
-    }
-
-    let results: Vec<ColumnResult> = plans
-        .par_iter()
-        .enumerate()
-        .map(|(c, plan)| {
-            let pose_t = pose_time(plan.window);
-            let scene = CastScene::new(
-                &world.statics,
-                plan.reachable.iter().map(|&p| &posed[jobs[&(pose_t, p)]]),
-            );
-            let mut rng = noise.then(|| {
-                stream(
-                    settings.seed,
-                    StreamPurpose::RangeNoise,
-                    [settings.sensor_index, sweep, c as u64],
-                )
-            });
-            let mut out = ColumnResult {
-                points: vec![
-                    SweepPoint {
-                        position: Vec3::NAN,
-                        range_m: f32::NAN,
-                        intensity: 0.0,
-                        time_s: 0.0,
-                        instance: 0,
-                        part: 0,
-                        ring: 0,
-                    };
-                    rings
-                ],
-                hit_distance_m: vec![f32::INFINITY; rings],
-                rays: Vec::new(),
-                near_people: !plan.reachable.is_empty(),
-                max_pose_error: 0,
-            };
-            for laser in lidar.lasers() {
-                let t_fire = plan.t_nanos + laser.firing_offset_nanos;
-                let (origin, direction) = lidar.beam(laser, lidar.head_angle_rad(t_fire));
-                let ray = Ray::new(
-                    plan.world_from_sensor.transform_point3(origin),
-                    plan.world_from_sensor.transform_vector3(direction),
-                    max_range,
-                );
-                let ring = laser.ring as usize;
-                let point = &mut out.points[ring];
-                point.ring = laser.ring;
-                point.time_s = seconds_from_nanos(t_fire - t_start) as f32;
-                if settings.keep_rays {
-                    out.rays.push(ray);
-                }
-                let Some(hit) = scene.cast(&ray) else {
-                    continue;
-                };
-                out.hit_distance_m[ring] = hit.t;
-                let mut range = hit.t;
-                if let Some(rng) = rng.as_mut() {
-                    // Draw both numbers whatever happens, so one ray's outcome never shifts the next's draws.
-                    let lost = rng.random::<f32>() < profile.dropout_probability;
-                    let error = normal.map_or(0.0, |n| n.sample(rng));
-                    if lost {
-                        continue;
-                    }
-                    range += error;
-                }
-                if resolution > 0.0 {
-                    range = (range / resolution).round() * resolution;
-                }
-                if !(min_range..=max_range).contains(&range) {
-                    continue;
-                }
-                if hit.instance != 0 {
-                    out.max_pose_error = out.max_pose_error.max(t_fire.abs_diff(pose_t));
-                }
-                *point = SweepPoint {
-                    position: origin + direction * range,
-                    range_m: range,
-                    intensity: hit.reflectance * hit.cos_incidence / (hit.t * hit.t),
-                    time_s: point.time_s,
-                    instance: hit.instance,
-                    part: hit.part,
-                    ring: laser.ring,
-                };
-            }
-            if settings.keep_rays {
-                // Rays were pushed in firing order; the cloud is by ring.
-                let mut by_ring = out.rays.clone();
-                for (laser, ray) in lidar.lasers().iter().zip(&out.rays) {
-                    by_ring[laser.ring as usize] = *ray;
-                }
-                out.rays = by_ring;
-            }
-            out
-        })
-        .collect();
-
-    // Ring-major assembly and counters (sequential: the order is fixed, whatever the thread count).
-    let mut points = vec![results[0].points[0]; rings * columns];
-    let mut hit_distance_m = vec![f32::INFINITY; rings * columns];
-    let mut rays = Vec::with_capacity(if settings.keep_rays {
-        rings * columns
-    } else {
-        0
-    });
-    if settings.keep_rays {
-        rays.resize(rings * columns, Ray::new(Vec3::ZERO, Vec3::X, 0.0));
-    }
-    let mut stats = SweepStats {
-        rays: (rings * columns) as u64,
-        poses_built: posed.len() as u64,
-        ..SweepStats::default()
-    };
-    let mut points_per_person = vec![0u32; world.people.len()];
-    // Person ids are small integers: a table beats a map in this per-point loop.
-    let max_id = world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
-    let mut index_of_id = vec![usize::MAX; max_id + 1];
-    for (i, p) in world.people.iter().enumerate() {
-        index_of_id[p.id as usize] = i;
-    }
-    for (c, column) in results.iter().enumerate() {
-        if column.near_people {
-            stats.rays_near_people += rings as u64;
-        }
-        stats.max_pose_error_nanos = stats.max_pose_error_nanos.max(column.max_pose_error);
-        for r in 0..rings {
-            let p = column.points[r];
-            points[r * columns + c] = p;
-            hit_distance_m[r * columns + c] = column.hit_distance_m[r];
-            if settings.keep_rays {
-                rays[r * columns + c] = column.rays[r];
-            }
-            if p.range_m.is_finite() {
-                stats.returns += 1;
-            }
-            if let Some(&i) = index_of_id
-                .get(p.instance as usize)
-                .filter(|_| p.instance != 0)
-            {
-                points_per_person[i] += 1;
-            }
-        }
-    }
-    Sweep {
-        index: sweep,
-        t_start,
-        t_end,
-        rings,
-        columns,
-        points,
-        hit_distance_m,
-        rays,
-        points_per_person,
-        stats,
-    }
+    LidarCaster::new(lidar, track, world, settings.clone()).sweep(sweep)
 }

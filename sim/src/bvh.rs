@@ -2,9 +2,9 @@
 //!
 //! - [`MeshBvh`]: obvhs' compressed wide BVH (CWBVH, 8-wide), built once for geometry that never moves.
 //! - [`RefitBvh`] + [`PosedBvh`]: for a mesh whose vertices move but whose triangles stay the same (a
-//!   skinned body). The tree is built once on a reference shape; each new shape only recomputes the
-//!   boxes bottom-up (a refit), about 50× cheaper than a rebuild for a 16 k-triangle body, and trees
-//!   stay tight because posing moves neighbouring triangles together.
+//!   skinned body). The tree (also a CWBVH) is built once on a reference shape; each new shape only
+//!   recomputes the boxes bottom-up (a refit), far cheaper than a rebuild, and the tree stays tight
+//!   because posing moves neighbouring triangles together.
 //!
 //! Each BVH owns a copy of the triangles in its own leaf order (so a leaf's triangles sit next to each other
 //! in memory) plus the map back to the caller's triangle indices; the caller keeps per-triangle attributes
@@ -16,7 +16,6 @@ use std::time::Duration;
 use glam::{Vec3, Vec3A};
 use obvhs::{
     aabb::Aabb as ObAabb,
-    bvh2::{builder::build_bvh2_from_tris, Bvh2},
     cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
     ray::RayHit,
     triangle::Triangle,
@@ -152,22 +151,20 @@ fn intersector(triangles: &[Triangle]) -> impl Fn(&obvhs::ray::Ray, usize) -> f3
 
 /// The tree of a deformable mesh, built once on a reference shape (e.g. a body at rest). Cheap to share:
 /// every pose of the mesh refits a copy of its boxes with [`RefitBvh::fit`].
+///
+/// The tree is obvhs' CWBVH; a refit keeps its topology and recomputes, children first, each node's exact
+/// box and the 8-bit quantised boxes of its children, the way obvhs quantises them when it builds.
 #[derive(Clone)]
 pub struct RefitBvh {
-    bvh: Bvh2,
-    /// Vertex indices of each leaf slot's triangle (BVH primitive order).
+    bvh: CwBvh,
+    /// Vertex indices of each primitive slot's triangle (BVH order).
     ordered: Vec<[u32; 3]>,
     /// `mesh_index[slot]` = index in the caller's triangle list.
     mesh_index: Vec<u32>,
-    /// Inner nodes children-first, so one pass over it refits every box.
-    refit_order: Vec<u32>,
     vertex_count: usize,
 }
 
 impl RefitBvh {
-    /// Leaves stay small so that boxes stay tight when the mesh bends.
-    const MAX_TRIANGLES_PER_LEAF: u32 = 4;
-
     /// Builds the tree over `triangles` (indices into `positions`, the reference shape).
     pub fn build(positions: &[Vec3], triangles: &[[u32; 3]]) -> RefitBvh {
         let tris: Vec<Triangle> = triangles
@@ -179,39 +176,24 @@ impl RefitBvh {
             .collect();
         if tris.is_empty() {
             return RefitBvh {
-                bvh: Bvh2::default(),
+                bvh: CwBvh::default(),
                 ordered: Vec::new(),
                 mesh_index: Vec::new(),
-                refit_order: Vec::new(),
                 vertex_count: positions.len(),
             };
         }
         // No spatial splits: a refit needs each triangle in exactly one leaf.
         let params = BvhBuildParams {
             pre_split: false,
-            max_prims_per_leaf: Self::MAX_TRIANGLES_PER_LEAF,
             ..BvhBuildParams::medium_build()
         };
-        let bvh = build_bvh2_from_tris(&tris, params, &mut Duration::default());
+        let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
         let mesh_index = bvh.primitive_indices.clone();
         let ordered = mesh_index.iter().map(|&i| triangles[i as usize]).collect();
-        // Breadth-first order lists parents before children; reversed, children come first.
-        let mut refit_order = Vec::new();
-        let mut queue = std::collections::VecDeque::from([0u32]);
-        while let Some(n) = queue.pop_front() {
-            let node = &bvh.nodes[n as usize];
-            if !node.is_leaf() {
-                refit_order.push(n);
-                queue.push_back(node.first_index);
-                queue.push_back(node.first_index + 1);
-            }
-        }
-        refit_order.reverse();
         RefitBvh {
             bvh,
             ordered,
             mesh_index,
-            refit_order,
             vertex_count: positions.len(),
         }
     }
@@ -238,30 +220,46 @@ impl RefitBvh {
             })
             .collect();
         let mut nodes = self.bvh.nodes.clone();
-        for node in nodes.iter_mut().filter(|n| n.is_leaf()) {
-            let first = node.first_index as usize;
-            let aabb = triangles[first..first + node.prim_count as usize]
-                .iter()
-                .fold(ObAabb::empty(), |b, t| b.union(&t.aabb()));
-            node.set_aabb(aabb);
+        let mut exact = vec![ObAabb::empty(); nodes.len()];
+        // Children always come after their parent, so one backward pass sees every child before its parent.
+        for n in (0..nodes.len()).rev() {
+            let node = nodes[n];
+            let mut children = [ObAabb::empty(); 8];
+            let mut aabb = ObAabb::empty();
+            for (slot, child) in children.iter_mut().enumerate() {
+                let meta = node.child_meta[slot];
+                if meta == 0 {
+                    continue;
+                }
+                *child = if node.imask & (1 << slot) != 0 {
+                    let below = (node.imask & ((1u8 << slot) - 1)).count_ones();
+                    exact[(node.child_base_idx + below) as usize]
+                } else {
+                    let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
+                    let count = (meta >> 5).count_ones() as usize;
+                    triangles[first..first + count]
+                        .iter()
+                        .fold(ObAabb::empty(), |b, t| b.union(&t.aabb()))
+                };
+                aabb = aabb.union(child);
+            }
+            exact[n] = aabb;
+            quantise_children(&mut nodes[n], &aabb, &children);
         }
-        for &n in &self.refit_order {
-            let first = nodes[n as usize].first_index as usize;
-            let aabb = nodes[first].aabb().union(nodes[first + 1].aabb());
-            nodes[n as usize].set_aabb(aabb);
-        }
-        let bounds = match nodes.first() {
-            Some(root) => Aabb {
-                min: Vec3::from(root.aabb().min),
-                max: Vec3::from(root.aabb().max),
+        let bounds = exact.first().map_or_else(
+            || Aabb::from_points(positions),
+            |root| Aabb {
+                min: Vec3::from(root.min),
+                max: Vec3::from(root.max),
             },
-            None => Aabb::from_points(positions),
-        };
+        );
         PosedBvh {
-            bvh: Bvh2 {
+            bvh: CwBvh {
                 nodes,
-                max_depth: self.bvh.max_depth,
-                ..Bvh2::default()
+                primitive_indices: Vec::new(),
+                total_aabb: exact.first().copied().unwrap_or_else(ObAabb::empty),
+                exact_node_aabbs: None,
+                uses_spatial_splits: false,
             },
             triangles,
             template: Arc::clone(self),
@@ -270,10 +268,46 @@ impl RefitBvh {
     }
 }
 
+/// Sets a CWBVH node's origin, exponents and 8-bit child boxes for its box `aabb` and its children's boxes
+/// (empty slots are left as they are).
+fn quantise_children(
+    node: &mut obvhs::cwbvh::node::CwBvhNode,
+    aabb: &ObAabb,
+    children: &[ObAabb; 8],
+) {
+    const STEPS: f32 = 255.0;
+    let p = aabb.min;
+    // Per axis the smallest power of two that spans the box in 255 steps, as obvhs builds it.
+    let e = ((aabb.max - aabb.min).max(Vec3A::splat(1e-20)) / STEPS)
+        .log2()
+        .ceil()
+        .exp2();
+    let rcp_e = 1.0 / e;
+    node.p = p.into();
+    node.e = [e.x, e.y, e.z].map(|c| (c.to_bits() >> 23) as u8);
+    for (slot, child) in children.iter().enumerate() {
+        if node.child_meta[slot] == 0 {
+            continue;
+        }
+        let lo = ((child.min - p) * rcp_e)
+            .floor()
+            .clamp(Vec3A::ZERO, Vec3A::splat(STEPS));
+        let hi = ((child.max - p) * rcp_e)
+            .ceil()
+            .clamp(Vec3A::ZERO, Vec3A::splat(STEPS));
+        node.child_min_x[slot] = lo.x as u8;
+        node.child_min_y[slot] = lo.y as u8;
+        node.child_min_z[slot] = lo.z as u8;
+        node.child_max_x[slot] = hi.x as u8;
+        node.child_max_y[slot] = hi.y as u8;
+        node.child_max_z[slot] = hi.z as u8;
+    }
+}
+
 /// A [`RefitBvh`] fitted to one shape of its mesh.
 #[derive(Clone)]
 pub struct PosedBvh {
-    bvh: Bvh2,
+    bvh: CwBvh,
     triangles: Vec<Triangle>,
     template: Arc<RefitBvh>,
     bounds: Aabb,

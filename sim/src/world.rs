@@ -103,7 +103,7 @@ pub struct Person {
 }
 
 /// A person's state at one instant.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct PersonState {
     /// Body-frame origin (floor point between the feet) in the world, metres.
     pub position: Vec3,
@@ -239,7 +239,16 @@ pub struct PosedPerson {
 impl PosedPerson {
     /// Poses `person` (index `index` in the world) at `t_nanos` and builds its BVH.
     pub fn new(index: usize, person: &Person, t_nanos: Nanos) -> PosedPerson {
-        let state = person.state_at(t_nanos);
+        PosedPerson::from_state(index, person, t_nanos, person.state_at(t_nanos))
+    }
+
+    /// Poses `person` in `state` (its state at `t_nanos`) and builds its BVH.
+    pub fn from_state(
+        index: usize,
+        person: &Person,
+        t_nanos: Nanos,
+        state: PersonState,
+    ) -> PosedPerson {
         let body = &person.body;
         let skeleton = body.pose_skeleton(&state.pose);
         let world_from_body = state.world_from_body();
@@ -312,21 +321,36 @@ impl<'a> CastScene<'a> {
     /// The closest hit along `ray` within `(0, ray.t_max]`.
     #[inline]
     pub fn cast(&self, ray: &Ray) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut limit = *ray;
-        if let Some(h) = self.statics.bvh.cast(&limit) {
-            limit.t_max = h.t;
-            best = Some(finish_hit(
+        self.cast_people(ray, self.cast_background(ray))
+    }
+
+    /// The closest hit along `ray` on the static world alone.
+    #[inline]
+    pub fn cast_background(&self, ray: &Ray) -> Option<Hit> {
+        self.statics.bvh.cast(ray).map(|h| {
+            finish_hit(
                 ray,
                 h.t,
                 h.normal,
                 0,
                 0,
                 self.statics.triangle_reflectance[h.triangle as usize],
-            ));
-        }
+            )
+        })
+    }
+
+    /// The closest hit along `ray` given `background`, the ray's hit on the static world (from
+    /// [`CastScene::cast_background`], possibly kept from an earlier sweep of a static sensor: the result is
+    /// the same as [`CastScene::cast`]).
+    #[inline]
+    pub fn cast_people(&self, ray: &Ray, background: Option<Hit>) -> Option<Hit> {
+        let mut best = background;
         if self.people.is_empty() {
             return best;
+        }
+        let mut limit = *ray;
+        if let Some(b) = &best {
+            limit.t_max = b.t;
         }
         let inv_direction = ray.direction.recip();
         for (person, bounds) in &self.people {
