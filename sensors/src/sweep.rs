@@ -371,6 +371,33 @@ impl<'w> LidarCaster<'w> {
             }
         }
 
+        // Posed meshes are much smaller than reach spheres: a column tests only the people whose posed
+        // footprint (the circle around their box's floor plan) its rays can reach.
+        let footprints: Vec<(Vec3, f32)> = posed
+            .iter()
+            .map(|pp| {
+                let b = pp.bounds();
+                let half = (b.max - b.min).truncate() * 0.5;
+                (b.center(), half.length() + beam_radius)
+            })
+            .collect();
+        let static_footprint_wedges: Option<Vec<Wedge>> =
+            static_pose.map(|(_, sensor_from_world)| {
+                footprints
+                    .iter()
+                    .map(|&(c, r)| Wedge::new(&sensor_from_world, c, r, spread))
+                    .collect()
+            });
+        let plan_slots: Vec<Vec<usize>> = plans
+            .iter()
+            .map(|plan| {
+                plan.reachable
+                    .iter()
+                    .map(|&p| slots[&(plan.window, p)])
+                    .collect()
+            })
+            .collect();
+
         let profile = lidar.profile();
         let noise = lidar.noise();
         let resolution = profile.range_resolution_m;
@@ -418,15 +445,23 @@ impl<'w> LidarCaster<'w> {
         let counts = self
             .outcomes
             .par_chunks_mut(rings)
-            .zip(plans.par_iter())
+            .zip(plans.par_iter().zip(&plan_slots))
             .enumerate()
-            .map(|(c, (column, plan))| {
+            .map(|(c, (column, (plan, plan_slots)))| {
                 let pose_t = pose_time(plan.window);
+                let head = lidar.head_angle_in_sweep(plan.t_nanos - t_start);
                 let scene = CastScene::new(
                     &world.statics,
-                    plan.reachable
+                    plan_slots
                         .iter()
-                        .map(|&p| &*posed[slots[&(plan.window, p)]]),
+                        .filter(|&&slot| match &static_footprint_wedges {
+                            Some(w) => w[slot].contains(head),
+                            None => {
+                                let (c, r) = footprints[slot];
+                                Wedge::new(&plan.sensor_from_world, c, r, spread).contains(head)
+                            }
+                        })
+                        .map(|&slot| &*posed[slot]),
                 );
                 let mut rng = noise.then(|| {
                     stream(
