@@ -196,6 +196,8 @@ pub struct LidarCaster<'w> {
     static_rays: Option<StaticRays>,
     /// The latest pose of each person; reused while their state stays the same.
     poses: Vec<Option<Arc<PosedPerson>>>,
+    /// Poses no longer needed, whose buffers the next new poses reuse.
+    spare_poses: Vec<PosedPerson>,
     /// Per-ray results of the sweep being cast (kept to save reallocating megabytes every sweep).
     outcomes: Vec<RayOutcome>,
 }
@@ -215,6 +217,7 @@ impl<'w> LidarCaster<'w> {
             settings,
             static_rays: None,
             poses: vec![None; world.people.len()],
+            spare_poses: Vec::new(),
             outcomes: Vec::new(),
         }
     }
@@ -337,21 +340,39 @@ impl<'w> LidarCaster<'w> {
         }
         let mut jobs: Vec<((usize, usize), usize)> = slots.iter().map(|(&k, &v)| (k, v)).collect();
         jobs.sort_by_key(|&(_, slot)| slot);
+        // Each new pose gets the buffers of a pose no longer needed, if there is one.
+        let mut spares: Vec<Option<PosedPerson>> = jobs
+            .iter()
+            .map(|&((w, p), _)| {
+                let kept = self.poses[p]
+                    .as_ref()
+                    .is_some_and(|cached| cached.state == states[w][p]);
+                if kept {
+                    None
+                } else {
+                    self.spare_poses.pop()
+                }
+            })
+            .collect();
         let posed: Vec<Arc<PosedPerson>> = jobs
             .par_iter()
-            .map(|&((w, p), _)| {
+            .zip(spares.par_iter_mut())
+            .map(|(&((w, p), _), spare)| {
                 let state = &states[w][p];
                 match &self.poses[p] {
                     Some(cached) if cached.state == *state => Arc::clone(cached),
-                    _ => Arc::new(PosedPerson::from_state(
+                    _ => Arc::new(PosedPerson::from_state_reusing(
                         p,
                         &world.people[p],
                         pose_time(w),
                         state.clone(),
+                        spare.take(),
                     )),
                 }
             })
             .collect();
+        // Spares not needed after all go back.
+        self.spare_poses.extend(spares.into_iter().flatten());
         let poses_built = posed
             .iter()
             .zip(&jobs)
@@ -367,7 +388,9 @@ impl<'w> LidarCaster<'w> {
                 .as_ref()
                 .is_none_or(|cached| cached.t_nanos <= pose.t_nanos);
             if newer {
-                self.poses[*p] = Some(Arc::clone(pose));
+                if let Some(old) = self.poses[*p].replace(Arc::clone(pose)) {
+                    recycle(&mut self.spare_poses, old);
+                }
             }
         }
 
@@ -577,6 +600,9 @@ impl<'w> LidarCaster<'w> {
                 }
             }
         }
+        for pose in posed {
+            recycle(&mut self.spare_poses, pose);
+        }
         Sweep {
             index: sweep,
             t_start,
@@ -594,6 +620,18 @@ impl<'w> LidarCaster<'w> {
                 poses_built,
                 max_pose_error_nanos: counts.max_pose_error,
             },
+        }
+    }
+}
+
+/// Most spare poses a caster keeps (each is about a megabyte).
+const MAX_SPARE_POSES: usize = 64;
+
+/// Keeps the buffers of a pose nobody else holds for the next new pose.
+fn recycle(spares: &mut Vec<PosedPerson>, pose: Arc<PosedPerson>) {
+    if spares.len() < MAX_SPARE_POSES {
+        if let Ok(p) = Arc::try_unwrap(pose) {
+            spares.push(p);
         }
     }
 }

@@ -206,21 +206,31 @@ impl RefitBvh {
     /// The tree refitted to a new shape: `positions` holds every vertex of the mesh, same order and count
     /// as the reference shape.
     pub fn fit(self: &Arc<Self>, positions: &[Vec3]) -> PosedBvh {
+        self.fit_reusing(positions, None)
+    }
+
+    /// [`RefitBvh::fit`], writing into the buffers of `spare` (an earlier fit of any mesh) to spare the
+    /// allocations: a posed body is a megabyte, and fresh memory costs page faults.
+    pub fn fit_reusing(self: &Arc<Self>, positions: &[Vec3], spare: Option<PosedBvh>) -> PosedBvh {
         assert_eq!(
             positions.len(),
             self.vertex_count,
             "a refit needs the mesh's own vertices"
         );
-        let triangles: Vec<Triangle> = self
-            .ordered
-            .iter()
-            .map(|t| {
-                let [v0, v1, v2] = t.map(|i| Vec3A::from(positions[i as usize]));
-                Triangle { v0, v1, v2 }
-            })
-            .collect();
-        let mut nodes = self.bvh.nodes.clone();
-        let mut exact = vec![ObAabb::empty(); nodes.len()];
+        let (mut vertices, mut nodes, mut exact) = match spare {
+            Some(s) => (s.vertices, s.bvh.nodes, s.exact),
+            None => (Vec::new(), Vec::new(), Vec::new()),
+        };
+        vertices.clear();
+        vertices.extend(positions.iter().map(|&p| Vec3A::from(p)));
+        let triangle_box = |t: &[u32; 3]| {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            ObAabb::new(a.min(b).min(c), a.max(b).max(c))
+        };
+        nodes.clear();
+        nodes.extend_from_slice(&self.bvh.nodes);
+        exact.clear();
+        exact.resize(nodes.len(), ObAabb::empty());
         // Children always come after their parent, so one backward pass sees every child before its parent.
         for n in (0..nodes.len()).rev() {
             let node = nodes[n];
@@ -237,9 +247,9 @@ impl RefitBvh {
                 } else {
                     let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
                     let count = (meta >> 5).count_ones() as usize;
-                    triangles[first..first + count]
+                    self.ordered[first..first + count]
                         .iter()
-                        .fold(ObAabb::empty(), |b, t| b.union(&t.aabb()))
+                        .fold(ObAabb::empty(), |b, t| b.union(&triangle_box(t)))
                 };
                 aabb = aabb.union(child);
             }
@@ -261,7 +271,8 @@ impl RefitBvh {
                 exact_node_aabbs: None,
                 uses_spatial_splits: false,
             },
-            triangles,
+            vertices,
+            exact,
             template: Arc::clone(self),
             bounds,
         }
@@ -277,14 +288,23 @@ fn quantise_children(
 ) {
     const STEPS: f32 = 255.0;
     let p = aabb.min;
-    // Per axis the smallest power of two that spans the box in 255 steps, as obvhs builds it.
-    let e = ((aabb.max - aabb.min).max(Vec3A::splat(1e-20)) / STEPS)
-        .log2()
-        .ceil()
-        .exp2();
-    let rcp_e = 1.0 / e;
+    // Per axis the smallest power of two that spans the box in 255 steps (as obvhs builds it:
+    // exp2(ceil(log2(extent / 255)))), read off the float's bits instead of two transcendental calls.
+    let scaled = (aabb.max - aabb.min).max(Vec3A::splat(1e-20)) / STEPS;
+    let exponent = |x: f32| {
+        let bits = x.to_bits();
+        let e = bits >> 23;
+        if bits & 0x7F_FFFF == 0 {
+            e
+        } else {
+            e + 1
+        }
+    };
+    let e = [exponent(scaled.x), exponent(scaled.y), exponent(scaled.z)];
+    // 2^(127 − (e − 127)) = 1 / 2^(e − 127), exactly.
+    let rcp_e = Vec3A::from_array(e.map(|e| f32::from_bits((254 - e) << 23)));
     node.p = p.into();
-    node.e = [e.x, e.y, e.z].map(|c| (c.to_bits() >> 23) as u8);
+    node.e = e.map(|e| e as u8);
     for (slot, child) in children.iter().enumerate() {
         if node.child_meta[slot] == 0 {
             continue;
@@ -308,7 +328,11 @@ fn quantise_children(
 #[derive(Clone)]
 pub struct PosedBvh {
     bvh: CwBvh,
-    triangles: Vec<Triangle>,
+    /// The shape's vertices; triangles are read through the template's index lists, which keeps a posed
+    /// mesh small (a tenth of a copied triangle list) and its rays' memory traffic low.
+    vertices: Vec<Vec3A>,
+    /// Exact box of each node (kept only as a buffer for the next refit).
+    exact: Vec<ObAabb>,
     template: Arc<RefitBvh>,
     bounds: Aabb,
 }
@@ -322,21 +346,31 @@ impl PosedBvh {
     /// The closest hit with `t` in `(0, ray.t_max]`, if any.
     #[inline]
     pub fn cast(&self, ray: &Ray) -> Option<MeshHit> {
-        if self.triangles.is_empty() {
+        if self.template.ordered.is_empty() {
             return None;
         }
+        let triangle = |id: usize| {
+            let [v0, v1, v2] = self.template.ordered[id].map(|i| self.vertices[i as usize]);
+            Triangle { v0, v1, v2 }
+        };
         let mut hit = RayHit::none();
-        if !self
-            .bvh
-            .ray_traverse(query(ray), &mut hit, intersector(&self.triangles))
-        {
+        let found = self.bvh.ray_traverse(query(ray), &mut hit, |r, id| {
+            let t = triangle(id).intersect(r);
+            // Zero-distance hits are the ray's own start surface, not a return.
+            if t > 0.0 {
+                t
+            } else {
+                f32::INFINITY
+            }
+        });
+        if !found {
             return None;
         }
-        let (id, t) = (hit.primitive_id as usize, hit.t);
+        let id = hit.primitive_id as usize;
         Some(MeshHit {
-            t,
+            t: hit.t,
             triangle: self.template.mesh_index[id],
-            normal: Vec3::from(self.triangles[id].compute_normal()),
+            normal: Vec3::from(triangle(id).compute_normal()),
         })
     }
 }

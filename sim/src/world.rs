@@ -249,13 +249,27 @@ impl PosedPerson {
         t_nanos: Nanos,
         state: PersonState,
     ) -> PosedPerson {
+        PosedPerson::from_state_reusing(index, person, t_nanos, state, None)
+    }
+
+    /// [`PosedPerson::from_state`] into the buffers of `spare`, an earlier pose no longer needed.
+    pub fn from_state_reusing(
+        index: usize,
+        person: &Person,
+        t_nanos: Nanos,
+        state: PersonState,
+        spare: Option<PosedPerson>,
+    ) -> PosedPerson {
         let body = &person.body;
         let skeleton = body.pose_skeleton(&state.pose);
         let world_from_body = state.world_from_body();
-        let mut positions = Vec::with_capacity(body.positions.len());
+        let (mut positions, spare_bvh) = match spare {
+            Some(s) => (s.positions, Some(s.bvh)),
+            None => (Vec::with_capacity(body.positions.len()), None),
+        };
         body.skin_into(&skeleton, &world_from_body, &mut positions);
         let joints = skeleton.joints.map(|j| world_from_body.transform_point3(j));
-        let bvh = person.bvh.fit(&positions);
+        let bvh = person.bvh.fit_reusing(&positions, spare_bvh);
         PosedPerson {
             person: index,
             id: person.id,
