@@ -83,19 +83,6 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
         poses as f64 / n as f64,
     );
 
-    if std::env::var("BODYSCAN_LOOP").is_ok() {
-        let frozen = ScanSettings {
-            freeze_people: true,
-            ..settings.clone()
-        };
-        let mut run = LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, frozen);
-        let _ = run.sweep(9);
-        let _ = run.sweep(10);
-        for _ in 0..300 {
-            std::hint::black_box(run.sweep(10));
-        }
-        return Ok(());
-    }
     let Some(dir) = dump else {
         return Ok(());
     };

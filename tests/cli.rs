@@ -364,7 +364,7 @@ fn ctrl_c_leaves_a_finished_readable_file() {
     assert_eq!(status.code(), Some(130));
     let counts = topic_counts(&out);
     let sweeps = counts["/sensors/front/points"];
-    assert!(sweeps >= 1 && sweeps < 600, "{sweeps} sweeps");
+    assert!((1..600).contains(&sweeps), "{sweeps} sweeps");
     assert_eq!(counts["/labels/people"], sweeps);
     // The summary is there: the file was finished, not cut.
     let bytes = std::fs::read(&out).unwrap();
