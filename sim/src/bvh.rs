@@ -57,13 +57,7 @@ pub struct MeshBvh {
 impl MeshBvh {
     /// Builds over `triangles` indexing into `positions`. An empty mesh gives a BVH that never hits.
     pub fn build(positions: &[Vec3], triangles: &[[u32; 3]], quality: BuildQuality) -> MeshBvh {
-        let tris: Vec<Triangle> = triangles
-            .iter()
-            .map(|t| {
-                let [v0, v1, v2] = t.map(|i| Vec3A::from(positions[i as usize]));
-                Triangle { v0, v1, v2 }
-            })
-            .collect();
+        let tris = obvhs_triangles(positions, triangles);
         let bounds = Aabb::from_points(positions);
         if tris.is_empty() {
             return MeshBvh {
@@ -124,6 +118,17 @@ impl MeshBvh {
     }
 }
 
+/// The triangles of an indexed mesh as obvhs takes them.
+fn obvhs_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Triangle> {
+    triangles
+        .iter()
+        .map(|t| {
+            let [v0, v1, v2] = t.map(|i| Vec3A::from(positions[i as usize]));
+            Triangle { v0, v1, v2 }
+        })
+        .collect()
+}
+
 /// `ray` as obvhs takes it.
 #[inline(always)]
 fn query(ray: &Ray) -> obvhs::ray::Ray {
@@ -167,13 +172,7 @@ pub struct RefitBvh {
 impl RefitBvh {
     /// Builds the tree over `triangles` (indices into `positions`, the reference shape).
     pub fn build(positions: &[Vec3], triangles: &[[u32; 3]]) -> RefitBvh {
-        let tris: Vec<Triangle> = triangles
-            .iter()
-            .map(|t| {
-                let [v0, v1, v2] = t.map(|i| Vec3A::from(positions[i as usize]));
-                Triangle { v0, v1, v2 }
-            })
-            .collect();
+        let tris = obvhs_triangles(positions, triangles);
         if tris.is_empty() {
             return RefitBvh {
                 bvh: CwBvh::default(),
