@@ -2,15 +2,15 @@
 """Reads a bodyscan MCAP file with the public Python readers (`mcap` + `mcap-protobuf-support`) and checks
 that every channel decodes and that labels and points agree.
 
-Set-up once:  python3 -m pip install mcap mcap-protobuf-support
+Set-up once:  python3 -m pip install mcap mcap-protobuf-support numpy
 Run:          python3 tests/python/check_mcap.py FILE.mcap
 Exit status 0 when every check holds; otherwise it prints what failed.
 """
 import json
-import math
-import struct
 import sys
 from collections import Counter
+
+import numpy as np
 
 from mcap.decoder import DecoderFactory as McapDecoderFactory
 from mcap.reader import make_reader
@@ -29,6 +29,12 @@ class JsonDecoderFactory(McapDecoderFactory):
         if message_encoding == "json":
             return lambda data: json.loads(data)
         return None
+
+
+POINT_DTYPE = np.dtype([
+    ("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("time", "<f4"),
+    ("instance", "<u4"), ("ring", "<u2"), ("part", "<u2"),
+])
 
 
 def fail(msg):
@@ -57,17 +63,16 @@ def main(path):
                 sensor = channel.topic.split("/")[2]
                 if decoded.frame_id != sensor:
                     fail(f"{channel.topic}: frame_id {decoded.frame_id}")
-                per = Counter()
-                for i in range(0, len(decoded.data), 28):
-                    x, y, z, inten, t, inst, ring, part = struct.unpack_from("<5fIHH", decoded.data, i)
-                    if math.isnan(x):
-                        if inst != 0 or part != 0:
-                            fail(f"{channel.topic}: a miss carries instance {inst} part {part}")
-                        continue
-                    if inst:
-                        per[inst] += 1
-                        if not 1 <= part <= 16:
-                            fail(f"{channel.topic}: person point with part {part}")
+                points = np.frombuffer(decoded.data, dtype=POINT_DTYPE)
+                miss = np.isnan(points["x"])
+                if (points["instance"][miss] != 0).any() or (points["part"][miss] != 0).any():
+                    fail(f"{channel.topic}: a miss carries an instance or a part")
+                on_people = ~miss & (points["instance"] != 0)
+                parts = points["part"][on_people]
+                if ((parts < 1) | (parts > 16)).any():
+                    fail(f"{channel.topic}: a person point without a body part")
+                ids, n = np.unique(points["instance"][on_people], return_counts=True)
+                per = Counter(dict(zip(ids.tolist(), n.tolist())))
                 k = sweep_of_sensor[sensor]
                 sweep_of_sensor[sensor] += 1
                 people_points[(sensor, k)] = per
