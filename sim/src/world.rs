@@ -126,7 +126,7 @@ impl PersonState {
 
 impl Person {
     /// A person with id `id` (≥ 1) wearing `body`, moving by `motion`; reflectances in [0, 1]. Builds the
-    /// body's BVH tree (a few ms for a 16 k-triangle body).
+    /// body's BVH tree (a few ms for a 12 k-triangle body).
     pub fn new(
         id: u32,
         body: Arc<BodyModel>,

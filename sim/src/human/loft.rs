@@ -58,7 +58,9 @@ pub(crate) struct Loft {
     pub end_cap_m: f32,
     /// Rings in each dome, besides its pole.
     pub cap_rings: usize,
-    /// Vertices per ring; a multiple of 4 so that ring vertices sit exactly on both half extents.
+    /// Vertices per ring; a multiple of 4 so that ring vertices sit exactly on both half extents. The body
+    /// uses 12–24: the flat facets then stay within ~1.5 mm of the smooth section, well under a LiDAR's
+    /// range noise, and the mesh stays small (12 k triangles), which is what posing and tracing cost.
     pub ring_vertices: usize,
     /// Superellipse exponent: 2 is an ellipse, larger is boxier.
     pub exponent: f32,

@@ -254,7 +254,7 @@ fn head(p: &Proportions) -> Piece {
             start_cap_m: half_height,
             end_cap_m: half_height,
             cap_rings: 9,
-            ring_vertices: 32,
+            ring_vertices: 24,
             exponent: 2.0,
         },
         chain: Chain::single(Joint::Head),
@@ -273,7 +273,7 @@ fn neck(p: &Proportions) -> Piece {
         Station::new(p.chin_z(), 0.95 * r, 0.95 * r, 3),
         Station::new(head_z, 0.9 * r, 0.9 * r, 2),
     ];
-    let mut loft = upright(p, stations, (0.005 * k, 0.4 * r), 24);
+    let mut loft = upright(p, stations, (0.005 * k, 0.4 * r), 16);
     loft.exponent = 2.0;
     Piece {
         part: BodyPart::Neck,
@@ -313,7 +313,7 @@ fn torso(p: &Proportions) -> Piece {
     let neck_z = joint(p, Joint::Neck).z;
     Piece {
         part: BodyPart::Torso,
-        loft: upright(p, stations, (0.01 * k, 0.008 * k), 32),
+        loft: upright(p, stations, (0.01 * k, 0.008 * k), 24),
         chain: upright_chain(
             p,
             vec![Joint::Pelvis, Joint::Spine, Joint::Chest, Joint::Neck],
@@ -344,7 +344,7 @@ fn pelvis(p: &Proportions) -> Piece {
     let spine_z = joint(p, Joint::Spine).z;
     Piece {
         part: BodyPart::Pelvis,
-        loft: upright(p, stations, (0.012 * k, 0.01 * k), 32),
+        loft: upright(p, stations, (0.012 * k, 0.01 * k), 24),
         chain: upright_chain(
             p,
             vec![Joint::Pelvis, Joint::Spine],
@@ -409,7 +409,7 @@ fn arm(p: &Proportions, side: &Side) -> [Piece; 3] {
                 Station::new(upper_len, 1.05 * r_el, r_el, 5),
             ],
             (0.9 * r_d, 0.8 * r_el),
-            24,
+            16,
         ),
         // The top of the deltoid blends into the chest so that raising the arm stretches the shoulder.
         chain: hanging_chain(
@@ -431,7 +431,7 @@ fn arm(p: &Proportions, side: &Side) -> [Piece; 3] {
                 Station::new(fore_len, 0.8 * r_w, 1.2 * r_w, 1),
             ],
             (0.8 * r_el, 0.6 * r_w),
-            24,
+            16,
         ),
         chain: hanging_chain(
             elbow,
@@ -454,7 +454,7 @@ fn arm(p: &Proportions, side: &Side) -> [Piece; 3] {
             Station::new(0.9 * hand_len, 0.7 * half_breadth, 0.33 * thickness, 2),
         ],
         (0.5 * r_w, 0.1 * hand_len),
-        16,
+        12,
     );
     hand_loft.exponent = 2.5;
     let hand = Piece {
@@ -502,7 +502,7 @@ fn leg(p: &Proportions, side: &Side) -> [Piece; 3] {
                 Station::new(thigh_len, 0.97 * r_k, 0.97 * r_k, 6),
             ],
             (0.02 * k, 0.7 * r_k),
-            28,
+            20,
         ),
         chain: hanging_chain(
             hip,
@@ -525,7 +525,7 @@ fn leg(p: &Proportions, side: &Side) -> [Piece; 3] {
                 Station::new(shank_len, 1.15 * r_a, r_a, 2),
             ],
             (0.6 * r_k, 0.8 * r_a),
-            28,
+            20,
         ),
         chain: hanging_chain(
             knee,
@@ -559,7 +559,7 @@ fn leg(p: &Proportions, side: &Side) -> [Piece; 3] {
             start_cap_m: FOOT_CAP * foot_len,
             end_cap_m: FOOT_CAP * foot_len,
             cap_rings: 3,
-            ring_vertices: 20,
+            ring_vertices: 16,
             exponent: 3.0,
         },
         chain: Chain {
