@@ -96,12 +96,17 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     };
     let mut best = f64::INFINITY;
     let mut sweep = None;
+    let mut phases = bodyscan_sensors::SweepTimings::default();
     for _ in 0..DUMP_REPEATS {
         let mut run = LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, frozen.clone());
         let _ = run.sweep(k - 1);
         let t0 = Instant::now();
         let s = run.sweep(k);
-        best = best.min(t0.elapsed().as_secs_f64());
+        let wall = t0.elapsed().as_secs_f64();
+        if wall < best {
+            best = wall;
+            phases = s.timings;
+        }
         sweep = Some(std::hint::black_box(s));
     }
     let sweep = sweep.context("no repeat ran")?;
@@ -128,6 +133,13 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
         rays: check.rays,
         ..sweep
     };
+    println!(
+        "dump sweep phases (best run): plan {:.2} ms, pose {:.2} ms, cast {:.2} ms, assemble {:.2} ms",
+        phases.plan_s * 1e3,
+        phases.pose_s * 1e3,
+        phases.cast_s * 1e3,
+        phases.assemble_s * 1e3
+    );
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let world = setup.world.triangles_at(sweep.t_start);
     bodyscan_export::write_glb(&dir.join("world.glb"), &world.positions, &world.triangles)?;

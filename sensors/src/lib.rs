@@ -12,6 +12,6 @@ pub use observe::{observe_people, PersonObservation};
 pub use profile::{Laser, ProfileError, RotatingLidarProfile};
 pub use rotating::{LidarSettings, RotatingLidar};
 pub use sweep::{
-    scan_sweep, LidarCaster, ScanSettings, Sweep, SweepPoint, SweepStats,
+    scan_sweep, LidarCaster, ScanSettings, Sweep, SweepPoint, SweepStats, SweepTimings,
     DEFAULT_MAX_POSE_ERROR_NANOS,
 };

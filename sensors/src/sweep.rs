@@ -98,6 +98,19 @@ pub struct SweepStats {
     pub max_pose_error_nanos: Nanos,
 }
 
+/// Wall time of each phase of one sweep, seconds (for benchmarks; never part of any output).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SweepTimings {
+    /// Deciding which columns can reach whom.
+    pub plan_s: f64,
+    /// Posing people and refitting their BVHs.
+    pub pose_s: f64,
+    /// Casting the rays (and, on a static sensor's first sweep, recording its rays and background hits).
+    pub cast_s: f64,
+    /// Assembling the organised cloud and its counts.
+    pub assemble_s: f64,
+}
+
 /// A whole sweep: the organised cloud, ring-major (`points[ring * columns + column]`).
 #[derive(Clone, Debug)]
 pub struct Sweep {
@@ -122,6 +135,8 @@ pub struct Sweep {
     pub points_per_person: Vec<u32>,
     /// Counters.
     pub stats: SweepStats,
+    /// Phase times.
+    pub timings: SweepTimings,
 }
 
 /// Where a person's reach circle lies from the sensor: azimuth and angular half-width (sensor frame), or
@@ -177,6 +192,9 @@ struct StaticRays {
     rays: Vec<Ray>,
     /// Each ray's hit on the static world.
     background: Vec<Option<Hit>>,
+    /// Each ray's outcome from the static world alone, when there is no noise (it is then the same every
+    /// sweep).
+    outcomes: Option<Vec<RayOutcome>>,
 }
 
 /// Counters one column contributes.
@@ -224,6 +242,16 @@ impl<'w> LidarCaster<'w> {
 
     /// Casts sweep `sweep`.
     pub fn sweep(&mut self, sweep: u64) -> Sweep {
+        let clock = std::time::Instant::now();
+        let mut lap = {
+            let mut last = 0.0;
+            move || {
+                let now = clock.elapsed().as_secs_f64();
+                let dt = now - last;
+                last = now;
+                dt
+            }
+        };
         let (lidar, track, world) = (self.lidar, self.track, self.world);
         let settings = &self.settings;
         let t_start = lidar.sweep_start(sweep);
@@ -330,6 +358,7 @@ impl<'w> LidarCaster<'w> {
             })
             .collect();
 
+        let plan_s = lap();
         // Pose everyone some column can reach, once per pose time; keep a pose while the state is unchanged.
         let mut slots: BTreeMap<(usize, usize), usize> = BTreeMap::new();
         for plan in &plans {
@@ -421,6 +450,7 @@ impl<'w> LidarCaster<'w> {
             })
             .collect();
 
+        let pose_s = lap();
         let profile = lidar.profile();
         let noise = lidar.noise();
         let resolution = profile.range_resolution_m;
@@ -437,15 +467,74 @@ impl<'w> LidarCaster<'w> {
                 max_range,
             )
         };
-        // A static sensor's first sweep records its rays and their static hits for all later sweeps.
+        // The ray's outcome before any hit: a miss stamped with its ring and firing time.
+        let unhit = |plan: &ColumnPlan, laser: &crate::profile::Laser| RayOutcome {
+            point: SweepPoint {
+                position: Vec3::NAN,
+                range_m: f32::NAN,
+                intensity: 0.0,
+                time_s: seconds_from_nanos(plan.t_nanos + laser.firing_offset_nanos - t_start)
+                    as f32,
+                instance: 0,
+                part: 0,
+                ring: laser.ring,
+            },
+            hit_distance_m: f32::INFINITY,
+        };
+        // What the sensor reports for `hit` measured at `range` (noise already added): quantised, gated by
+        // the range limits, in the sensor frame at the firing instant. `None` = no return.
+        let measure =
+            |out: &mut RayOutcome, hit: &Hit, range: f32, ray: &Ray, plan: &ColumnPlan| -> bool {
+                out.hit_distance_m = hit.t;
+                let range = if resolution > 0.0 {
+                    (range / resolution).round() * resolution
+                } else {
+                    range
+                };
+                if !(min_range..=max_range).contains(&range) {
+                    return false;
+                }
+                out.point = SweepPoint {
+                    position: plan.sensor_from_world.transform_point3(ray.at(range)),
+                    range_m: range,
+                    intensity: hit.reflectance * hit.cos_incidence / (hit.t * hit.t),
+                    instance: hit.instance,
+                    part: hit.part,
+                    ..out.point
+                };
+                true
+            };
+        // A static sensor's first sweep records its rays and their static hits for all later sweeps, and
+        // without noise also each ray's whole background outcome.
         if track.is_static() && self.static_rays.is_none() {
             let rays: Vec<Ray> = plans
                 .par_iter()
                 .flat_map_iter(|plan| lasers.iter().map(move |l| ray_of(plan, l)))
                 .collect();
             let scene = CastScene::new(&world.statics, std::iter::empty());
-            let background = rays.par_iter().map(|r| scene.cast_background(r)).collect();
-            self.static_rays = Some(StaticRays { rays, background });
+            let background: Vec<Option<Hit>> =
+                rays.par_iter().map(|r| scene.cast_background(r)).collect();
+            let outcomes = (!noise).then(|| {
+                plans
+                    .par_iter()
+                    .enumerate()
+                    .flat_map_iter(|(c, plan)| {
+                        let (rays, background) = (&rays, &background);
+                        lasers.iter().enumerate().map(move |(i, laser)| {
+                            let mut out = unhit(plan, laser);
+                            if let Some(hit) = &background[c * rings + i] {
+                                measure(&mut out, hit, hit.t, &rays[c * rings + i], plan);
+                            }
+                            out
+                        })
+                    })
+                    .collect()
+            });
+            self.static_rays = Some(StaticRays {
+                rays,
+                background,
+                outcomes,
+            });
         }
         let static_rays = self.static_rays.as_ref().filter(|_| track.is_static());
 
@@ -486,13 +575,6 @@ impl<'w> LidarCaster<'w> {
                         })
                         .map(|&slot| &*posed[slot]),
                 );
-                let mut rng = noise.then(|| {
-                    stream(
-                        settings.seed,
-                        StreamPurpose::RangeNoise,
-                        [settings.sensor_index, sweep, c as u64],
-                    )
-                });
                 let mut counts = ColumnCounts {
                     near_people: if plan.reachable.is_empty() {
                         0
@@ -501,10 +583,38 @@ impl<'w> LidarCaster<'w> {
                     },
                     max_pose_error: 0,
                 };
+                let range = c * rings..(c + 1) * rings;
+                // Static and noiseless: the background outcome is known; only people can change it.
+                if let Some((s, cached)) = static_rays.and_then(|s| Some((s, s.outcomes.as_ref()?)))
+                {
+                    column.copy_from_slice(&cached[range.clone()]);
+                    if scene.has_people() {
+                        for (i, (laser, out)) in lasers.iter().zip(column.iter_mut()).enumerate() {
+                            let (ray, back) = (&s.rays[c * rings + i], s.background[c * rings + i]);
+                            match scene.cast_people(ray, back) {
+                                Some(hit) if hit.instance != 0 => {
+                                    *out = unhit(plan, laser);
+                                    if measure(out, &hit, hit.t, ray, plan) {
+                                        let t_fire = plan.t_nanos + laser.firing_offset_nanos;
+                                        counts.max_pose_error =
+                                            counts.max_pose_error.max(t_fire.abs_diff(pose_t));
+                                    }
+                                }
+                                _ => {}
+                            }
+                        }
+                    }
+                    return counts;
+                }
+                let mut rng = noise.then(|| {
+                    stream(
+                        settings.seed,
+                        StreamPurpose::RangeNoise,
+                        [settings.sensor_index, sweep, c as u64],
+                    )
+                });
                 for (i, (laser, out)) in lasers.iter().zip(column.iter_mut()).enumerate() {
-                    let t_fire = plan.t_nanos + laser.firing_offset_nanos;
-                    out.point.ring = laser.ring;
-                    out.point.time_s = seconds_from_nanos(t_fire - t_start) as f32;
+                    *out = unhit(plan, laser);
                     let (ray, back) = match static_rays {
                         Some(s) => (s.rays[c * rings + i], s.background[c * rings + i]),
                         None => {
@@ -515,36 +625,21 @@ impl<'w> LidarCaster<'w> {
                     let Some(hit) = scene.cast_people(&ray, back) else {
                         continue;
                     };
-                    out.hit_distance_m = hit.t;
                     let mut range = hit.t;
                     if let Some(rng) = rng.as_mut() {
                         // Draw both numbers whatever happens, so one ray's outcome never shifts the next's draws.
                         let lost = rng.random::<f32>() < profile.dropout_probability;
                         let error = normal.map_or(0.0, |n| n.sample(rng));
                         if lost {
+                            out.hit_distance_m = hit.t;
                             continue;
                         }
                         range += error;
                     }
-                    if resolution > 0.0 {
-                        range = (range / resolution).round() * resolution;
-                    }
-                    if !(min_range..=max_range).contains(&range) {
-                        continue;
-                    }
-                    if hit.instance != 0 {
+                    if measure(out, &hit, range, &ray, plan) && hit.instance != 0 {
+                        let t_fire = plan.t_nanos + laser.firing_offset_nanos;
                         counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
                     }
-                    out.point = SweepPoint {
-                        // In the sensor frame at the firing instant.
-                        position: plan.sensor_from_world.transform_point3(ray.at(range)),
-                        range_m: range,
-                        intensity: hit.reflectance * hit.cos_incidence / (hit.t * hit.t),
-                        time_s: out.point.time_s,
-                        instance: hit.instance,
-                        part: hit.part,
-                        ring: laser.ring,
-                    };
                 }
                 counts
             })
@@ -553,6 +648,7 @@ impl<'w> LidarCaster<'w> {
                 max_pose_error: a.max_pose_error.max(b.max_pose_error),
             });
 
+        let cast_s = lap();
         // Ring-major assembly, one ring per task; counts summed in a fixed order, whatever the thread count.
         let mut laser_of_ring = vec![0usize; rings];
         for (i, l) in lasers.iter().enumerate() {
@@ -603,6 +699,12 @@ impl<'w> LidarCaster<'w> {
         for pose in posed {
             recycle(&mut self.spare_poses, pose);
         }
+        let timings = SweepTimings {
+            plan_s,
+            pose_s,
+            cast_s,
+            assemble_s: lap(),
+        };
         Sweep {
             index: sweep,
             t_start,
@@ -620,6 +722,7 @@ impl<'w> LidarCaster<'w> {
                 poses_built,
                 max_pose_error_nanos: counts.max_pose_error,
             },
+            timings,
         }
     }
 }

@@ -332,6 +332,11 @@ impl<'a> CastScene<'a> {
         }
     }
 
+    /// Whether any person is in this scene.
+    pub fn has_people(&self) -> bool {
+        !self.people.is_empty()
+    }
+
     /// The closest hit along `ray` within `(0, ray.t_max]`.
     #[inline]
     pub fn cast(&self, ray: &Ray) -> Option<Hit> {
