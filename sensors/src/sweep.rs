@@ -27,7 +27,7 @@ use rayon::prelude::*;
 use bodyscan_sim::geometry::{wrap_angle, Ray};
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
-use bodyscan_sim::world::{CastScene, Hit, PosedPerson, World};
+use bodyscan_sim::world::{CastScene, Hit, Motion, PosedPerson, World};
 
 use crate::mount::SensorTrack;
 use crate::rotating::RotatingLidar;
@@ -49,6 +49,9 @@ pub struct ScanSettings {
     pub freeze_people: bool,
     /// Keep each ray (world frame) in [`Sweep::rays`].
     pub keep_rays: bool,
+    /// Keep what stays true between sweeps (unchanged poses; a static sensor's rays and what they meet of
+    /// the static world and of people standing still). Off casts everything anew; the result is the same.
+    pub keep_work: bool,
 }
 
 impl ScanSettings {
@@ -60,6 +63,7 @@ impl ScanSettings {
             max_pose_error_nanos: DEFAULT_MAX_POSE_ERROR_NANOS,
             freeze_people: false,
             keep_rays: false,
+            keep_work: true,
         }
     }
 }
@@ -318,6 +322,15 @@ impl<'w> LidarCaster<'w> {
                 .collect()
         });
 
+        // What a static sensor sees of the static world and of people standing still is cast once.
+        let keep_static = settings.keep_work && track.is_static();
+        // A static sensor casts people who stand still once, with the static world (they are part of its
+        // background from then on); everyone else is cast per window.
+        let standing: Vec<bool> = world
+            .people
+            .iter()
+            .map(|p| keep_static && matches!(p.motion, Motion::Standing { .. }))
+            .collect();
         let plans: Vec<ColumnPlan> = (0..columns)
             .into_par_iter()
             .map(|c| {
@@ -330,7 +343,7 @@ impl<'w> LidarCaster<'w> {
                             pose,
                             inverse,
                             (0..world.people.len())
-                                .filter(|&i| wedges[window][i].contains(head))
+                                .filter(|&i| !standing[i] && wedges[window][i].contains(head))
                                 .collect(),
                         ),
                         _ => {
@@ -375,7 +388,7 @@ impl<'w> LidarCaster<'w> {
             .map(|&((w, p), _)| {
                 let kept = self.poses[p]
                     .as_ref()
-                    .is_some_and(|cached| cached.state == states[w][p]);
+                    .is_some_and(|cached| settings.keep_work && cached.state == states[w][p]);
                 if kept {
                     None
                 } else {
@@ -389,7 +402,9 @@ impl<'w> LidarCaster<'w> {
             .map(|(&((w, p), _), spare)| {
                 let state = &states[w][p];
                 match &self.poses[p] {
-                    Some(cached) if cached.state == *state => Arc::clone(cached),
+                    Some(cached) if settings.keep_work && cached.state == *state => {
+                        Arc::clone(cached)
+                    }
                     _ => Arc::new(PosedPerson::from_state_reusing(
                         p,
                         &world.people[p],
@@ -504,16 +519,25 @@ impl<'w> LidarCaster<'w> {
                 };
                 true
             };
+        let mut background_poses = 0;
         // A static sensor's first sweep records its rays and their static hits for all later sweeps, and
         // without noise also each ray's whole background outcome.
-        if track.is_static() && self.static_rays.is_none() {
+        if keep_static && self.static_rays.is_none() {
             let rays: Vec<Ray> = plans
                 .par_iter()
                 .flat_map_iter(|plan| lasers.iter().map(move |l| ray_of(plan, l)))
                 .collect();
-            let scene = CastScene::new(&world.statics, std::iter::empty());
-            let background: Vec<Option<Hit>> =
-                rays.par_iter().map(|r| scene.cast_background(r)).collect();
+            // Standing people never change pose: posed once, they are as static as the walls.
+            let still: Vec<PosedPerson> = world
+                .people
+                .par_iter()
+                .enumerate()
+                .filter(|&(i, _)| standing[i])
+                .map(|(i, p)| PosedPerson::new(i, p, t_start))
+                .collect();
+            background_poses = still.len() as u64;
+            let scene = CastScene::new(&world.statics, &still);
+            let background: Vec<Option<Hit>> = rays.par_iter().map(|r| scene.cast(r)).collect();
             let outcomes = (!noise).then(|| {
                 plans
                     .par_iter()
@@ -536,7 +560,7 @@ impl<'w> LidarCaster<'w> {
                 outcomes,
             });
         }
-        let static_rays = self.static_rays.as_ref().filter(|_| track.is_static());
+        let static_rays = self.static_rays.as_ref().filter(|_| keep_static);
 
         self.outcomes.clear();
         self.outcomes.resize(
@@ -592,7 +616,7 @@ impl<'w> LidarCaster<'w> {
                         for (i, (laser, out)) in lasers.iter().zip(column.iter_mut()).enumerate() {
                             let (ray, back) = (&s.rays[c * rings + i], s.background[c * rings + i]);
                             match scene.cast_people(ray, back) {
-                                Some(hit) if hit.instance != 0 => {
+                                Some(hit) if is_new_person_hit(&hit, &back) => {
                                     *out = unhit(plan, laser);
                                     if measure(out, &hit, hit.t, ray, plan) {
                                         let t_fire = plan.t_nanos + laser.firing_offset_nanos;
@@ -636,7 +660,7 @@ impl<'w> LidarCaster<'w> {
                         }
                         range += error;
                     }
-                    if measure(out, &hit, range, &ray, plan) && hit.instance != 0 {
+                    if measure(out, &hit, range, &ray, plan) && is_new_person_hit(&hit, &back) {
                         let t_fire = plan.t_nanos + laser.firing_offset_nanos;
                         counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
                     }
@@ -719,12 +743,18 @@ impl<'w> LidarCaster<'w> {
                 rays: (rings * columns) as u64,
                 returns,
                 rays_near_people: counts.near_people,
-                poses_built,
+                poses_built: poses_built + background_poses,
                 max_pose_error_nanos: counts.max_pose_error,
             },
             timings,
         }
     }
+}
+
+/// Whether `hit` is on a person cast in this window, not the ray's kept background (which may hold people
+/// standing still, whose pose is exact at every instant).
+fn is_new_person_hit(hit: &Hit, background: &Option<Hit>) -> bool {
+    hit.instance != 0 && background.is_none_or(|b| b.instance != hit.instance || b.t != hit.t)
 }
 
 /// Most spare poses a caster keeps (each is about a megabyte).

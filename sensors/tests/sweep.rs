@@ -383,3 +383,79 @@ fn intensity_is_reflectance_times_cosine_over_range_squared() {
     }
     assert!(checked > 10_000);
 }
+
+#[test]
+fn keeping_work_between_sweeps_changes_nothing() {
+    // Standing and walking people; a static sensor (which keeps rays, background and standing people) and a
+    // moving one (which keeps unchanged poses). Every sweep must equal the one cast from scratch, bit for bit.
+    let world = floor_world(vec![
+        person(
+            1,
+            Sex::Male,
+            Motion::Standing {
+                position: Vec2::new(3.0, 0.5),
+                yaw_rad: 2.0,
+            },
+        ),
+        person(
+            2,
+            Sex::Female,
+            Motion::Standing {
+                position: Vec2::new(-2.0, -2.0),
+                yaw_rad: 0.0,
+            },
+        ),
+        person(
+            3,
+            Sex::Male,
+            Motion::Walking(
+                PlanarPath::new(vec![Vec2::new(2.0, -3.0), Vec2::new(2.0, 3.0)], 1.5, true)
+                    .unwrap(),
+            ),
+        ),
+        person(
+            4,
+            Sex::Female,
+            Motion::Walking(
+                PlanarPath::new(vec![Vec2::new(-4.0, 1.0), Vec2::new(4.0, 2.0)], 1.2, true)
+                    .unwrap(),
+            ),
+        ),
+    ]);
+    let moving = SensorTrack {
+        platform: PlatformMotion::Path(
+            PlanarPath::new(vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0)], 0.5, true).unwrap(),
+        ),
+        mount: Mount::from_position_rpy_deg(Vec3::new(0.0, 0.0, SENSOR_HEIGHT_M), Vec3::ZERO),
+    };
+    for noise in [false, true] {
+        let l = lidar("velodyne_vlp16", 10.0, noise);
+        for track in [static_track(), moving.clone()] {
+            let fresh = ScanSettings {
+                keep_work: false,
+                ..settings()
+            };
+            let mut kept = bodyscan_sensors::LidarCaster::new(&l, &track, &world, settings());
+            let mut anew = bodyscan_sensors::LidarCaster::new(&l, &track, &world, fresh);
+            for k in 0..4 {
+                let (a, b) = (kept.sweep(k), anew.sweep(k));
+                assert!(a.points_per_person.iter().sum::<u32>() > 100);
+                assert_eq!(a.points_per_person, b.points_per_person, "sweep {k}");
+                for (p, q) in a.points.iter().zip(&b.points) {
+                    assert_eq!(
+                        p.position.to_array().map(f32::to_bits),
+                        q.position.to_array().map(f32::to_bits),
+                        "sweep {k}, noise {noise}"
+                    );
+                    assert_eq!(
+                        (p.instance, p.part, p.range_m.to_bits()),
+                        (q.instance, q.part, q.range_m.to_bits())
+                    );
+                }
+                for (s, t) in a.hit_distance_m.iter().zip(&b.hit_distance_m) {
+                    assert_eq!(s.to_bits(), t.to_bits());
+                }
+            }
+        }
+    }
+}
