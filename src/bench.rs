@@ -110,13 +110,32 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
         sweep = Some(std::hint::black_box(s));
     }
     let sweep = sweep.context("no repeat ran")?;
-    // The same sweep once more with its rays kept, from scratch: it must give the same hits.
+    // For comparison: the same sweep with nothing kept from the sweep before (every person posed, the
+    // static world cast for every ray).
+    let mut scratch = f64::INFINITY;
+    for _ in 0..DUMP_REPEATS {
+        let mut run = LidarCaster::new(
+            &sensor.lidar,
+            &sensor.track,
+            &setup.world,
+            ScanSettings {
+                keep_work: false,
+                ..frozen.clone()
+            },
+        );
+        let _ = run.sweep(k - 1);
+        let t0 = Instant::now();
+        std::hint::black_box(run.sweep(k));
+        scratch = scratch.min(t0.elapsed().as_secs_f64());
+    }
+    // The same sweep once more with its rays kept and nothing reused: it must give the same hits.
     let check = LidarCaster::new(
         &sensor.lidar,
         &sensor.track,
         &setup.world,
         ScanSettings {
             keep_rays: true,
+            keep_work: false,
             ..frozen
         },
     )
@@ -128,6 +147,10 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
             .map(|t| t.to_bits())
             .eq(sweep.hit_distance_m.iter().map(|t| t.to_bits())),
         "the kept-work sweep and the from-scratch sweep disagree"
+    );
+    println!(
+        "dump sweep with nothing kept from the sweep before: best of {DUMP_REPEATS}: {:.4} s",
+        scratch
     );
     let sweep = Sweep {
         rays: check.rays,
