@@ -13,7 +13,7 @@ use bodyscan_export::{
     RecorderOptions, WORLD_FRAME,
 };
 use bodyscan_sensors::{observe_people, LidarCaster, PersonObservation, ScanSettings, Sweep};
-use bodyscan_sim::human::Joint;
+use bodyscan_sim::human::{Joint, JOINT_ANGLES};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
 use bodyscan_sim::world::World;
 
@@ -292,6 +292,19 @@ fn people_labels(
                     .iter()
                     .map(|j| (j.name().to_string(), o.joints_world[j.index()].to_array()))
                     .collect(),
+                keypoints_coco17: o.keypoints_coco17.iter().map(|k| k.to_array()).collect(),
+                joint_angles_deg: JOINT_ANGLES
+                    .iter()
+                    .zip(o.joint_angles_deg)
+                    .map(|((name, ..), a)| (name.to_string(), a))
+                    .collect(),
+                foot_contact: [("left", o.foot_contact[0]), ("right", o.foot_contact[1])]
+                    .into_iter()
+                    .map(|(k, v)| (k.to_string(), v))
+                    .collect(),
+                speed_mps: o.state.speed_mps,
+                torso_yaw_world_rad: o.torso_yaw_world_rad,
+                head_yaw_world_rad: o.head_yaw_world_rad,
             }
         })
         .collect();

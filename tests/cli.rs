@@ -111,6 +111,19 @@ fn run_writes_every_channel_with_labels_that_match_the_points() {
         assert!(first["body_angle_rad"].as_f64().unwrap().abs() < 1e-4);
         assert!(first["num_points"].as_u64().unwrap() > 300);
         assert_eq!(first["joints"].as_object().unwrap().len(), 21);
+        assert_eq!(first["keypoints_coco17"].as_array().unwrap().len(), 17);
+        // Standing with arms relaxed: elbows nearly straight, both feet down, no speed.
+        let elbow = first["joint_angles_deg"]["left_elbow"].as_f64().unwrap();
+        assert!((150.0..=180.0).contains(&elbow), "left elbow {elbow}°");
+        assert_eq!(first["foot_contact"]["left"], true);
+        assert_eq!(first["foot_contact"]["right"], true);
+        assert_eq!(first["speed_mps"], 0.0);
+        // Facing the sensor (yaw 180°): torso and head too.
+        let torso = first["torso_yaw_world_rad"].as_f64().unwrap();
+        assert!(
+            (torso.abs() - std::f64::consts::PI).abs() < 1e-3,
+            "torso yaw {torso}"
+        );
         assert_eq!(people[2]["posture"], "walking");
     }
 

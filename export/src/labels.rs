@@ -14,7 +14,7 @@ use serde_json::{json, Value};
 /// Version of the label schema. Bump it when a field is added, removed or changes meaning; it is
 /// written into the `/labels/people` channel metadata (`schema_version`) and the schema's
 /// `$comment`, so readers can tell which layout a file has.
-pub const PEOPLE_LABELS_SCHEMA_VERSION: u32 = 1;
+pub const PEOPLE_LABELS_SCHEMA_VERSION: u32 = 2;
 
 /// Name of the JSON schema of [`PeopleLabels`] in MCAP files.
 pub const PEOPLE_LABELS_SCHEMA_NAME: &str = "bodyscan.PeopleLabels";
@@ -57,6 +57,21 @@ pub struct PersonLabel {
     pub num_points: u32,
     /// Joint positions in the `world` frame, metres, keyed by joint name (sorted).
     pub joints: BTreeMap<String, [f32; 3]>,
+    /// The 17 COCO keypoints in COCO order (nose, left_eye, right_eye, left_ear, right_ear, left/right
+    /// shoulder, elbow, wrist, hip, knee, ankle), `world` frame, metres.
+    pub keypoints_coco17: Vec<[f32; 3]>,
+    /// Joint angles θ = arccos(BA·BC / |BA||BC|) at B, degrees: `{side}_shoulder` (A hip, B shoulder,
+    /// C elbow), `{side}_elbow` (shoulder, elbow, wrist), `{side}_hip` (shoulder, hip, knee),
+    /// `{side}_knee` (hip, knee, ankle).
+    pub joint_angles_deg: BTreeMap<String, f32>,
+    /// Per foot (`left`, `right`): on the ground (ankle or toe within 2 cm of its standing height).
+    pub foot_contact: BTreeMap<String, bool>,
+    /// Walking speed over the floor, m/s (0 standing).
+    pub speed_mps: f32,
+    /// Heading of the chest's forward axis about world +Z, radians in (−π, π].
+    pub torso_yaw_world_rad: f32,
+    /// Heading of the head's forward axis about world +Z, radians in (−π, π].
+    pub head_yaw_world_rad: f32,
 }
 
 /// One message on `/labels/people`: all people of one sweep of one sensor.
@@ -87,6 +102,9 @@ impl PeopleLabels {
                 ("ground_distance_m", p.ground_distance_m),
                 ("yaw_world_rad", p.yaw_world_rad),
                 ("body_angle_rad", p.body_angle_rad),
+                ("speed_mps", p.speed_mps),
+                ("torso_yaw_world_rad", p.torso_yaw_world_rad),
+                ("head_yaw_world_rad", p.head_yaw_world_rad),
             ];
             if let Some((name, _)) = scalars.iter().find(|(_, v)| !v.is_finite()) {
                 return Some(format!("people[{i}].{name}"));
@@ -103,6 +121,16 @@ impl PeopleLabels {
             for (joint, v) in &p.joints {
                 if let Some(k) = v.iter().position(|c| !c.is_finite()) {
                     return Some(format!("people[{i}].joints.{joint}[{k}]"));
+                }
+            }
+            for (n, v) in p.keypoints_coco17.iter().enumerate() {
+                if let Some(k) = v.iter().position(|c| !c.is_finite()) {
+                    return Some(format!("people[{i}].keypoints_coco17[{n}][{k}]"));
+                }
+            }
+            for (name, v) in &p.joint_angles_deg {
+                if !v.is_finite() {
+                    return Some(format!("people[{i}].joint_angles_deg.{name}"));
                 }
             }
         }
@@ -132,7 +160,8 @@ pub fn people_labels_json_schema() -> Value {
         "required": [
             "id", "t_ns", "sex", "age_years", "stature_m", "mass_kg", "position_world", "position_sensor",
             "distance_m", "ground_distance_m", "yaw_world_rad", "body_angle_rad", "posture",
-            "num_points", "joints"
+            "num_points", "joints", "keypoints_coco17", "joint_angles_deg", "foot_contact", "speed_mps",
+            "torso_yaw_world_rad", "head_yaw_world_rad"
         ],
         "properties": {
             "id": {
@@ -156,7 +185,27 @@ pub fn people_labels_json_schema() -> Value {
                 "type": "object",
                 "description": "Joint positions keyed by joint name, each [x, y, z] in the world frame, metres.",
                 "additionalProperties": vec3_m("Joint position [x, y, z] in the world frame, metres.")
-            }
+            },
+            "keypoints_coco17": {
+                "type": "array",
+                "minItems": 17,
+                "maxItems": 17,
+                "description": "The 17 COCO keypoints in COCO order: nose, left_eye, right_eye, left_ear, right_ear, left_shoulder, right_shoulder, left_elbow, right_elbow, left_wrist, right_wrist, left_hip, right_hip, left_knee, right_knee, left_ankle, right_ankle; each [x, y, z] in the world frame, metres. Face points ride on the head; the others are the skeleton's joint centres.",
+                "items": vec3_m("Keypoint [x, y, z] in the world frame, metres.")
+            },
+            "joint_angles_deg": {
+                "type": "object",
+                "description": "Joint angles theta = arccos(BA.BC / |BA||BC|) at B, degrees in [0, 180], from the joint centres: {side}_shoulder (A hip, B shoulder, C elbow), {side}_elbow (A shoulder, B elbow, C wrist), {side}_hip (A shoulder, B hip, C knee), {side}_knee (A hip, B knee, C ankle); side is left or right.",
+                "additionalProperties": { "type": "number", "description": "Angle, degrees." }
+            },
+            "foot_contact": {
+                "type": "object",
+                "description": "Per foot (left, right): true while the foot is on the ground, i.e. its ankle or toe joint is within 2 cm of its standing height.",
+                "additionalProperties": { "type": "boolean", "description": "On the ground (true) or in the air (false)." }
+            },
+            "speed_mps": { "type": "number", "description": "Walking speed over the floor, metres per second (0 standing)." },
+            "torso_yaw_world_rad": { "type": "number", "description": "Heading of the chest's forward axis about world +Z, radians in (-pi, pi]." },
+            "head_yaw_world_rad": { "type": "number", "description": "Heading of the head's forward axis about world +Z, radians in (-pi, pi]." }
         }
     });
     json!({
@@ -210,6 +259,14 @@ mod tests {
                 posture: "standing".to_string(),
                 num_points: 42,
                 joints,
+                keypoints_coco17: vec![[1.0, 2.0, 1.6]; 17],
+                joint_angles_deg: [("left_elbow".to_string(), 170.0)].into_iter().collect(),
+                foot_contact: [("left".to_string(), true), ("right".to_string(), false)]
+                    .into_iter()
+                    .collect(),
+                speed_mps: 1.3,
+                torso_yaw_world_rad: 0.2,
+                head_yaw_world_rad: 0.3,
             }],
         }
     }
@@ -280,6 +337,11 @@ mod tests {
             Value::String(_) => {
                 if schema.get("type").and_then(Value::as_str) != Some("string") {
                     problems.push(format!("{at} is a string but the schema says otherwise"));
+                }
+            }
+            Value::Bool(_) => {
+                if schema.get("type").and_then(Value::as_str) != Some("boolean") {
+                    problems.push(format!("{at} is a boolean but the schema says otherwise"));
                 }
             }
             other => problems.push(format!("{at} has unexpected JSON value {other}")),

@@ -5,7 +5,7 @@
 use glam::Vec3;
 
 use bodyscan_sim::geometry::wrap_angle;
-use bodyscan_sim::human::Joint;
+use bodyscan_sim::human::{foot_contact, joint_angles_deg, segment_yaw_rad, Joint};
 use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::{PersonState, World};
 
@@ -39,6 +39,16 @@ pub struct PersonObservation {
     pub body_angle_rad: f32,
     /// Points of this sweep on this person.
     pub num_points: u32,
+    /// COCO-17 keypoints, world frame, metres, in `bodyscan_sim::human::COCO17_NAMES` order.
+    pub keypoints_coco17: [Vec3; 17],
+    /// Seed 000's joint angles, degrees, in `bodyscan_sim::human::JOINT_ANGLES` order.
+    pub joint_angles_deg: [f32; 8],
+    /// Left and right foot on the ground.
+    pub foot_contact: [bool; 2],
+    /// Heading of the chest's forward axis about world +Z, radians in (−π, π].
+    pub torso_yaw_world_rad: f32,
+    /// Heading of the head's forward axis about world +Z, radians in (−π, π].
+    pub head_yaw_world_rad: f32,
 }
 
 /// Observations of every person in the world for `sweep`, in the world's person order.
@@ -65,6 +75,9 @@ pub fn observe_people(
                 t = lidar.time_facing(sweep.index, p.y.atan2(p.x));
             }
             let state = person.state_at(t);
+            let skeleton = person.skeleton(&state);
+            let world_from_body = state.world_from_body();
+            let joints_world = skeleton.joints.map(|j| world_from_body.transform_point3(j));
             let world_from_sensor = track.world_from_sensor(t);
             let sensor_origin: Vec3 = world_from_sensor.translation.into();
             let position_world = state.position;
@@ -75,7 +88,19 @@ pub fn observe_people(
                 person: i,
                 id: person.id,
                 t_nanos: t,
-                joints_world: person.joints_world(&state),
+                joints_world,
+                keypoints_coco17: person
+                    .face
+                    .coco17(&skeleton)
+                    .map(|k| world_from_body.transform_point3(k)),
+                joint_angles_deg: joint_angles_deg(&skeleton.joints),
+                foot_contact: foot_contact(&skeleton.joints, &person.body.rest_joints),
+                torso_yaw_world_rad: wrap_angle(
+                    state.yaw_rad + segment_yaw_rad(&skeleton, Joint::Chest),
+                ),
+                head_yaw_world_rad: wrap_angle(
+                    state.yaw_rad + segment_yaw_rad(&skeleton, Joint::Head),
+                ),
                 position_world,
                 position_sensor,
                 distance_m: to_sensor.length(),

@@ -7,7 +7,10 @@ use glam::{Affine3A, Vec2, Vec3};
 
 use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
-use crate::human::{gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, Joint, Pose};
+use crate::human::{
+    gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, FaceLandmarks, Joint, Pose,
+    PosedSkeleton,
+};
 use crate::motion::PlanarPath;
 use crate::time::{seconds_from_nanos, Nanos};
 
@@ -100,6 +103,8 @@ pub struct Person {
     bvh: Arc<RefitBvh>,
     /// Reflectance of each body triangle (from its part), shared by every pose.
     triangle_reflectance: Arc<[f32]>,
+    /// Where the face keypoints sit on this body's head.
+    pub face: FaceLandmarks,
 }
 
 /// A person's state at one instant.
@@ -135,6 +140,7 @@ impl Person {
         clothing_reflectance: f32,
     ) -> Person {
         let bvh = Arc::new(RefitBvh::build(&body.positions, &body.triangles));
+        let face = FaceLandmarks::of(&body);
         let mut person = Person {
             id,
             body,
@@ -143,6 +149,7 @@ impl Person {
             clothing_reflectance,
             bvh,
             triangle_reflectance: Arc::from(Vec::new()),
+            face,
         };
         person.triangle_reflectance = person
             .body
@@ -199,10 +206,14 @@ impl Person {
     /// Joint centres at a state, world frame, metres (no skinning: cheap enough for every label).
     pub fn joints_world(&self, state: &PersonState) -> [Vec3; Joint::COUNT] {
         let world_from_body = state.world_from_body();
-        self.body
-            .pose_skeleton(&state.pose)
+        self.skeleton(state)
             .joints
             .map(|j| world_from_body.transform_point3(j))
+    }
+
+    /// The posed skeleton at a state, body frame.
+    pub fn skeleton(&self, state: &PersonState) -> PosedSkeleton {
+        self.body.pose_skeleton(&state.pose)
     }
 
     /// Reflectance of a body part of this person.

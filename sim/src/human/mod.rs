@@ -11,6 +11,7 @@
 
 mod body;
 mod gait;
+mod landmarks;
 mod loft;
 mod measure;
 mod phenotype;
@@ -23,6 +24,10 @@ mod tests;
 
 pub use body::BodyModel;
 pub use gait::{gait_stride_m, standing_pose, walking_pose};
+pub use landmarks::{
+    foot_contact, joint_angles_deg, segment_yaw_rad, FaceLandmarks, COCO17_NAMES,
+    FOOT_CONTACT_TOLERANCE_M, JOINT_ANGLES,
+};
 pub use measure::{measure, BodyMeasurements};
 pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
 pub use pose::{Pose, PosedSkeleton};
