@@ -10,13 +10,18 @@ use rand_distr::{Distribution, Normal};
 
 use bodyscan_sensors::{LidarSettings, Mount, PlatformMotion, RotatingLidar, SensorTrack};
 use bodyscan_sim::geometry::TriangleMesh;
-use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};
+use bodyscan_sim::human::{
+    Arms, Exercise, Phenotype, PostureKind, PostureSchedule, ProceduralBody, Sex,
+};
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
-use crate::scenario::{CrowdSpec, EnvironmentKind, LoadedScenario, PersonSpec, WalkSpec};
+use crate::scenario::{
+    ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PersonSpec, PostureName, PostureStepSpec,
+    WalkSpec,
+};
 
 /// One sensor of the run.
 pub struct SensorSetup {
@@ -152,6 +157,18 @@ fn build_statics(loaded: &LoadedScenario) -> anyhow::Result<bodyscan_sim::world:
             builder.add(&along_y, &at_x, e.wall_reflectance);
         }
     }
+    for b in &e.boxes {
+        let [x, y, z] = b.size_m;
+        let placement = Affine3A::from_rotation_translation(
+            Quat::from_rotation_z(b.yaw_deg.to_radians()),
+            Vec3::new(b.position_m[0], b.position_m[1], 0.5 * z),
+        );
+        builder.add(
+            &TriangleMesh::cuboid(Vec3::new(x, y, z) * 0.5),
+            &placement,
+            b.reflectance,
+        );
+    }
     for (i, prop) in e.props.iter().enumerate() {
         let file = loaded.base_dir.join(&prop.file);
         let mesh = bodyscan_sim::props::load_gltf(&file)
@@ -166,6 +183,31 @@ fn build_statics(loaded: &LoadedScenario) -> anyhow::Result<bodyscan_sim::world:
     Ok(builder.build())
 }
 
+fn posture_kind(step: &PostureStepSpec) -> PostureKind {
+    let arms = match step.arms {
+        ArmsName::Left => Arms::Left,
+        ArmsName::Right => Arms::Right,
+        ArmsName::Both => Arms::Both,
+    };
+    let exercise = |movement, default_range| PostureKind::Exercise {
+        movement,
+        arms,
+        range_deg: step.range_deg.unwrap_or(default_range),
+        period_s: step.period_s,
+    };
+    match step.posture {
+        PostureName::Standing => PostureKind::Standing,
+        PostureName::SittingChair => PostureKind::SittingChair,
+        PostureName::SittingFloor => PostureKind::SittingFloor,
+        PostureName::Reaching => PostureKind::Reaching,
+        PostureName::Squatting => PostureKind::Squatting,
+        PostureName::Lying => PostureKind::Lying,
+        PostureName::ShoulderAbduction => exercise(Exercise::ShoulderAbduction, 170.0),
+        PostureName::ShoulderFlexion => exercise(Exercise::ShoulderFlexion, 170.0),
+        PostureName::ElbowFlexion => exercise(Exercise::ElbowFlexion, 140.0),
+    }
+}
+
 fn listed_person(p: &PersonSpec, id: u32) -> anyhow::Result<Person> {
     let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
     let stature_m = p.stature_m.unwrap_or(mean_stature);
@@ -177,6 +219,18 @@ fn listed_person(p: &PersonSpec, id: u32) -> anyhow::Result<Person> {
     };
     let motion = match (&p.walk, p.position_m) {
         (Some(w), _) => Motion::Walking(path_of(w)),
+        (None, Some(pos)) if !p.postures.is_empty() => Motion::Performing {
+            position: Vec2::from(pos),
+            yaw_rad: p.yaw_deg.to_radians(),
+            schedule: PostureSchedule::new(
+                p.postures
+                    .iter()
+                    .map(|s| (s.at_s, posture_kind(s)))
+                    .collect(),
+                p.transition_s,
+            )
+            .context("posture starts must increase")?,
+        },
         (None, Some(pos)) => Motion::Standing {
             position: Vec2::from(pos),
             yaw_rad: p.yaw_deg.to_radians(),

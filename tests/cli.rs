@@ -265,6 +265,27 @@ fn bad_scenarios_are_rejected_with_file_line_column_and_key() {
         &[],
         &["people[1]", "position_m"],
     );
+    // Postures out of order, and a walker with postures.
+    rejects(
+        &SMALL.replace(
+            "position_m = [-2.0, 1.5]",
+            "position_m = [-2.0, 1.5]\npostures = [{ posture = \"squatting\", at_s = 2.0 }, { posture = \"lying\", at_s = 1.0 }]",
+        ),
+        &[],
+        &["people[1].postures[1].at_s", "increasing"],
+    );
+    rejects(
+        &SMALL.replace(
+            "speed_mps = 1.4 }",
+            "speed_mps = 1.4 }\npostures = [{ posture = \"sitting_dog\", at_s = 0.0 }]",
+        ),
+        &[],
+        &[
+            "people[2].postures[0].posture",
+            "unknown variant",
+            "sitting_chair",
+        ],
+    );
     // Not TOML at all.
     rejects("duration_s = = 2", &[], &["bad.toml:1:", "not valid TOML"]);
     // Overrides are checked like the file and named as such.
@@ -402,7 +423,11 @@ fn profiles_lists_the_built_in_sensors() {
 
 #[test]
 fn shipped_scenarios_load() {
-    for scene in ["scenes/quickstart.toml", "scenes/bench_hall.toml"] {
+    for scene in [
+        "scenes/quickstart.toml",
+        "scenes/bench_hall.toml",
+        "scenes/seed000_rehab.toml",
+    ] {
         let out =
             std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));
         let path = repo().join(scene);

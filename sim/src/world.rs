@@ -9,7 +9,7 @@ use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
 use crate::human::{
     gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, FaceLandmarks, Joint, Pose,
-    PosedSkeleton,
+    PosedSkeleton, PostureKind, PostureSchedule,
 };
 use crate::motion::PlanarPath;
 use crate::time::{seconds_from_nanos, Nanos};
@@ -66,15 +66,27 @@ pub enum Motion {
     Standing { position: Vec2, yaw_rad: f32 },
     /// Walking along a path, facing the direction of travel; stands at the end of an open path.
     Walking(PlanarPath),
+    /// At a floor point facing `yaw_rad`, going through a timed sequence of postures (sitting, squatting,
+    /// exercises…).
+    Performing {
+        /// Floor point, world frame, metres.
+        position: Vec2,
+        /// Facing, radians counter-clockwise from world +x.
+        yaw_rad: f32,
+        /// What to do when (times in seconds from the scenario start).
+        schedule: PostureSchedule,
+    },
 }
 
 /// What a person does at an instant (labels use these names).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Posture {
     /// Upright, not moving.
     Standing,
     /// Walking gait.
     Walking,
+    /// A posture of a schedule, with the time since it began, seconds.
+    Held(PostureKind, f32),
 }
 
 impl Posture {
@@ -83,6 +95,7 @@ impl Posture {
         match self {
             Posture::Standing => "standing",
             Posture::Walking => "walking",
+            Posture::Held(kind, _) => kind.name(),
         }
     }
 }
@@ -188,6 +201,22 @@ impl Person {
                     pose,
                 }
             }
+            Motion::Performing {
+                position,
+                yaw_rad,
+                schedule,
+            } => {
+                let t_s = seconds_from_nanos(t_nanos) as f32;
+                let (kind, pose) = schedule.pose_at(&self.body, t_s);
+                let (_, into_s) = schedule.posture_at(t_s);
+                PersonState {
+                    position: position.extend(0.0),
+                    yaw_rad: *yaw_rad,
+                    speed_mps: 0.0,
+                    posture: Posture::Held(kind, into_s),
+                    pose,
+                }
+            }
         }
     }
 
@@ -195,7 +224,8 @@ impl Person {
     /// bodyscan produces (walking strides, reaching up, lying down), metres. Used to decide cheaply which
     /// people a group of rays can reach; too small would lose hits, so it is generous.
     pub fn reach_radius_m(&self) -> f32 {
-        0.8 * self.body.phenotype.stature_m + 0.05
+        // Arms straight up reach 1.3 statures, 0.8 from the centre; lying spreads ±0.55.
+        0.9 * self.body.phenotype.stature_m + 0.05
     }
 
     /// Centre of the reach sphere at a state, world frame.

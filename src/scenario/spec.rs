@@ -76,6 +76,25 @@ pub struct Environment {
     /// Static meshes from glTF files.
     #[serde(default)]
     pub props: Vec<PropSpec>,
+    /// Boxes standing on the floor (a chair seat, a table, a cupboard).
+    #[serde(default)]
+    pub boxes: Vec<BoxSpec>,
+}
+
+/// A box standing on the floor.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Edge lengths along its own x, y and z, metres.
+    pub size_m: [f32; 3],
+    /// Floor point under its centre (world x, y), metres.
+    pub position_m: [f32; 2],
+    /// Turn about world +Z, degrees.
+    #[serde(default)]
+    pub yaw_deg: f32,
+    /// Diffuse reflectance, [0, 1].
+    #[serde(default = "half")]
+    pub reflectance: f32,
 }
 
 impl Default for Environment {
@@ -88,6 +107,7 @@ impl Default for Environment {
             floor_reflectance: default_floor_reflectance(),
             wall_reflectance: default_wall_reflectance(),
             props: Vec::new(),
+            boxes: Vec::new(),
         }
     }
 }
@@ -178,6 +198,76 @@ pub struct PersonSpec {
     /// Diffuse reflectance of skin, [0, 1].
     #[serde(default = "default_skin")]
     pub skin_reflectance: f32,
+    /// Postures in time order, for a person at `position_m` (not walking).
+    #[serde(default)]
+    pub postures: Vec<PostureStepSpec>,
+    /// Length of each change of posture, seconds.
+    #[serde(default = "default_transition")]
+    pub transition_s: f32,
+}
+
+fn default_transition() -> f32 {
+    0.8
+}
+
+/// Posture names in scenarios.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PostureName {
+    /// Upright, arms relaxed.
+    Standing,
+    /// On a chair (thighs level at knee height: put a box of that height under them).
+    SittingChair,
+    /// On the floor, legs straight ahead.
+    SittingFloor,
+    /// Both arms forward and up.
+    Reaching,
+    /// A deep squat.
+    Squatting,
+    /// On the back on the floor.
+    Lying,
+    /// Seed 000: arms raised sideways and back.
+    ShoulderAbduction,
+    /// Seed 000: arms raised forwards and back.
+    ShoulderFlexion,
+    /// Seed 000: forearms raised and back.
+    ElbowFlexion,
+}
+
+/// One step of a posture sequence.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PostureStepSpec {
+    /// The posture.
+    pub posture: PostureName,
+    /// When it starts, seconds from the scenario start.
+    pub at_s: f32,
+    /// Exercises: full range, degrees (default 170 for the shoulder, 140 for the elbow).
+    #[serde(default)]
+    pub range_deg: Option<f32>,
+    /// Exercises: one repetition out and back, seconds.
+    #[serde(default = "default_period")]
+    pub period_s: f32,
+    /// Exercises: `left`, `right` or `both` arms.
+    #[serde(default)]
+    pub arms: ArmsName,
+}
+
+/// Which arms an exercise moves.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ArmsName {
+    /// The left arm.
+    Left,
+    /// The right arm.
+    Right,
+    /// Both arms.
+    #[default]
+    Both,
+}
+
+fn default_period() -> f32 {
+    4.0
 }
 
 fn default_age() -> f32 {
@@ -399,6 +489,14 @@ impl Scenario {
             1.0,
             "",
         );
+        for (i, b) in e.boxes.iter().enumerate() {
+            let path = env.key("boxes").index(i);
+            for (k, v) in b.size_m.iter().enumerate() {
+                c.range(path.key("size_m").index(k), *v, 0.01, 100.0, " m");
+            }
+            c.finite(path.key("position_m"), &b.position_m);
+            c.range(path.key("reflectance"), b.reflectance, 0.0, 1.0, "");
+        }
         for (i, p) in e.props.iter().enumerate() {
             let path = env.key("props").index(i);
             let file = base_dir.join(&p.file);
@@ -439,6 +537,27 @@ impl Scenario {
                 1.0,
                 "",
             );
+            for (k, step) in p.postures.iter().enumerate() {
+                let at = path.key("postures").index(k);
+                c.range(at.key("at_s"), step.at_s, 0.0, 86_400.0, " s");
+                if k > 0 && step.at_s <= p.postures[k - 1].at_s {
+                    c.problems.push(Problem::new(
+                        at.key("at_s"),
+                        "postures must start in increasing time order",
+                    ));
+                }
+                if let Some(r) = step.range_deg {
+                    c.range(at.key("range_deg"), r, 1.0, 180.0, "°");
+                }
+                c.range(at.key("period_s"), step.period_s, 0.2, 600.0, " s");
+            }
+            c.range(path.key("transition_s"), p.transition_s, 0.0, 10.0, " s");
+            if !p.postures.is_empty() && p.walk.is_some() {
+                c.problems.push(Problem::new(
+                    path.key("postures"),
+                    "a person with postures stays at position_m: remove walk",
+                ));
+            }
             match (&p.position_m, &p.walk) {
                 (Some(pos), None) => c.finite(path.key("position_m"), pos),
                 (None, Some(w)) => c.walk(&path.key("walk"), w, 4.0),

@@ -16,6 +16,7 @@ mod loft;
 mod measure;
 mod phenotype;
 mod pose;
+mod postures;
 mod proportions;
 mod shape;
 mod skeleton;
@@ -31,5 +32,6 @@ pub use landmarks::{
 pub use measure::{measure, BodyMeasurements};
 pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
 pub use pose::{Pose, PosedSkeleton};
+pub use postures::{blend, posture_pose, Arms, Exercise, PostureKind, PostureSchedule};
 pub use shape::ProceduralBody;
 pub use skeleton::{BodyPart, Joint};

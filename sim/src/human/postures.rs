@@ -1,0 +1,401 @@
+//! Postures beyond walking — seed 002's five (standing, sitting on a chair, reaching, squatting, sitting on
+//! the floor), lying (a fall), and seed 000's rehabilitation exercises — as joint rotations on the
+//! canonical skeleton, settled on the floor for the body at hand.
+//!
+//! Angles use the gait module's conventions: flexion swings a hanging segment forward (+x, a rotation about
+//! −y), abduction swings an arm out to its own side.
+
+use std::f32::consts::{FRAC_PI_2, TAU};
+
+use glam::{Affine3A, Quat, Vec3};
+
+use super::body::BodyModel;
+use super::gait::standing_pose;
+use super::pose::Pose;
+use super::skeleton::Joint;
+
+/// A held posture, or an exercise swept over time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PostureKind {
+    /// Upright, arms relaxed.
+    Standing,
+    /// On a chair: hips and knees at 90°, feet on the floor, thighs level at knee height.
+    SittingChair,
+    /// On the floor: hips at 90°, legs straight ahead, hands resting on the thighs.
+    SittingFloor,
+    /// Standing, both arms reaching forward and up (shoulders flexed 120°).
+    Reaching,
+    /// A deep squat: hips 110°, knees 120°, heels down, arms forward for balance.
+    Squatting,
+    /// On the back on the floor, head towards the body's −x.
+    Lying,
+    /// Seed 000's exercise: an arm (or both) swept from 0 to `range_deg` and back every `period_s`; a
+    /// resting arm hangs relaxed.
+    Exercise {
+        /// Which movement.
+        movement: Exercise,
+        /// Which arm(s).
+        arms: Arms,
+        /// Full range, degrees.
+        range_deg: f32,
+        /// One repetition (out and back), seconds.
+        period_s: f32,
+    },
+}
+
+/// Which arms an exercise moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Arms {
+    /// The left arm.
+    Left,
+    /// The right arm (seed 000's subject used his right).
+    Right,
+    /// Both, mirrored.
+    Both,
+}
+
+impl Arms {
+    /// Whether the arm on side `sign` (+1 left, −1 right) moves.
+    fn moves(self, sign: f32) -> bool {
+        match self {
+            Arms::Left => sign > 0.0,
+            Arms::Right => sign < 0.0,
+            Arms::Both => true,
+        }
+    }
+}
+
+/// Seed 000's rehabilitation movements.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Exercise {
+    /// Arms raised sideways.
+    ShoulderAbduction,
+    /// Arms raised forwards.
+    ShoulderFlexion,
+    /// Forearms raised, upper arms hanging.
+    ElbowFlexion,
+}
+
+impl Exercise {
+    /// Label name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Exercise::ShoulderAbduction => "shoulder_abduction",
+            Exercise::ShoulderFlexion => "shoulder_flexion",
+            Exercise::ElbowFlexion => "elbow_flexion",
+        }
+    }
+}
+
+impl PostureKind {
+    /// Label name (`posture` in `/labels/people`).
+    pub fn name(self) -> &'static str {
+        match self {
+            PostureKind::Standing => "standing",
+            PostureKind::SittingChair => "sitting_chair",
+            PostureKind::SittingFloor => "sitting_floor",
+            PostureKind::Reaching => "reaching",
+            PostureKind::Squatting => "squatting",
+            PostureKind::Lying => "lying",
+            PostureKind::Exercise { .. } => "exercise",
+        }
+    }
+
+    /// The commanded exercise angle `t_s` into the posture, degrees: 0 → range → 0 along half a cosine.
+    pub fn exercise_angle_deg(self, t_s: f32) -> Option<f32> {
+        match self {
+            PostureKind::Exercise {
+                range_deg,
+                period_s,
+                ..
+            } => Some(range_deg * 0.5 * (1.0 - (TAU * t_s / period_s.max(1e-3)).cos())),
+            _ => None,
+        }
+    }
+}
+
+fn deg(d: f32) -> f32 {
+    d.to_radians()
+}
+
+fn flexion(angle_rad: f32) -> Quat {
+    Quat::from_rotation_y(-angle_rad)
+}
+
+fn abduction(sign: f32, angle_rad: f32) -> Quat {
+    Quat::from_rotation_x(sign * angle_rad)
+}
+
+const ARMS: [(f32, Joint, Joint); 2] = [
+    (1.0, Joint::LeftShoulder, Joint::LeftElbow),
+    (-1.0, Joint::RightShoulder, Joint::RightElbow),
+];
+const LEGS: [(Joint, Joint, Joint); 2] = [
+    (Joint::LeftHip, Joint::LeftKnee, Joint::LeftAnkle),
+    (Joint::RightHip, Joint::RightKnee, Joint::RightAnkle),
+];
+
+/// Sets hip flexion, knee flexion and ankle (foot pitch relative to the shank) on both legs.
+fn legs(pose: &mut Pose, hip: f32, knee: f32, ankle: f32) {
+    for (h, k, a) in LEGS {
+        pose.set(h, flexion(hip));
+        pose.set(k, flexion(-knee));
+        pose.set(a, flexion(ankle));
+    }
+}
+
+/// The pose of `kind`, `t_s` seconds into it, for `body`, resting on the floor (its lowest skin point at
+/// z = 0 of the body frame).
+pub fn posture_pose(body: &BodyModel, kind: PostureKind, t_s: f32) -> Pose {
+    let mut pose = standing_pose();
+    match kind {
+        PostureKind::Standing => {}
+        PostureKind::SittingChair => {
+            legs(&mut pose, deg(90.0), deg(90.0), 0.0);
+            for (sign, shoulder, elbow) in ARMS {
+                pose.set(shoulder, flexion(deg(20.0)) * abduction(sign, deg(8.0)));
+                pose.set(elbow, flexion(deg(70.0)));
+            }
+        }
+        PostureKind::SittingFloor => {
+            legs(&mut pose, deg(90.0), 0.0, deg(-10.0));
+            for (sign, shoulder, elbow) in ARMS {
+                pose.set(shoulder, flexion(deg(25.0)) * abduction(sign, deg(10.0)));
+                pose.set(elbow, flexion(deg(60.0)));
+            }
+        }
+        PostureKind::Reaching => {
+            for (sign, shoulder, elbow) in ARMS {
+                pose.set(shoulder, flexion(deg(120.0)) * abduction(sign, deg(5.0)));
+                pose.set(elbow, flexion(deg(5.0)));
+            }
+        }
+        PostureKind::Squatting => {
+            // Shank forward of vertical by hip − knee flexion (110 − 120 = −10°... tipped 10° forward); the
+            // ankle brings the foot back flat.
+            legs(&mut pose, deg(110.0), deg(120.0), deg(10.0));
+            pose.set(Joint::Spine, flexion(deg(-25.0)));
+            for (sign, shoulder, elbow) in ARMS {
+                pose.set(shoulder, flexion(deg(80.0)) * abduction(sign, deg(10.0)));
+                pose.set(elbow, flexion(deg(20.0)));
+            }
+        }
+        PostureKind::Lying => {
+            // The whole body turns about the pelvis: up becomes −x, front becomes up.
+            pose.set(Joint::Pelvis, Quat::from_rotation_y(-FRAC_PI_2));
+        }
+        PostureKind::Exercise { movement, arms, .. } => {
+            let a = deg(kind.exercise_angle_deg(t_s).unwrap_or(0.0));
+            for (sign, shoulder, elbow) in ARMS.into_iter().filter(|(sign, ..)| arms.moves(*sign)) {
+                match movement {
+                    Exercise::ShoulderAbduction => pose.set(shoulder, abduction(sign, a)),
+                    Exercise::ShoulderFlexion => pose.set(shoulder, flexion(a)),
+                    Exercise::ElbowFlexion => {
+                        pose.set(shoulder, Quat::IDENTITY);
+                        pose.set(elbow, flexion(a));
+                    }
+                }
+            }
+        }
+    }
+    settle(body, &mut pose);
+    pose
+}
+
+/// Moves the pose down (or up) so that its lowest skin point touches the floor.
+fn settle(body: &BodyModel, pose: &mut Pose) {
+    pose.root_offset = Vec3::ZERO;
+    let skeleton = body.pose_skeleton(pose);
+    let mut skin = Vec::with_capacity(body.positions.len());
+    body.skin_into(&skeleton, &Affine3A::IDENTITY, &mut skin);
+    let lowest = skin.iter().map(|v| v.z).fold(f32::INFINITY, f32::min);
+    if lowest.is_finite() {
+        pose.root_offset = Vec3::new(0.0, 0.0, -lowest);
+    }
+}
+
+/// Blends two poses: each joint rotation along the shorter arc, the root offset linearly; `w` in [0, 1].
+pub fn blend(a: &Pose, b: &Pose, w: f32) -> Pose {
+    let w = w.clamp(0.0, 1.0);
+    let mut out = *a;
+    for (o, (ra, rb)) in out
+        .local_rotations
+        .iter_mut()
+        .zip(a.local_rotations.iter().zip(&b.local_rotations))
+    {
+        *o = ra.slerp(*rb, w);
+    }
+    out.root_offset = a.root_offset.lerp(b.root_offset, w);
+    out
+}
+
+/// A timed sequence of postures. Each holds from its start until the next starts; the change takes
+/// `transition_s` (smoothstep-weighted blend), starting at the next posture's start.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PostureSchedule {
+    /// `(start, posture)`, starts in seconds, increasing.
+    steps: Vec<(f32, PostureKind)>,
+    transition_s: f32,
+}
+
+impl PostureSchedule {
+    /// Default length of a change of posture, seconds.
+    pub const DEFAULT_TRANSITION_S: f32 = 0.8;
+
+    /// A schedule from `(start_s, posture)` steps; `None` if empty or starts are not increasing.
+    pub fn new(steps: Vec<(f32, PostureKind)>, transition_s: f32) -> Option<PostureSchedule> {
+        let increasing = steps.windows(2).all(|w| w[0].0 < w[1].0);
+        (!steps.is_empty() && increasing && transition_s >= 0.0).then_some(PostureSchedule {
+            steps,
+            transition_s,
+        })
+    }
+
+    /// The posture that holds (or is being entered) at `t_s`, and how long it has been going.
+    pub fn posture_at(&self, t_s: f32) -> (PostureKind, f32) {
+        let i = self
+            .steps
+            .iter()
+            .rposition(|(start, _)| *start <= t_s)
+            .unwrap_or(0);
+        let (start, kind) = self.steps[i];
+        (kind, (t_s - start).max(0.0))
+    }
+
+    /// The pose at `t_s` for `body`, with the posture it belongs to.
+    pub fn pose_at(&self, body: &BodyModel, t_s: f32) -> (PostureKind, Pose) {
+        let i = self
+            .steps
+            .iter()
+            .rposition(|(start, _)| *start <= t_s)
+            .unwrap_or(0);
+        let (start, kind) = self.steps[i];
+        let into = (t_s - start).max(0.0);
+        let target = posture_pose(body, kind, into);
+        if i == 0 || into >= self.transition_s {
+            return (kind, target);
+        }
+        let (prev_start, prev) = self.steps[i - 1];
+        let from = posture_pose(body, prev, start - prev_start);
+        let x = into / self.transition_s;
+        (kind, blend(&from, &target, x * x * (3.0 - 2.0 * x)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::human::{joint_angles_deg, Phenotype, ProceduralBody, Sex};
+
+    fn body() -> BodyModel {
+        ProceduralBody::build(&Phenotype::average(Sex::Male)).unwrap()
+    }
+
+    fn skin_bounds(body: &BodyModel, pose: &Pose) -> (Vec3, Vec3) {
+        let mut skin = Vec::new();
+        body.skin_into(&body.pose_skeleton(pose), &Affine3A::IDENTITY, &mut skin);
+        skin.iter().fold(
+            (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+            |(lo, hi), &v| (lo.min(v), hi.max(v)),
+        )
+    }
+
+    #[test]
+    fn every_posture_rests_on_the_floor_at_its_height() {
+        let b = body();
+        let h = b.phenotype.stature_m;
+        for (kind, top_lo, top_hi) in [
+            (PostureKind::Standing, 0.99 * h, 1.02 * h),
+            // Reaching up: the hands rise above the head.
+            (PostureKind::Reaching, 1.05 * h, 1.4 * h),
+            (PostureKind::SittingChair, 0.65 * h, 0.8 * h),
+            (PostureKind::Squatting, 0.45 * h, 0.75 * h),
+            (PostureKind::SittingFloor, 0.45 * h, 0.6 * h),
+            (PostureKind::Lying, 0.1 * h, 0.25 * h),
+        ] {
+            let (lo, hi) = skin_bounds(&b, &posture_pose(&b, kind, 0.0));
+            assert!(lo.z.abs() < 1e-4, "{kind:?}: lowest {}", lo.z);
+            assert!(
+                (top_lo..=top_hi).contains(&hi.z),
+                "{kind:?}: top {} of stature {h}",
+                hi.z
+            );
+        }
+        // Lying stretches the body out along x.
+        let (lo, hi) = skin_bounds(&b, &posture_pose(&b, PostureKind::Lying, 0.0));
+        assert!(hi.x - lo.x > 0.9 * h);
+    }
+
+    #[test]
+    fn exercises_sweep_the_joint_angle_they_command() {
+        let b = body();
+        let elbow = PostureKind::Exercise {
+            movement: Exercise::ElbowFlexion,
+            arms: Arms::Both,
+            range_deg: 140.0,
+            period_s: 4.0,
+        };
+        for t in [0.0f32, 0.5, 1.0, 2.0, 3.0] {
+            let commanded = elbow.exercise_angle_deg(t).unwrap();
+            let angles = joint_angles_deg(&b.pose_skeleton(&posture_pose(&b, elbow, t)).joints);
+            // Seed 000's elbow angle is 180° with the arm straight.
+            for a in [angles[2], angles[3]] {
+                assert!(
+                    (a - (180.0 - commanded)).abs() < 0.5,
+                    "t {t}: {a} vs {}",
+                    180.0 - commanded
+                );
+            }
+        }
+        assert!((elbow.exercise_angle_deg(2.0).unwrap() - 140.0).abs() < 1e-3);
+        // Abduction and flexion raise the elbows as the angle grows.
+        for movement in [Exercise::ShoulderAbduction, Exercise::ShoulderFlexion] {
+            let k = PostureKind::Exercise {
+                movement,
+                arms: Arms::Left,
+                range_deg: 170.0,
+                period_s: 4.0,
+            };
+            let z = |t: f32| {
+                b.pose_skeleton(&posture_pose(&b, k, t)).joints[Joint::LeftElbow.index()].z
+            };
+            assert!(z(0.0) < z(1.0) && z(1.0) < z(2.0), "{movement:?}");
+            let shoulder =
+                |t: f32| joint_angles_deg(&b.pose_skeleton(&posture_pose(&b, k, t)).joints)[0];
+            assert!(
+                shoulder(2.0) > 150.0 && shoulder(0.0) < 20.0,
+                "{movement:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn schedules_hold_then_blend_smoothly() {
+        let b = body();
+        let s = PostureSchedule::new(
+            vec![
+                (0.0, PostureKind::Standing),
+                (2.0, PostureKind::SittingChair),
+            ],
+            0.8,
+        )
+        .unwrap();
+        assert_eq!(s.posture_at(1.0).0, PostureKind::Standing);
+        assert_eq!(
+            s.pose_at(&b, 1.0).1,
+            posture_pose(&b, PostureKind::Standing, 1.0)
+        );
+        assert_eq!(
+            s.pose_at(&b, 3.0).1,
+            posture_pose(&b, PostureKind::SittingChair, 1.0)
+        );
+        // Mid-change the pelvis is between its standing and sitting heights.
+        let z = |t: f32| s.pose_at(&b, t).1.root_offset.z;
+        assert!(z(2.4) < z(1.0) && z(2.4) > z(3.0));
+        assert!(PostureSchedule::new(
+            vec![(1.0, PostureKind::Lying), (0.5, PostureKind::Standing)],
+            0.5
+        )
+        .is_none());
+    }
+}
