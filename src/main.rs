@@ -126,13 +126,14 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             let report = run::run(&loaded, &setup, &output, &stop, !quiet)?;
             println!(
-                "{}: {} sweeps, {} people, {} rays, {} returns ({} on people), {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
+                "{}: {} sweeps, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
                 output.display(),
                 report.sweeps,
                 setup.world.people.len(),
                 report.rays,
                 report.returns,
                 report.person_points,
+                report.imu_samples,
                 report.wall_s,
                 report.rays as f64 / report.wall_s.max(1e-9) / 1e6,
                 report.bytes as f64 / 1e6,

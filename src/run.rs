@@ -9,8 +9,8 @@ use anyhow::Context as _;
 use glam::{Quat, Vec3};
 
 use bodyscan_export::{
-    CloudPoint, FrameTransformRecord, PeopleLabels, PersonGeometry, PersonLabel, Recorder,
-    RecorderOptions, WORLD_FRAME,
+    CloudPoint, FrameTransformRecord, ImuMessage, PeopleLabels, PersonGeometry, PersonLabel,
+    Recorder, RecorderOptions, WORLD_FRAME,
 };
 use bodyscan_sensors::{observe_people, LidarCaster, PersonObservation, ScanSettings, Sweep};
 use bodyscan_sim::human::{Joint, JOINT_ANGLES};
@@ -18,7 +18,7 @@ use bodyscan_sim::time::{seconds_from_nanos, Nanos};
 use bodyscan_sim::world::World;
 
 use crate::scenario::LoadedScenario;
-use crate::setup::{SensorSetup, Setup};
+use crate::setup::{ImuSetup, SensorSetup, Setup};
 
 /// Frame of the platform that carries the sensors.
 pub const PLATFORM_FRAME: &str = "platform";
@@ -42,6 +42,8 @@ pub struct RunReport {
     pub bytes: u64,
     /// Largest pose-time error seen on a person hit, ns.
     pub max_pose_error_nanos: Nanos,
+    /// IMU samples written.
+    pub imu_samples: u64,
 }
 
 /// One sweep to cast: (start time, sensor index, sweep index); sorting gives the file's time order.
@@ -128,11 +130,14 @@ fn record(
         .collect();
     let mut report = RunReport::default();
     let started = Instant::now();
-    for &(_, si, k) in &events {
+    // IMUs carry their noise state; each run starts them afresh.
+    let mut imus: Vec<ImuSetup> = setup.imus.clone();
+    for &(t_sweep, si, k) in &events {
         if stop.load(Ordering::Relaxed) {
             report.interrupted = true;
             break;
         }
+        write_imu_samples(&mut recorder, &setup.world, &mut imus, t_sweep, &mut report)?;
         let sensor = &setup.sensors[si];
         let sweep = casters[si].sweep(k);
         let seen = observe_people(&sensor.lidar, &sensor.track, &setup.world, &sweep);
@@ -152,11 +157,49 @@ fn record(
         bar.set_message(format!("t = {:.2} s", seconds_from_nanos(sweep.t_end)));
         bar.inc(1);
     }
+    if !report.interrupted {
+        write_imu_samples(
+            &mut recorder,
+            &setup.world,
+            &mut imus,
+            setup.duration + 1,
+            &mut report,
+        )?;
+    }
     bar.finish_and_clear();
     report.wall_s = started.elapsed().as_secs_f64();
     let summary = recorder.finish()?;
     report.bytes = summary.bytes;
     Ok(report)
+}
+
+/// Every IMU sample before `until` (ns), in time order per IMU.
+fn write_imu_samples(
+    recorder: &mut Recorder,
+    world: &World,
+    imus: &mut [ImuSetup],
+    until: Nanos,
+    report: &mut RunReport,
+) -> anyhow::Result<()> {
+    for imu in imus.iter_mut() {
+        while imu.imu.next_time() < until {
+            let person = &world.people[imu.imu.person()];
+            let s = imu.imu.sample(person);
+            recorder.log_imu(&ImuMessage {
+                t_ns: s.t_nanos,
+                frame_id: imu.name.clone(),
+                person_id: imu.person_id,
+                segment: imu.imu.joint().name().to_string(),
+                orientation_xyzw: s.orientation.to_array(),
+                angular_velocity: s.angular_velocity.to_array(),
+                linear_acceleration: s.specific_force.to_array(),
+                true_angular_velocity: s.true_angular_velocity.to_array(),
+                true_linear_acceleration: s.true_specific_force.to_array(),
+            })?;
+            report.imu_samples += 1;
+        }
+    }
+    Ok(())
 }
 
 fn write_sweep(

@@ -8,10 +8,12 @@ use glam::{Affine3A, Quat, Vec2, Vec3};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
-use bodyscan_sensors::{LidarSettings, Mount, PlatformMotion, RotatingLidar, SensorTrack};
+use bodyscan_sensors::{
+    LidarSettings, Mount, PlatformMotion, RotatingLidar, SegmentImu, SensorTrack,
+};
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{
-    Arms, Exercise, Phenotype, PostureKind, PostureSchedule, ProceduralBody, Sex,
+    Arms, Exercise, Joint, Phenotype, PostureKind, PostureSchedule, ProceduralBody, Sex,
 };
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
@@ -35,12 +37,25 @@ pub struct SensorSetup {
     pub track: SensorTrack,
 }
 
+/// One IMU of the run.
+#[derive(Clone)]
+pub struct ImuSetup {
+    /// Name: frame id and topic component.
+    pub name: String,
+    /// Id of the person wearing it.
+    pub person_id: u32,
+    /// The IMU.
+    pub imu: SegmentImu,
+}
+
 /// Everything a run needs.
 pub struct Setup {
     /// The world.
     pub world: World,
     /// The sensors, in scenario order.
     pub sensors: Vec<SensorSetup>,
+    /// The IMUs, in scenario order.
+    pub imus: Vec<ImuSetup>,
     /// Simulated time, ns.
     pub duration: Nanos,
     /// The seed.
@@ -126,9 +141,28 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
             },
         });
     }
+    let mut imus = Vec::new();
+    for (i, spec) in s.imus.iter().enumerate() {
+        let profile = bodyscan_sensors::ImuProfile::built_in(&spec.profile)?;
+        let joint = Joint::ALL
+            .into_iter()
+            .find(|j| j.name() == spec.segment)
+            .with_context(|| format!("imus[{i}].segment"))?;
+        let person = people
+            .iter()
+            .position(|p| p.id == spec.person)
+            .with_context(|| format!("imus[{i}]: no person {}", spec.person))?;
+        let rate = spec.rate_hz.unwrap_or(profile.rate_hz);
+        imus.push(ImuSetup {
+            name: spec.name.clone(),
+            person_id: spec.person,
+            imu: SegmentImu::new(profile, person, joint, rate, spec.noise, s.seed, i as u64),
+        });
+    }
     Ok(Setup {
         world: World { statics, people },
         sensors,
+        imus,
         duration: nanos_from_seconds(s.duration_s),
         seed: s.seed,
         max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),

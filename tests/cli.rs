@@ -39,6 +39,12 @@ position_m = [-2.0, 1.5]
 [[people]]
 sex = "male"
 walk = { waypoints_m = [[1.0, -2.0], [1.0, 2.0]], speed_mps = 1.4 }
+
+[[imus]]
+name = "imu_pelvis"
+person = 3
+segment = "pelvis"
+profile = "xsens_mtw"
 "#;
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -92,6 +98,10 @@ fn run_writes_every_channel_with_labels_that_match_the_points() {
     assert_eq!(counts["/tf"], 3);
     assert_eq!(counts["/scene"], 3);
     assert!(!dir.path().join("out.mcap.partial").exists());
+    assert_eq!(
+        counts["/sensors/imu_pelvis/imu"], 19,
+        "60 Hz over 0..=0.3 s"
+    );
 
     // Labels: every person every sweep, a known person at a known place.
     let bytes = std::fs::read(&out).unwrap();
@@ -286,6 +296,12 @@ fn bad_scenarios_are_rejected_with_file_line_column_and_key() {
             "sitting_chair",
         ],
     );
+    // IMUs on a joint that does not exist and on a person who does not.
+    rejects(
+        &format!("{SMALL}\n[[imus]]\nname = \"imu1\"\nperson = 9\nsegment = \"left_wing\"\nprofile = \"xsens_mtw\"\n"),
+        &[],
+        &["imus[1].person", "no person has id 9", "imus[1].segment", "left_wing", "left_knee"],
+    );
     // Not TOML at all.
     rejects("duration_s = = 2", &[], &["bad.toml:1:", "not valid TOML"]);
     // Overrides are checked like the file and named as such.
@@ -386,6 +402,7 @@ fn ctrl_c_leaves_a_finished_readable_file() {
             out.to_str().unwrap(),
             "--quiet",
         ])
+        .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(2500));
@@ -427,6 +444,7 @@ fn shipped_scenarios_load() {
         "scenes/quickstart.toml",
         "scenes/bench_hall.toml",
         "scenes/seed000_rehab.toml",
+        "scenes/seed004_lab_os0_imu.toml",
     ] {
         let out =
             std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));

@@ -5,6 +5,7 @@
 //!   `/labels/people` (JSON, schema [`people_labels_json_schema`]) and `/scene`
 //!   (`foxglove.SceneUpdate`), zstd-compressed chunks with a summary and indexes, so the
 //!   Foxglove app opens a file with no setup and readers can seek.
+//! - `/sensors/<imu>/imu`: [`ImuMessage`] as JSON (schema [`imu_json_schema`]).
 //! - [`inspect`] lists what an MCAP file holds, from its summary.
 //! - [`write_glb`] dumps a triangle soup as binary glTF.
 //!
@@ -21,6 +22,7 @@
 mod cloud;
 mod error;
 mod glb;
+mod imu;
 mod inspect;
 pub mod labels;
 mod recorder;
@@ -28,6 +30,7 @@ mod recorder;
 pub use cloud::{CloudPoint, POINT_FIELDS, POINT_STRIDE_BYTES};
 pub use error::ExportError;
 pub use glb::{world_to_gltf, write_glb};
+pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};
 pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
 pub use recorder::{

@@ -212,6 +212,8 @@ pub struct Recorder {
     people: Arc<RawChannel>,
     /// Point-cloud channels by sensor name, made on a sensor's first cloud.
     points: BTreeMap<String, Channel<PointCloud>>,
+    /// IMU channels by IMU name, made on its first sample.
+    imus: BTreeMap<String, Arc<RawChannel>>,
     counts: BTreeMap<String, u64>,
     context: Arc<Context>,
 }
@@ -392,6 +394,7 @@ impl Recorder {
             scene,
             people,
             points: BTreeMap::new(),
+            imus: BTreeMap::new(),
             counts: BTreeMap::new(),
             context,
         })
@@ -503,6 +506,45 @@ impl Recorder {
             data: pack_points(points).into(),
         };
         channel.log_with_time(&message, t_nanos);
+        self.check_io(&topic)
+    }
+
+    /// Publishes one IMU sample on `/sensors/<frame_id>/imu`: JSON, schema [`crate::imu_json_schema`],
+    /// log time = the sample time.
+    pub fn log_imu(&mut self, sample: &crate::ImuMessage) -> Result<(), ExportError> {
+        check_name(&self.path, "IMU name", &sample.frame_id)?;
+        if !sample.is_finite() {
+            return Err(ExportError::invalid(
+                &self.path,
+                format!(
+                    "IMU {} sample at {} ns is not finite",
+                    sample.frame_id, sample.t_ns
+                ),
+            ));
+        }
+        let topic = format!("/sensors/{}/imu", sample.frame_id);
+        if !self.imus.contains_key(&sample.frame_id) {
+            let schema = serde_json::to_vec(&crate::imu_json_schema()).map_err(|source| {
+                ExportError::Json {
+                    path: self.path.clone(),
+                    source,
+                }
+            })?;
+            let channel = self
+                .context
+                .channel_builder(topic.clone())
+                .message_encoding("json")
+                .schema(Schema::new(crate::IMU_SCHEMA_NAME, "jsonschema", schema))
+                .build_raw()
+                .map_err(|source| Self::write_error(&self.path, &self.io_error, source))?;
+            self.imus.insert(sample.frame_id.clone(), channel);
+        }
+        let json = serde_json::to_vec(sample).map_err(|source| ExportError::Json {
+            path: self.path.clone(),
+            source,
+        })?;
+        self.imus[&sample.frame_id]
+            .log_with_meta(&json, PartialMetadata::with_log_time(sample.t_ns));
         self.check_io(&topic)
     }
 

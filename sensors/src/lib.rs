@@ -1,12 +1,14 @@
 //! bodyscan-sensors: sensor models — ray patterns, timing, mounts, noise and per-point labels. Pure
 //! functions of time over a [`bodyscan_sim::world::World`]; this crate does no I/O.
 
+pub mod imu;
 pub mod mount;
 pub mod observe;
 pub mod profile;
 pub mod rotating;
 pub mod sweep;
 
+pub use imu::{segment_motion, ImuProfile, ImuSample, SegmentImu, GRAVITY_MPS2};
 pub use mount::{Mount, PlatformMotion, SensorTrack};
 pub use observe::{observe_people, PersonObservation};
 pub use profile::{Laser, ProfileError, RotatingLidarProfile};

@@ -18,6 +18,8 @@ pub enum StreamPurpose {
     RangeNoise = 2,
     /// Per-person appearance (reflectance).
     Appearance = 3,
+    /// White noise and bias random walk of one IMU.
+    Imu = 4,
 }
 
 /// A generator for `purpose` keyed by `seed` and up to three indices (e.g. sensor, sweep, column).

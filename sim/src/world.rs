@@ -241,6 +241,16 @@ impl Person {
             .map(|j| world_from_body.transform_point3(j))
     }
 
+    /// The frame riding on the segment that `joint` turns (origin at the joint centre; axes those of the
+    /// body frame at rest: x forward, y left, z up), world frame, at `t_nanos`.
+    pub fn segment_frame(&self, joint: Joint, t_nanos: Nanos) -> Affine3A {
+        let state = self.state_at(t_nanos);
+        let skeleton = self.skeleton(&state);
+        state.world_from_body()
+            * skeleton.skinning[joint.index()]
+            * Affine3A::from_translation(self.body.rest_joints[joint.index()])
+    }
+
     /// The posed skeleton at a state, body frame.
     pub fn skeleton(&self, state: &PersonState) -> PosedSkeleton {
         self.body.pose_skeleton(&state.pose)

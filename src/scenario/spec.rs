@@ -33,6 +33,9 @@ pub struct Scenario {
     pub platform: PlatformSpec,
     /// Rotating LiDARs.
     pub sensors: Vec<SensorSpec>,
+    /// IMUs on people's body segments.
+    #[serde(default)]
+    pub imus: Vec<ImuSpec>,
     /// What is written.
     #[serde(default)]
     pub output: OutputSpec,
@@ -364,6 +367,26 @@ fn yes() -> bool {
     true
 }
 
+/// An IMU strapped to a body segment.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuSpec {
+    /// Frame and topic name: `/sensors/<name>/imu`.
+    pub name: String,
+    /// Id of the person wearing it (listed people are 1, 2, … in file order; a crowd follows them).
+    pub person: u32,
+    /// The joint that turns the segment, e.g. `pelvis`, `left_knee` (the shank), `right_elbow` (the forearm).
+    pub segment: String,
+    /// Built-in IMU profile: `xsens_mtw` or `bosch_bno055`.
+    pub profile: String,
+    /// Sample rate, Hz; default the profile's.
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// White noise and bias random walk.
+    #[serde(default = "yes")]
+    pub noise: bool,
+}
+
 /// What a run writes.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -681,6 +704,66 @@ impl Scenario {
                         c.problems.push(Problem::new(path.key(key), e.to_string()));
                     }
                 }
+            }
+        }
+        let people_count =
+            self.people.len() as u64 + self.crowd.as_ref().map_or(0, |c| c.count as u64);
+        for (i, imu) in self.imus.iter().enumerate() {
+            let path = root("imus").index(i);
+            let name_ok = !imu.name.is_empty()
+                && imu
+                    .name
+                    .chars()
+                    .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
+            if !name_ok {
+                c.problems.push(Problem::new(
+                    path.key("name"),
+                    format!(
+                        "{:?}: use letters, digits, _ and - only (it becomes a topic and a frame)",
+                        imu.name
+                    ),
+                ));
+            }
+            if self.sensors.iter().any(|s| s.name == imu.name)
+                || self.imus[..i].iter().any(|o| o.name == imu.name)
+            {
+                c.problems.push(Problem::new(
+                    path.key("name"),
+                    format!("`{}` is already used", imu.name),
+                ));
+            }
+            if imu.person == 0 || u64::from(imu.person) > people_count {
+                c.problems.push(Problem::new(
+                    path.key("person"),
+                    format!(
+                        "no person has id {} (ids run 1..={people_count})",
+                        imu.person
+                    ),
+                ));
+            }
+            if !bodyscan_sim::human::Joint::ALL
+                .iter()
+                .any(|j| j.name() == imu.segment)
+            {
+                let names: Vec<&str> = bodyscan_sim::human::Joint::ALL
+                    .iter()
+                    .map(|j| j.name())
+                    .collect();
+                c.problems.push(Problem::new(
+                    path.key("segment"),
+                    format!(
+                        "`{}` is not a joint; use one of {}",
+                        imu.segment,
+                        names.join(", ")
+                    ),
+                ));
+            }
+            if let Err(e) = bodyscan_sensors::ImuProfile::built_in(&imu.profile) {
+                c.problems
+                    .push(Problem::new(path.key("profile"), e.to_string()));
+            }
+            if let Some(rate) = imu.rate_hz {
+                c.range(path.key("rate_hz"), rate, 1.0, 2000.0, " Hz");
             }
         }
         c.range(

@@ -1,0 +1,367 @@
+//! Inertial measurement units strapped to body segments (seed 004): orientation, angular velocity and
+//! specific force in the IMU's own frame, with Kalibr's noise model.
+//!
+//! The IMU frame rides on the segment a joint turns (origin at the joint centre, axes the body's at rest:
+//! x forward, y left, z up). Truth comes from the skeleton by central differences over ±1 ms: angular
+//! velocity from the relative rotation, acceleration from the second difference of the position.
+//! Specific force is what an accelerometer reads: f = Rᵀ(a − g) with g = (0, 0, −9.81) m/s², so a
+//! segment at rest, upright, reads +9.81 m/s² along its z.
+//!
+//! Noise (Kalibr): per axis, measured = true + bias + white, white ~ N(0, σ/√Δt), and the bias walks
+//! b[k] = b[k−1] + σ_b·√Δt·N(0, 1), starting at 0. A person's path turns instantly at its waypoints, so
+//! the truth there has a one-sample spike in angular velocity and acceleration.
+
+use glam::{Quat, Vec3};
+use rand_distr::{Distribution, StandardNormal};
+use serde::Deserialize;
+
+use bodyscan_sim::human::Joint;
+use bodyscan_sim::rng::{stream, SimRng, StreamPurpose};
+use bodyscan_sim::time::{nanos_from_seconds, seconds_from_nanos, Nanos};
+use bodyscan_sim::world::Person;
+
+use crate::profile::ProfileError;
+
+/// Standard gravity, m/s².
+pub const GRAVITY_MPS2: f32 = 9.81;
+
+/// Half the span of the central differences that give the truth, nanoseconds.
+const DIFFERENCE_STEP_NANOS: Nanos = 1_000_000;
+
+/// An IMU as the hardware is: rate and Kalibr noise parameters, per axis.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ImuProfile {
+    /// Key used in scenarios.
+    pub name: String,
+    /// Maker and model.
+    pub model: String,
+    /// Default sample rate, Hz.
+    pub rate_hz: f64,
+    /// Gyroscope white noise density σ_g, rad/s/√Hz.
+    pub gyro_noise_density: f32,
+    /// Gyroscope bias random walk σ_bg, rad/s²/√Hz.
+    pub gyro_random_walk: f32,
+    /// Accelerometer white noise density σ_a, m/s²/√Hz.
+    pub accel_noise_density: f32,
+    /// Accelerometer bias random walk σ_ba, m/s³/√Hz.
+    pub accel_random_walk: f32,
+}
+
+const BUILT_IN: [(&str, &str); 2] = [
+    (
+        "xsens_mtw",
+        include_str!("../../assets/sensors/xsens_mtw.toml"),
+    ),
+    (
+        "bosch_bno055",
+        include_str!("../../assets/sensors/bosch_bno055.toml"),
+    ),
+];
+
+impl ImuProfile {
+    /// Names of the built-in IMU profiles.
+    pub fn built_in_names() -> impl Iterator<Item = &'static str> {
+        BUILT_IN.iter().map(|(n, _)| *n)
+    }
+
+    /// A built-in profile by name.
+    pub fn built_in(name: &str) -> Result<ImuProfile, ProfileError> {
+        let (_, text) =
+            BUILT_IN
+                .iter()
+                .find(|(n, _)| *n == name)
+                .ok_or_else(|| ProfileError::Unknown {
+                    name: name.to_string(),
+                    known: Self::built_in_names().collect::<Vec<_>>().join(", "),
+                })?;
+        let p: ImuProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
+            origin: format!("built-in {name}"),
+            message: e.to_string(),
+        })?;
+        let densities = [
+            p.gyro_noise_density,
+            p.gyro_random_walk,
+            p.accel_noise_density,
+            p.accel_random_walk,
+        ];
+        if !(p.rate_hz > 0.0 && densities.iter().all(|d| d.is_finite() && *d >= 0.0)) {
+            return Err(ProfileError::Invalid {
+                origin: format!("built-in {name}"),
+                message: "rate must be positive and noise densities finite and non-negative".into(),
+            });
+        }
+        Ok(p)
+    }
+}
+
+/// One IMU sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImuSample {
+    /// Sample time, ns.
+    pub t_nanos: Nanos,
+    /// `world_from_imu` rotation.
+    pub orientation: Quat,
+    /// Angular velocity in the IMU frame, rad/s (measured: with noise and bias when on).
+    pub angular_velocity: Vec3,
+    /// Specific force in the IMU frame, m/s² (measured).
+    pub specific_force: Vec3,
+    /// The noiseless angular velocity, rad/s.
+    pub true_angular_velocity: Vec3,
+    /// The noiseless specific force, m/s².
+    pub true_specific_force: Vec3,
+}
+
+/// The noiseless motion of a segment at `t_nanos`: orientation, angular velocity and specific force, both
+/// in the segment's frame.
+pub fn segment_motion(person: &Person, joint: Joint, t_nanos: Nanos) -> (Quat, Vec3, Vec3) {
+    let h = DIFFERENCE_STEP_NANOS;
+    // One-sided at the start of time, where there is no "before".
+    let (t0, t1, t2) = if t_nanos >= h {
+        (t_nanos - h, t_nanos, t_nanos + h)
+    } else {
+        (t_nanos, t_nanos + h, t_nanos + 2 * h)
+    };
+    let frames = [t0, t1, t2].map(|t| person.segment_frame(joint, t));
+    let rotation = |i: usize| Quat::from_mat3a(&frames[i].matrix3).normalize();
+    let (q0, q1, q2) = (rotation(0), rotation(1), rotation(2));
+    let dt = seconds_from_nanos(h) as f32;
+    // Body-frame rates: the rotation from one instant to the next, expressed in the segment's own frame.
+    let rate = |a: Quat, b: Quat| {
+        let (axis, angle) = (a.conjugate() * b).normalize().to_axis_angle();
+        // to_axis_angle gives [0, 2π); the short way round is what a gyro sees.
+        let angle = if angle > std::f32::consts::PI {
+            angle - std::f32::consts::TAU
+        } else {
+            angle
+        };
+        axis * angle
+    };
+    let omega = (rate(q1, q2) + rate(q0, q1)) / (2.0 * dt);
+    let p = frames.map(|f| Vec3::from(f.translation));
+    let acceleration = (p[2] - 2.0 * p[1] + p[0]) / (dt * dt);
+    let force = q1.conjugate() * (acceleration + Vec3::new(0.0, 0.0, GRAVITY_MPS2));
+    let q_now = if t_nanos >= h { q1 } else { q0 };
+    (q_now, omega, force)
+}
+
+/// An IMU on one segment of one person, producing samples in time order.
+#[derive(Clone)]
+pub struct SegmentImu {
+    profile: ImuProfile,
+    joint: Joint,
+    person: usize,
+    rate_hz: f64,
+    noise: bool,
+    rng: SimRng,
+    gyro_bias: Vec3,
+    accel_bias: Vec3,
+    next_sample: u64,
+}
+
+impl SegmentImu {
+    /// An IMU with `profile` on the segment `joint` turns of person `person` (index into the world's
+    /// people), sampling at `rate_hz`; `index` and `seed` key its noise.
+    pub fn new(
+        profile: ImuProfile,
+        person: usize,
+        joint: Joint,
+        rate_hz: f64,
+        noise: bool,
+        seed: u64,
+        index: u64,
+    ) -> SegmentImu {
+        SegmentImu {
+            profile,
+            joint,
+            person,
+            rate_hz,
+            noise,
+            rng: stream(seed, StreamPurpose::Imu, [index, 0, 0]),
+            gyro_bias: Vec3::ZERO,
+            accel_bias: Vec3::ZERO,
+            next_sample: 0,
+        }
+    }
+
+    /// Index of the person it is on.
+    pub fn person(&self) -> usize {
+        self.person
+    }
+
+    /// The segment.
+    pub fn joint(&self) -> Joint {
+        self.joint
+    }
+
+    /// Time of sample `k`, ns.
+    pub fn sample_time(&self, k: u64) -> Nanos {
+        nanos_from_seconds(k as f64 / self.rate_hz)
+    }
+
+    /// Time of the next sample this IMU will produce, ns.
+    pub fn next_time(&self) -> Nanos {
+        self.sample_time(self.next_sample)
+    }
+
+    fn gaussian(&mut self) -> Vec3 {
+        let mut n = || StandardNormal.sample(&mut self.rng);
+        Vec3::new(n(), n(), n())
+    }
+
+    /// The next sample, on `person` (the one this IMU is on).
+    pub fn sample(&mut self, person: &Person) -> ImuSample {
+        let t = self.next_time();
+        self.next_sample += 1;
+        let (orientation, omega, force) = segment_motion(person, self.joint, t);
+        let (mut gyro, mut accel) = (omega, force);
+        if self.noise {
+            let dt = (1.0 / self.rate_hz) as f32;
+            let p = &self.profile;
+            let (sg, sa) = (
+                p.gyro_noise_density / dt.sqrt(),
+                p.accel_noise_density / dt.sqrt(),
+            );
+            let (bg, ba) = (
+                p.gyro_random_walk * dt.sqrt(),
+                p.accel_random_walk * dt.sqrt(),
+            );
+            // Fixed draw order: the bias steps, then the white noise, gyro before accelerometer.
+            let (step_g, step_a) = (self.gaussian(), self.gaussian());
+            self.gyro_bias += bg * step_g;
+            self.accel_bias += ba * step_a;
+            let (white_g, white_a) = (self.gaussian(), self.gaussian());
+            gyro += self.gyro_bias + sg * white_g;
+            accel += self.accel_bias + sa * white_a;
+        }
+        ImuSample {
+            t_nanos: t,
+            orientation,
+            angular_velocity: gyro,
+            specific_force: accel,
+            true_angular_velocity: omega,
+            true_specific_force: force,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};
+    use bodyscan_sim::motion::PlanarPath;
+    use bodyscan_sim::world::Motion;
+    use glam::Vec2;
+    use std::sync::Arc;
+
+    fn person(motion: Motion) -> Person {
+        Person::new(
+            1,
+            Arc::new(ProceduralBody::build(&Phenotype::average(Sex::Male)).unwrap()),
+            motion,
+            0.5,
+            0.4,
+        )
+    }
+
+    fn walker() -> Person {
+        person(Motion::Walking(
+            PlanarPath::new(vec![Vec2::new(0.0, 0.0), Vec2::new(20.0, 0.0)], 1.4, false).unwrap(),
+        ))
+    }
+
+    #[test]
+    fn a_standing_segment_feels_gravity_and_no_rotation() {
+        let p = person(Motion::Standing {
+            position: Vec2::new(1.0, 2.0),
+            yaw_rad: 0.7,
+        });
+        let (q, w, f) = segment_motion(&p, Joint::Pelvis, 500_000_000);
+        assert!(w.length() < 1e-3, "{w}");
+        assert!(
+            (f - Vec3::new(0.0, 0.0, GRAVITY_MPS2)).length() < 1e-2,
+            "{f}"
+        );
+        assert!((q.angle_between(Quat::from_rotation_z(0.7))).abs() < 1e-4);
+    }
+
+    #[test]
+    fn integrating_the_noiseless_gyro_gives_back_the_orientation() {
+        let p = walker();
+        let profile = ImuProfile::built_in("xsens_mtw").unwrap();
+        for joint in [Joint::LeftKnee, Joint::RightElbow, Joint::Pelvis] {
+            let mut imu = SegmentImu::new(profile.clone(), 0, joint, 1000.0, false, 1, 0);
+            let first = imu.sample(&p);
+            let mut q = first.orientation;
+            let mut worst = 0.0f32;
+            let mut previous = first;
+            for _ in 0..2000 {
+                let s = imu.sample(&p);
+                // Midpoint rule over the 1 ms step.
+                let w = 0.5 * (previous.angular_velocity + s.angular_velocity);
+                q = (q * Quat::from_scaled_axis(w * 1e-3)).normalize();
+                worst = worst.max(q.angle_between(s.orientation));
+                previous = s;
+            }
+            assert!(
+                worst.to_degrees() < 0.5,
+                "{joint:?}: {} °",
+                worst.to_degrees()
+            );
+        }
+    }
+
+    #[test]
+    fn specific_force_is_acceleration_minus_gravity_in_the_segment_frame() {
+        // The pelvis bobs with the gait; its force must equal the second difference of its own position.
+        let p = walker();
+        let t = 1_234_000_000;
+        let (q, _, f) = segment_motion(&p, Joint::Pelvis, t);
+        let h = 5_000_000;
+        let pos = |t| Vec3::from(p.segment_frame(Joint::Pelvis, t).translation);
+        let a = (pos(t + h) - 2.0 * pos(t) + pos(t - h)) / (0.005f32 * 0.005);
+        let expected = q.conjugate() * (a + Vec3::new(0.0, 0.0, GRAVITY_MPS2));
+        assert!(
+            (f - expected).length() < 0.05 * expected.length(),
+            "{f} vs {expected}"
+        );
+        assert!((f.z - GRAVITY_MPS2).abs() < 3.0, "vertical force {f}");
+    }
+
+    #[test]
+    fn noise_has_the_profile_densities() {
+        let p = person(Motion::Standing {
+            position: Vec2::ZERO,
+            yaw_rad: 0.0,
+        });
+        let profile = ImuProfile::built_in("bosch_bno055").unwrap();
+        let rate = profile.rate_hz;
+        let mut imu = SegmentImu::new(profile.clone(), 0, Joint::Chest, rate, true, 9, 3);
+        let samples: Vec<ImuSample> = (0..6000).map(|_| imu.sample(&p)).collect();
+        // White noise: successive differences remove the slowly wandering bias; var(diff) = 2σ_d².
+        let sd_of_diffs = |v: &dyn Fn(&ImuSample) -> f32| {
+            let d: Vec<f64> = samples
+                .windows(2)
+                .map(|w| (v(&w[1]) - v(&w[0])) as f64)
+                .collect();
+            let m = d.iter().sum::<f64>() / d.len() as f64;
+            (d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / d.len() as f64 / 2.0).sqrt()
+        };
+        let dt = 1.0 / rate;
+        let gyro_sd = sd_of_diffs(&|s| s.angular_velocity.x - s.true_angular_velocity.x);
+        let expected_g = profile.gyro_noise_density as f64 / dt.sqrt();
+        assert!(
+            (gyro_sd / expected_g - 1.0).abs() < 0.1,
+            "gyro {gyro_sd} vs {expected_g}"
+        );
+        let accel_sd = sd_of_diffs(&|s| s.specific_force.z - s.true_specific_force.z);
+        let expected_a = profile.accel_noise_density as f64 / dt.sqrt();
+        assert!(
+            (accel_sd / expected_a - 1.0).abs() < 0.1,
+            "accel {accel_sd} vs {expected_a}"
+        );
+        // The same seed gives the same samples.
+        let mut again = SegmentImu::new(profile, 0, Joint::Chest, rate, true, 9, 3);
+        assert_eq!(again.sample(&p), samples[0]);
+    }
+}
