@@ -348,6 +348,8 @@ fn people_labels(
                 speed_mps: o.state.speed_mps,
                 torso_yaw_world_rad: o.torso_yaw_world_rad,
                 head_yaw_world_rad: o.head_yaw_world_rad,
+                exercise: o.exercise.map_or("none", |(name, _)| name).to_string(),
+                exercise_commanded_deg: o.exercise.map_or(0.0, |(_, angle)| angle),
             }
         })
         .collect();

@@ -13,7 +13,8 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{
-    Arms, Exercise, Joint, Phenotype, PostureKind, PostureSchedule, ProceduralBody, Sex,
+    Arms, Exercise, Joint, Phenotype, PostureKind, PostureSchedule, PostureStyle, ProceduralBody,
+    ScheduleStep, Sex,
 };
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
@@ -99,7 +100,8 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
 
     let mut people = Vec::new();
     for (i, p) in s.people.iter().enumerate() {
-        people.push(listed_person(p, i as u32 + 1).with_context(|| format!("people[{i}]"))?);
+        people
+            .push(listed_person(p, i as u32 + 1, s.seed).with_context(|| format!("people[{i}]"))?);
     }
     if let Some(crowd) = &s.crowd {
         let placed: Vec<Vec2> = people
@@ -242,7 +244,7 @@ fn posture_kind(step: &PostureStepSpec) -> PostureKind {
     }
 }
 
-fn listed_person(p: &PersonSpec, id: u32) -> anyhow::Result<Person> {
+fn listed_person(p: &PersonSpec, id: u32, seed: u64) -> anyhow::Result<Person> {
     let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
     let stature_m = p.stature_m.unwrap_or(mean_stature);
     let phenotype = Phenotype {
@@ -256,12 +258,22 @@ fn listed_person(p: &PersonSpec, id: u32) -> anyhow::Result<Person> {
         (None, Some(pos)) if !p.postures.is_empty() => Motion::Performing {
             position: Vec2::from(pos),
             yaw_rad: p.yaw_deg.to_radians(),
-            schedule: PostureSchedule::new(
+            schedule: PostureSchedule::with_steps(
                 p.postures
                     .iter()
-                    .map(|s| (s.at_s, posture_kind(s)))
+                    .map(|s| ScheduleStep {
+                        start_s: s.at_s,
+                        kind: posture_kind(s),
+                        yaw_rad: s.yaw_deg.map(f32::to_radians),
+                    })
                     .collect(),
                 p.transition_s,
+                // No two people perform alike: range and timing vary per person, from the seed.
+                PostureStyle::sample(&mut stream(
+                    seed,
+                    StreamPurpose::Appearance,
+                    [u64::from(id), 0, 0],
+                )),
             )
             .context("posture starts must increase")?,
         },

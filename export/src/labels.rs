@@ -72,6 +72,12 @@ pub struct PersonLabel {
     pub torso_yaw_world_rad: f32,
     /// Heading of the head's forward axis about world +Z, radians in (−π, π].
     pub head_yaw_world_rad: f32,
+    /// The exercise being performed (`shoulder_abduction`, `shoulder_flexion`, `elbow_flexion`), or
+    /// `none`.
+    pub exercise: String,
+    /// The exercise's commanded angle now, degrees (0 with `none`): the shoulder's elevation from the
+    /// hanging arm, or the elbow's flexion from straight.
+    pub exercise_commanded_deg: f32,
 }
 
 /// One message on `/labels/people`: all people of one sweep of one sensor.
@@ -105,6 +111,7 @@ impl PeopleLabels {
                 ("speed_mps", p.speed_mps),
                 ("torso_yaw_world_rad", p.torso_yaw_world_rad),
                 ("head_yaw_world_rad", p.head_yaw_world_rad),
+                ("exercise_commanded_deg", p.exercise_commanded_deg),
             ];
             if let Some((name, _)) = scalars.iter().find(|(_, v)| !v.is_finite()) {
                 return Some(format!("people[{i}].{name}"));
@@ -161,7 +168,7 @@ pub fn people_labels_json_schema() -> Value {
             "id", "t_ns", "sex", "age_years", "stature_m", "mass_kg", "position_world", "position_sensor",
             "distance_m", "ground_distance_m", "yaw_world_rad", "body_angle_rad", "posture",
             "num_points", "joints", "keypoints_coco17", "joint_angles_deg", "foot_contact", "speed_mps",
-            "torso_yaw_world_rad", "head_yaw_world_rad"
+            "torso_yaw_world_rad", "head_yaw_world_rad", "exercise", "exercise_commanded_deg"
         ],
         "properties": {
             "id": {
@@ -205,7 +212,9 @@ pub fn people_labels_json_schema() -> Value {
             },
             "speed_mps": { "type": "number", "description": "Walking speed over the floor, metres per second (0 standing)." },
             "torso_yaw_world_rad": { "type": "number", "description": "Heading of the chest's forward axis about world +Z, radians in (-pi, pi]." },
-            "head_yaw_world_rad": { "type": "number", "description": "Heading of the head's forward axis about world +Z, radians in (-pi, pi]." }
+            "head_yaw_world_rad": { "type": "number", "description": "Heading of the head's forward axis about world +Z, radians in (-pi, pi]." },
+            "exercise": { "type": "string", "description": "The exercise being performed (unitless): shoulder_abduction, shoulder_flexion, elbow_flexion, or none." },
+            "exercise_commanded_deg": { "type": "number", "description": "The exercise's commanded angle now, degrees (0 with none): the shoulder's elevation from the hanging arm, or the elbow's flexion from straight." }
         }
     });
     json!({
@@ -267,6 +276,8 @@ mod tests {
                 speed_mps: 1.3,
                 torso_yaw_world_rad: 0.2,
                 head_yaw_world_rad: 0.3,
+                exercise: "none".to_string(),
+                exercise_commanded_deg: 0.0,
             }],
         }
     }

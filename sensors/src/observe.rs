@@ -5,9 +5,10 @@
 use glam::Vec3;
 
 use bodyscan_sim::geometry::wrap_angle;
+use bodyscan_sim::human::PostureKind;
 use bodyscan_sim::human::{foot_contact, joint_angles_deg, segment_yaw_rad, Joint};
 use bodyscan_sim::time::Nanos;
-use bodyscan_sim::world::{PersonState, World};
+use bodyscan_sim::world::{PersonState, Posture, World};
 
 use crate::mount::SensorTrack;
 use crate::rotating::RotatingLidar;
@@ -49,6 +50,8 @@ pub struct PersonObservation {
     pub torso_yaw_world_rad: f32,
     /// Heading of the head's forward axis about world +Z, radians in (−π, π].
     pub head_yaw_world_rad: f32,
+    /// The exercise being performed and its commanded angle now, degrees.
+    pub exercise: Option<(&'static str, f32)>,
 }
 
 /// Observations of every person in the world for `sweep`, in the world's person order.
@@ -101,6 +104,12 @@ pub fn observe_people(
                 head_yaw_world_rad: wrap_angle(
                     state.yaw_rad + segment_yaw_rad(&skeleton, Joint::Head),
                 ),
+                exercise: match state.posture {
+                    Posture::Held(kind @ PostureKind::Exercise { movement, .. }, into_s) => kind
+                        .exercise_angle_deg(into_s)
+                        .map(|a| (movement.name(), a)),
+                    _ => None,
+                },
                 position_world,
                 position_sensor,
                 distance_m: to_sensor.length(),

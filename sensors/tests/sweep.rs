@@ -459,3 +459,26 @@ fn keeping_work_between_sweeps_changes_nothing() {
         }
     }
 }
+
+#[test]
+fn a_walkers_body_angle_follows_the_walking_direction() {
+    // Walking along +y past the sensor 4 m ahead: facing +y while the sensor is at −x, so −90°.
+    let path =
+        PlanarPath::new(vec![Vec2::new(4.0, -3.0), Vec2::new(4.0, 3.0)], 1.2, false).unwrap();
+    let world = floor_world(vec![person(1, Sex::Female, Motion::Walking(path))]);
+    let l = lidar("velodyne_hdl32e", 10.0, false);
+    for k in [20, 25, 30] {
+        let sweep = scan_sweep(&l, &static_track(), &world, k, &settings());
+        let o = &observe_people(&l, &static_track(), &world, &sweep)[0];
+        let p = o.position_world;
+        let expected = bodyscan_sim::geometry::wrap_angle(PI / 2.0 - (-p.y).atan2(-p.x));
+        assert!((o.state.yaw_rad - PI / 2.0).abs() < 1e-5);
+        assert!(
+            (o.body_angle_rad - expected).abs() < 1e-5,
+            "sweep {k}: {} vs {expected}",
+            o.body_angle_rad
+        );
+        assert_eq!(o.state.posture.name(), "walking");
+        assert!((o.state.speed_mps - 1.2).abs() < 1e-6);
+    }
+}

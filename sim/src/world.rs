@@ -66,8 +66,8 @@ pub enum Motion {
     Standing { position: Vec2, yaw_rad: f32 },
     /// Walking along a path, facing the direction of travel; stands at the end of an open path.
     Walking(PlanarPath),
-    /// At a floor point facing `yaw_rad`, going through a timed sequence of postures (sitting, squatting,
-    /// exercises…).
+    /// At a floor point, starting out facing `yaw_rad`, going through a timed sequence of postures
+    /// (sitting, squatting, exercises…) and turns.
     Performing {
         /// Floor point, world frame, metres.
         position: Vec2,
@@ -206,15 +206,13 @@ impl Person {
                 yaw_rad,
                 schedule,
             } => {
-                let t_s = seconds_from_nanos(t_nanos) as f32;
-                let (kind, pose) = schedule.pose_at(&self.body, t_s);
-                let (_, into_s) = schedule.posture_at(t_s);
+                let s = schedule.at(&self.body, seconds_from_nanos(t_nanos) as f32, *yaw_rad);
                 PersonState {
                     position: position.extend(0.0),
-                    yaw_rad: *yaw_rad,
+                    yaw_rad: s.yaw_rad,
                     speed_mps: 0.0,
-                    posture: Posture::Held(kind, into_s),
-                    pose,
+                    posture: Posture::Held(s.kind, s.into_s),
+                    pose: s.pose,
                 }
             }
         }

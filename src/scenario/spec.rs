@@ -254,6 +254,9 @@ pub struct PostureStepSpec {
     /// Exercises: `left`, `right` or `both` arms.
     #[serde(default)]
     pub arms: ArmsName,
+    /// Turn to this facing (degrees counter-clockwise from world +x) during the change; default: keep.
+    #[serde(default)]
+    pub yaw_deg: Option<f32>,
 }
 
 /// Which arms an exercise moves.
@@ -573,6 +576,9 @@ impl Scenario {
                     c.range(at.key("range_deg"), r, 1.0, 180.0, "°");
                 }
                 c.range(at.key("period_s"), step.period_s, 0.2, 600.0, " s");
+                if let Some(y) = step.yaw_deg {
+                    c.range(at.key("yaw_deg"), y, -720.0, 720.0, "°");
+                }
             }
             c.range(path.key("transition_s"), p.transition_s, 0.0, 10.0, " s");
             if !p.postures.is_empty() && p.walk.is_some() {

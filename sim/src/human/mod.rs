@@ -32,6 +32,9 @@ pub use landmarks::{
 pub use measure::{measure, BodyMeasurements};
 pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
 pub use pose::{Pose, PosedSkeleton};
-pub use postures::{blend, posture_pose, Arms, Exercise, PostureKind, PostureSchedule};
+pub use postures::{
+    blend, posture_pose, Arms, Exercise, PostureKind, PostureSchedule, PostureStyle, ScheduleStep,
+    ScheduledPose,
+};
 pub use shape::ProceduralBody;
 pub use skeleton::{BodyPart, Joint};

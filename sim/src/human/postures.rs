@@ -11,6 +11,7 @@ use glam::{Affine3A, Quat, Vec3};
 
 use super::body::BodyModel;
 use super::gait::standing_pose;
+use super::landmarks::joint_angles_deg;
 use super::pose::Pose;
 use super::skeleton::Joint;
 
@@ -185,14 +186,39 @@ pub fn posture_pose(body: &BodyModel, kind: PostureKind, t_s: f32) -> Pose {
             pose.set(Joint::Pelvis, Quat::from_rotation_y(-FRAC_PI_2));
         }
         PostureKind::Exercise { movement, arms, .. } => {
-            let a = deg(kind.exercise_angle_deg(t_s).unwrap_or(0.0));
+            let target = kind.exercise_angle_deg(t_s).unwrap_or(0.0);
             for (sign, shoulder, elbow) in ARMS.into_iter().filter(|(sign, ..)| arms.moves(*sign)) {
                 match movement {
-                    Exercise::ShoulderAbduction => pose.set(shoulder, abduction(sign, a)),
-                    Exercise::ShoulderFlexion => pose.set(shoulder, flexion(a)),
                     Exercise::ElbowFlexion => {
+                        // Seed 000's elbow angle is 180° − flexion exactly: the flexion is the command.
                         pose.set(shoulder, Quat::IDENTITY);
-                        pose.set(elbow, flexion(a));
+                        pose.set(elbow, flexion(deg(target)));
+                    }
+                    Exercise::ShoulderAbduction | Exercise::ShoulderFlexion => {
+                        // Seed 000 measures the shoulder as the angle hip–shoulder–elbow, which is not the
+                        // joint rotation (the hip is not under the shoulder): find the rotation that gives
+                        // the commanded angle.
+                        let turn = |a: f32| match movement {
+                            Exercise::ShoulderAbduction => abduction(sign, a),
+                            _ => flexion(a),
+                        };
+                        pose.set(elbow, Quat::IDENTITY);
+                        let angle_at = |pose: &mut Pose, a: f32| {
+                            pose.set(shoulder, turn(a));
+                            let index = if sign > 0.0 { 0 } else { 1 };
+                            joint_angles_deg(&body.pose_skeleton(pose).joints)[index]
+                        };
+                        let (mut lo, mut hi) = (0.0f32, std::f32::consts::PI);
+                        // θ grows with the rotation; below the hanging arm's angle the arm just hangs.
+                        for _ in 0..32 {
+                            let mid = 0.5 * (lo + hi);
+                            if angle_at(&mut pose, mid) < target {
+                                lo = mid;
+                            } else {
+                                hi = mid;
+                            }
+                        }
+                        pose.set(shoulder, turn(0.5 * (lo + hi)));
                     }
                 }
             }
@@ -229,13 +255,66 @@ pub fn blend(a: &Pose, b: &Pose, w: f32) -> Pose {
     out
 }
 
-/// A timed sequence of postures. Each holds from its start until the next starts; the change takes
-/// `transition_s` (smoothstep-weighted blend), starting at the next posture's start.
+/// How one person performs: seeded per person so that no two do an exercise identically.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PostureStyle {
+    /// Scale of an exercise's range (1 = as commanded).
+    pub amplitude: f32,
+    /// Lag before a posture's movement starts, seconds.
+    pub delay_s: f32,
+}
+
+impl Default for PostureStyle {
+    fn default() -> Self {
+        PostureStyle {
+            amplitude: 1.0,
+            delay_s: 0.0,
+        }
+    }
+}
+
+impl PostureStyle {
+    /// A style drawn from `rng`: range 90–105 % of the commanded one, movements starting 0–0.3 s late.
+    pub fn sample(rng: &mut impl rand::Rng) -> PostureStyle {
+        PostureStyle {
+            amplitude: rng.random_range(0.9..1.05),
+            delay_s: rng.random_range(0.0..0.3),
+        }
+    }
+}
+
+/// One step of a [`PostureSchedule`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScheduleStep {
+    /// When it starts, seconds from the scenario start.
+    pub start_s: f32,
+    /// The posture.
+    pub kind: PostureKind,
+    /// The facing to turn to (radians counter-clockwise from world +x); `None` keeps the current one.
+    pub yaw_rad: Option<f32>,
+}
+
+/// Where a schedule is at an instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScheduledPose {
+    /// The posture being held or entered, with the person's style applied (an exercise's range is the one
+    /// performed).
+    pub kind: PostureKind,
+    /// Time into its movement (after the style's delay), seconds.
+    pub into_s: f32,
+    /// The pose.
+    pub pose: Pose,
+    /// The facing, radians counter-clockwise from world +x.
+    pub yaw_rad: f32,
+}
+
+/// A timed sequence of postures. Each holds from its start until the next starts; the change (of pose
+/// and of facing) takes `transition_s` (smoothstep-weighted blend), starting at the next posture's start.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PostureSchedule {
-    /// `(start, posture)`, starts in seconds, increasing.
-    steps: Vec<(f32, PostureKind)>,
+    steps: Vec<ScheduleStep>,
     transition_s: f32,
+    style: PostureStyle,
 }
 
 impl PostureSchedule {
@@ -244,41 +323,109 @@ impl PostureSchedule {
 
     /// A schedule from `(start_s, posture)` steps; `None` if empty or starts are not increasing.
     pub fn new(steps: Vec<(f32, PostureKind)>, transition_s: f32) -> Option<PostureSchedule> {
-        let increasing = steps.windows(2).all(|w| w[0].0 < w[1].0);
+        PostureSchedule::with_steps(
+            steps
+                .into_iter()
+                .map(|(start_s, kind)| ScheduleStep {
+                    start_s,
+                    kind,
+                    yaw_rad: None,
+                })
+                .collect(),
+            transition_s,
+            PostureStyle::default(),
+        )
+    }
+
+    /// A schedule of full steps, performed in `style`; `None` if empty or starts are not increasing.
+    pub fn with_steps(
+        steps: Vec<ScheduleStep>,
+        transition_s: f32,
+        style: PostureStyle,
+    ) -> Option<PostureSchedule> {
+        let increasing = steps.windows(2).all(|w| w[0].start_s < w[1].start_s);
         (!steps.is_empty() && increasing && transition_s >= 0.0).then_some(PostureSchedule {
             steps,
             transition_s,
+            style,
         })
+    }
+
+    fn step_at(&self, t_s: f32) -> usize {
+        self.steps
+            .iter()
+            .rposition(|s| s.start_s <= t_s)
+            .unwrap_or(0)
+    }
+
+    /// Step `i` as this person performs it, `into_s` after it began.
+    fn performed(&self, i: usize, into_s: f32) -> (PostureKind, f32) {
+        let kind = match self.steps[i].kind {
+            PostureKind::Exercise {
+                movement,
+                arms,
+                range_deg,
+                period_s,
+            } => PostureKind::Exercise {
+                movement,
+                arms,
+                range_deg: range_deg * self.style.amplitude,
+                period_s,
+            },
+            other => other,
+        };
+        (kind, (into_s - self.style.delay_s).max(0.0))
+    }
+
+    /// The facing after step `i`'s turn, starting from `initial_yaw_rad`.
+    fn facing_after(&self, i: usize, initial_yaw_rad: f32) -> f32 {
+        self.steps[..=i]
+            .iter()
+            .rev()
+            .find_map(|s| s.yaw_rad)
+            .unwrap_or(initial_yaw_rad)
     }
 
     /// The posture that holds (or is being entered) at `t_s`, and how long it has been going.
     pub fn posture_at(&self, t_s: f32) -> (PostureKind, f32) {
-        let i = self
-            .steps
-            .iter()
-            .rposition(|(start, _)| *start <= t_s)
-            .unwrap_or(0);
-        let (start, kind) = self.steps[i];
-        (kind, (t_s - start).max(0.0))
+        let i = self.step_at(t_s);
+        self.performed(i, (t_s - self.steps[i].start_s).max(0.0))
+    }
+
+    /// Everything about the schedule at `t_s` for `body`, starting from the facing `initial_yaw_rad`.
+    pub fn at(&self, body: &BodyModel, t_s: f32, initial_yaw_rad: f32) -> ScheduledPose {
+        let i = self.step_at(t_s);
+        let since = (t_s - self.steps[i].start_s).max(0.0);
+        let (kind, into_s) = self.performed(i, since);
+        let target = posture_pose(body, kind, into_s);
+        let yaw = self.facing_after(i, initial_yaw_rad);
+        if i == 0 || since >= self.transition_s {
+            return ScheduledPose {
+                kind,
+                into_s,
+                pose: target,
+                yaw_rad: yaw,
+            };
+        }
+        let (prev_kind, prev_into) =
+            self.performed(i - 1, self.steps[i].start_s - self.steps[i - 1].start_s);
+        let from = posture_pose(body, prev_kind, prev_into);
+        let x = since / self.transition_s;
+        let w = x * x * (3.0 - 2.0 * x);
+        let prev_yaw = self.facing_after(i - 1, initial_yaw_rad);
+        let turn = crate::geometry::wrap_angle(yaw - prev_yaw);
+        ScheduledPose {
+            kind,
+            into_s,
+            pose: blend(&from, &target, w),
+            yaw_rad: crate::geometry::wrap_angle(prev_yaw + w * turn),
+        }
     }
 
     /// The pose at `t_s` for `body`, with the posture it belongs to.
     pub fn pose_at(&self, body: &BodyModel, t_s: f32) -> (PostureKind, Pose) {
-        let i = self
-            .steps
-            .iter()
-            .rposition(|(start, _)| *start <= t_s)
-            .unwrap_or(0);
-        let (start, kind) = self.steps[i];
-        let into = (t_s - start).max(0.0);
-        let target = posture_pose(body, kind, into);
-        if i == 0 || into >= self.transition_s {
-            return (kind, target);
-        }
-        let (prev_start, prev) = self.steps[i - 1];
-        let from = posture_pose(body, prev, start - prev_start);
-        let x = into / self.transition_s;
-        (kind, blend(&from, &target, x * x * (3.0 - 2.0 * x)))
+        let s = self.at(body, t_s, 0.0);
+        (s.kind, s.pose)
     }
 }
 
@@ -397,5 +544,45 @@ mod tests {
             0.5
         )
         .is_none());
+    }
+
+    #[test]
+    fn schedules_turn_and_keep_a_persons_style() {
+        let b = body();
+        let style = PostureStyle {
+            amplitude: 0.9,
+            delay_s: 0.2,
+        };
+        let s = PostureSchedule::with_steps(
+            vec![
+                ScheduleStep {
+                    start_s: 0.0,
+                    kind: PostureKind::Standing,
+                    yaw_rad: None,
+                },
+                ScheduleStep {
+                    start_s: 1.0,
+                    kind: PostureKind::Exercise {
+                        movement: Exercise::ShoulderFlexion,
+                        arms: Arms::Right,
+                        range_deg: 160.0,
+                        period_s: 4.0,
+                    },
+                    yaw_rad: Some(1.5),
+                },
+            ],
+            0.5,
+            style,
+        )
+        .unwrap();
+        assert_eq!(s.at(&b, 0.5, 0.2).yaw_rad, 0.2);
+        let mid = s.at(&b, 1.25, 0.2).yaw_rad;
+        assert!(mid > 0.2 && mid < 1.5, "{mid}");
+        assert!((s.at(&b, 2.0, 0.2).yaw_rad - 1.5).abs() < 1e-6);
+        // The performed range is 90 % of the commanded one, reached half a period after the delay.
+        let peak = s.at(&b, 1.0 + 0.2 + 2.0, 0.2);
+        assert!((peak.kind.exercise_angle_deg(peak.into_s).unwrap() - 144.0).abs() < 1e-3);
+        let right_shoulder = joint_angles_deg(&b.pose_skeleton(&peak.pose).joints)[1];
+        assert!((right_shoulder - 144.0).abs() < 0.5, "{right_shoulder}");
     }
 }
