@@ -20,7 +20,7 @@ use bodyscan_sim::rng::{stream, SimRng, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, seconds_from_nanos, Nanos};
 use bodyscan_sim::world::Person;
 
-use crate::profile::ProfileError;
+use crate::profile::{built_in_text, ProfileError};
 
 /// Standard gravity, m/s².
 pub const GRAVITY_MPS2: f32 = 9.81;
@@ -67,14 +67,7 @@ impl ImuProfile {
 
     /// A built-in profile by name.
     pub fn built_in(name: &str) -> Result<ImuProfile, ProfileError> {
-        let (_, text) =
-            BUILT_IN
-                .iter()
-                .find(|(n, _)| *n == name)
-                .ok_or_else(|| ProfileError::Unknown {
-                    name: name.to_string(),
-                    known: Self::built_in_names().collect::<Vec<_>>().join(", "),
-                })?;
+        let text = built_in_text(&BUILT_IN, name)?;
         let p: ImuProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
             origin: format!("built-in {name}"),
             message: e.to_string(),

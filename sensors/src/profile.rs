@@ -129,6 +129,21 @@ const BUILT_IN: [(&str, &str); 4] = [
     ),
 ];
 
+/// The text of the built-in profile `name` in `table` (name, TOML), or an error listing the names there.
+pub(crate) fn built_in_text(
+    table: &[(&'static str, &'static str)],
+    name: &str,
+) -> Result<&'static str, ProfileError> {
+    table
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, text)| *text)
+        .ok_or_else(|| ProfileError::Unknown {
+            name: name.to_string(),
+            known: table.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+        })
+}
+
 impl RotatingLidarProfile {
     /// Names of the built-in profiles (the files in `assets/sensors/`, compiled in).
     pub fn built_in_names() -> impl Iterator<Item = &'static str> {
@@ -137,15 +152,7 @@ impl RotatingLidarProfile {
 
     /// A built-in profile by name.
     pub fn built_in(name: &str) -> Result<RotatingLidarProfile, ProfileError> {
-        let (_, text) =
-            BUILT_IN
-                .iter()
-                .find(|(n, _)| *n == name)
-                .ok_or_else(|| ProfileError::Unknown {
-                    name: name.to_string(),
-                    known: Self::built_in_names().collect::<Vec<_>>().join(", "),
-                })?;
-        Self::from_toml(text, &format!("built-in {name}"))
+        Self::from_toml(built_in_text(&BUILT_IN, name)?, &format!("built-in {name}"))
     }
 
     /// Parses and validates a profile; `origin` names it in errors.
