@@ -254,9 +254,9 @@ fn listed_person(p: &PersonSpec, id: u32, seed: u64) -> anyhow::Result<Person> {
         mass_kg: p.mass_kg.unwrap_or(mean_bmi * stature_m * stature_m),
     };
     let motion = match (&p.walk, p.position_m) {
-        (Some(w), _) => Motion::Walking(path_of(w)),
-        (None, Some(pos)) if !p.postures.is_empty() => Motion::Performing {
-            position: Vec2::from(pos),
+        (walk, position) if !p.postures.is_empty() => Motion::Performing {
+            entry: walk.as_ref().map(path_of),
+            position: Vec2::from(position.unwrap_or_default()),
             yaw_rad: p.yaw_deg.to_radians(),
             schedule: PostureSchedule::with_steps(
                 p.postures
@@ -277,6 +277,7 @@ fn listed_person(p: &PersonSpec, id: u32, seed: u64) -> anyhow::Result<Person> {
             )
             .context("posture starts must increase")?,
         },
+        (Some(w), _) => Motion::Walking(path_of(w)),
         (None, Some(pos)) => Motion::Standing {
             position: Vec2::from(pos),
             yaw_rad: p.yaw_deg.to_radians(),

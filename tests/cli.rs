@@ -445,6 +445,8 @@ fn shipped_scenarios_load() {
         "scenes/bench_hall.toml",
         "scenes/seed000_rehab.toml",
         "scenes/seed004_lab_os0_imu.toml",
+        "scenes/seed000_rehab_4m.toml",
+        "scenes/postures_room.toml",
     ] {
         let out =
             std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));

@@ -177,6 +177,11 @@ impl SegmentImu {
         }
     }
 
+    /// The current gyroscope and accelerometer biases (rad/s, m/s²), IMU frame.
+    pub fn biases(&self) -> (Vec3, Vec3) {
+        (self.gyro_bias, self.accel_bias)
+    }
+
     /// Index of the person it is on.
     pub fn person(&self) -> usize {
         self.person
@@ -356,5 +361,43 @@ mod tests {
         // The same seed gives the same samples.
         let mut again = SegmentImu::new(profile, 0, Joint::Chest, rate, true, 9, 3);
         assert_eq!(again.sample(&p), samples[0]);
+    }
+
+    #[test]
+    fn biases_wander_as_the_random_walk_says() {
+        // Over many IMUs, the bias after n samples spreads with σ_b·√(n·Δt).
+        let p = person(Motion::Standing {
+            position: Vec2::ZERO,
+            yaw_rad: 0.0,
+        });
+        let profile = ImuProfile::built_in("xsens_mtw").unwrap();
+        let (rate, n, imus) = (60.0, 600, 300);
+        let mut gyro = Vec::new();
+        let mut accel = Vec::new();
+        for i in 0..imus {
+            let mut imu = SegmentImu::new(profile.clone(), 0, Joint::Pelvis, rate, true, 5, i);
+            for _ in 0..n {
+                imu.sample(&p);
+            }
+            let (g, a) = imu.biases();
+            gyro.extend(g.to_array());
+            accel.extend(a.to_array());
+        }
+        let rms = |v: &[f32]| {
+            (v.iter().map(|x| (*x as f64).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        let t = n as f64 / rate;
+        let expected_g = profile.gyro_random_walk as f64 * t.sqrt();
+        let expected_a = profile.accel_random_walk as f64 * t.sqrt();
+        assert!(
+            (rms(&gyro) / expected_g - 1.0).abs() < 0.1,
+            "gyro bias {} vs {expected_g}",
+            rms(&gyro)
+        );
+        assert!(
+            (rms(&accel) / expected_a - 1.0).abs() < 0.1,
+            "accel bias {} vs {expected_a}",
+            rms(&accel)
+        );
     }
 }

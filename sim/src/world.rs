@@ -69,7 +69,10 @@ pub enum Motion {
     /// At a floor point, starting out facing `yaw_rad`, going through a timed sequence of postures
     /// (sitting, squatting, exercises…) and turns.
     Performing {
-        /// Floor point, world frame, metres.
+        /// A walk to the place first (an open path; the postures start where it ends), or `None` to be
+        /// there from the start.
+        entry: Option<PlanarPath>,
+        /// Floor point, world frame, metres (ignored with an `entry`: its end is the place).
         position: Vec2,
         /// Facing, radians counter-clockwise from world +x.
         yaw_rad: f32,
@@ -175,7 +178,6 @@ impl Person {
 
     /// State at `t_nanos`.
     pub fn state_at(&self, t_nanos: Nanos) -> PersonState {
-        let stature = self.body.phenotype.stature_m;
         match &self.motion {
             Motion::Standing { position, yaw_rad } => PersonState {
                 position: position.extend(0.0),
@@ -184,29 +186,24 @@ impl Person {
                 posture: Posture::Standing,
                 pose: standing_pose(),
             },
-            Motion::Walking(path) => {
-                let s = path.state_at(seconds_from_nanos(t_nanos));
-                let (posture, pose) = if s.speed_mps > 0.0 {
-                    let stride = gait_stride_m(s.speed_mps, stature);
-                    let phase = (s.distance_m / stride).fract();
-                    (Posture::Walking, walking_pose(phase, s.speed_mps, stature))
-                } else {
-                    (Posture::Standing, standing_pose())
-                };
-                PersonState {
-                    position: s.position.extend(0.0),
-                    yaw_rad: s.yaw_rad,
-                    speed_mps: s.speed_mps,
-                    posture,
-                    pose,
-                }
-            }
+            Motion::Walking(path) => self.walking_state(path.state_at(seconds_from_nanos(t_nanos))),
             Motion::Performing {
+                entry,
                 position,
                 yaw_rad,
                 schedule,
             } => {
-                let s = schedule.at(&self.body, seconds_from_nanos(t_nanos) as f32, *yaw_rad);
+                let (position, yaw_rad) = match entry {
+                    Some(path) => {
+                        let walked = path.state_at(seconds_from_nanos(t_nanos));
+                        if walked.speed_mps > 0.0 {
+                            return self.walking_state(walked);
+                        }
+                        (walked.position, walked.yaw_rad)
+                    }
+                    None => (*position, *yaw_rad),
+                };
+                let s = schedule.at(&self.body, seconds_from_nanos(t_nanos) as f32, yaw_rad);
                 PersonState {
                     position: position.extend(0.0),
                     yaw_rad: s.yaw_rad,
@@ -215,6 +212,25 @@ impl Person {
                     pose: s.pose,
                 }
             }
+        }
+    }
+
+    /// The state of walking along a path, at the path's state `s`.
+    fn walking_state(&self, s: crate::motion::PlanarState) -> PersonState {
+        let stature = self.body.phenotype.stature_m;
+        let (posture, pose) = if s.speed_mps > 0.0 {
+            let stride = gait_stride_m(s.speed_mps, stature);
+            let phase = (s.distance_m / stride).fract();
+            (Posture::Walking, walking_pose(phase, s.speed_mps, stature))
+        } else {
+            (Posture::Standing, standing_pose())
+        };
+        PersonState {
+            position: s.position.extend(0.0),
+            yaw_rad: s.yaw_rad,
+            speed_mps: s.speed_mps,
+            posture,
+            pose,
         }
     }
 

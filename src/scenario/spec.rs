@@ -201,7 +201,7 @@ pub struct PersonSpec {
     /// Diffuse reflectance of skin, [0, 1].
     #[serde(default = "default_skin")]
     pub skin_reflectance: f32,
-    /// Postures in time order, for a person at `position_m` (not walking).
+    /// Postures in time order, at `position_m`, or at the end of `walk` (an open path walked first).
     #[serde(default)]
     pub postures: Vec<PostureStepSpec>,
     /// Length of each change of posture, seconds.
@@ -581,10 +581,10 @@ impl Scenario {
                 }
             }
             c.range(path.key("transition_s"), p.transition_s, 0.0, 10.0, " s");
-            if !p.postures.is_empty() && p.walk.is_some() {
+            if !p.postures.is_empty() && p.walk.as_ref().is_some_and(|w| w.closed) {
                 c.problems.push(Problem::new(
-                    path.key("postures"),
-                    "a person with postures stays at position_m: remove walk",
+                    path.key("walk").key("closed"),
+                    "a walk before postures must end somewhere: set closed = false",
                 ));
             }
             match (&p.position_m, &p.walk) {
