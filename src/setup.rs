@@ -230,6 +230,7 @@ fn posture_kind(step: &PostureStepSpec) -> PostureKind {
         arms,
         range_deg: step.range_deg.unwrap_or(default_range),
         period_s: step.period_s,
+        asymmetry: 0.0,
     };
     match step.posture {
         PostureName::Standing => PostureKind::Standing,

@@ -41,6 +41,8 @@ pub enum PostureKind {
         range_deg: f32,
         /// One repetition (out and back), seconds.
         period_s: f32,
+        /// With both arms: the left arm does (1 + asymmetry) of the command, the right (1 − asymmetry).
+        asymmetry: f32,
     },
 }
 
@@ -185,9 +187,19 @@ pub fn posture_pose(body: &BodyModel, kind: PostureKind, t_s: f32) -> Pose {
             // The whole body turns about the pelvis: up becomes −x, front becomes up.
             pose.set(Joint::Pelvis, Quat::from_rotation_y(-FRAC_PI_2));
         }
-        PostureKind::Exercise { movement, arms, .. } => {
-            let target = kind.exercise_angle_deg(t_s).unwrap_or(0.0);
+        PostureKind::Exercise {
+            movement,
+            arms,
+            asymmetry,
+            ..
+        } => {
+            let command = kind.exercise_angle_deg(t_s).unwrap_or(0.0);
             for (sign, shoulder, elbow) in ARMS.into_iter().filter(|(sign, ..)| arms.moves(*sign)) {
+                let target = if arms == Arms::Both {
+                    command * (1.0 + sign * asymmetry)
+                } else {
+                    command
+                };
                 match movement {
                     Exercise::ElbowFlexion => {
                         // Seed 000's elbow angle is 180° − flexion exactly: the flexion is the command.
@@ -262,6 +274,8 @@ pub struct PostureStyle {
     pub amplitude: f32,
     /// Lag before a posture's movement starts, seconds.
     pub delay_s: f32,
+    /// How much more the left arm does than the right in a two-armed exercise (a fraction).
+    pub asymmetry: f32,
 }
 
 impl Default for PostureStyle {
@@ -269,16 +283,19 @@ impl Default for PostureStyle {
         PostureStyle {
             amplitude: 1.0,
             delay_s: 0.0,
+            asymmetry: 0.0,
         }
     }
 }
 
 impl PostureStyle {
-    /// A style drawn from `rng`: range 90–105 % of the commanded one, movements starting 0–0.3 s late.
+    /// A style drawn from `rng`: range 90–105 % of the commanded one, movements starting 0–0.3 s late, the
+    /// two arms up to 4 % apart.
     pub fn sample(rng: &mut impl rand::Rng) -> PostureStyle {
         PostureStyle {
             amplitude: rng.random_range(0.9..1.05),
             delay_s: rng.random_range(0.0..0.3),
+            asymmetry: rng.random_range(-0.02..0.02),
         }
     }
 }
@@ -366,11 +383,13 @@ impl PostureSchedule {
                 arms,
                 range_deg,
                 period_s,
+                ..
             } => PostureKind::Exercise {
                 movement,
                 arms,
                 range_deg: range_deg * self.style.amplitude,
                 period_s,
+                asymmetry: self.style.asymmetry,
             },
             other => other,
         };
@@ -481,6 +500,7 @@ mod tests {
             arms: Arms::Both,
             range_deg: 140.0,
             period_s: 4.0,
+            asymmetry: 0.0,
         };
         for t in [0.0f32, 0.5, 1.0, 2.0, 3.0] {
             let commanded = elbow.exercise_angle_deg(t).unwrap();
@@ -495,6 +515,19 @@ mod tests {
             }
         }
         assert!((elbow.exercise_angle_deg(2.0).unwrap() - 140.0).abs() < 1e-3);
+        // An asymmetric person: the left arm does 4 % more, the right 4 % less.
+        let lopsided = PostureKind::Exercise {
+            movement: Exercise::ElbowFlexion,
+            arms: Arms::Both,
+            range_deg: 100.0,
+            period_s: 4.0,
+            asymmetry: 0.04,
+        };
+        let a = joint_angles_deg(&b.pose_skeleton(&posture_pose(&b, lopsided, 2.0)).joints);
+        assert!(
+            (a[2] - (180.0 - 104.0)).abs() < 0.5 && (a[3] - (180.0 - 96.0)).abs() < 0.5,
+            "{a:?}"
+        );
         // Abduction and flexion raise the elbows as the angle grows.
         for movement in [Exercise::ShoulderAbduction, Exercise::ShoulderFlexion] {
             let k = PostureKind::Exercise {
@@ -502,6 +535,7 @@ mod tests {
                 arms: Arms::Left,
                 range_deg: 170.0,
                 period_s: 4.0,
+                asymmetry: 0.0,
             };
             let z = |t: f32| {
                 b.pose_skeleton(&posture_pose(&b, k, t)).joints[Joint::LeftElbow.index()].z
@@ -552,6 +586,7 @@ mod tests {
         let style = PostureStyle {
             amplitude: 0.9,
             delay_s: 0.2,
+            asymmetry: 0.0,
         };
         let s = PostureSchedule::with_steps(
             vec![
@@ -567,6 +602,7 @@ mod tests {
                         arms: Arms::Right,
                         range_deg: 160.0,
                         period_s: 4.0,
+                        asymmetry: 0.0,
                     },
                     yaw_rad: Some(1.5),
                 },
