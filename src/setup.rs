@@ -144,7 +144,7 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
         });
     }
     let mut imus = Vec::new();
-    for (i, spec) in s.imus.iter().enumerate() {
+    for (i, (_, spec)) in s.all_imus().iter().enumerate() {
         let profile = bodyscan_sensors::ImuProfile::built_in(&spec.profile)?;
         let joint = Joint::ALL
             .into_iter()

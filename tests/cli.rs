@@ -125,6 +125,18 @@ fn run_writes_every_channel_with_labels_that_match_the_points() {
         // Standing with arms relaxed: elbows nearly straight, both feet down, no speed.
         let elbow = first["joint_angles_deg"]["left_elbow"].as_f64().unwrap();
         assert!((150.0..=180.0).contains(&elbow), "left elbow {elbow}°");
+        // The angle label is the angle of the exported joints (seed 000's definition).
+        let j = |name: &str| -> [f64; 3] {
+            let v = first["joints"][name].as_array().unwrap();
+            [0, 1, 2].map(|k| v[k].as_f64().unwrap())
+        };
+        let (a, b, c) = (j("left_shoulder"), j("left_elbow"), j("left_wrist"));
+        let ba = [0, 1, 2].map(|k| a[k] - b[k]);
+        let bc = [0, 1, 2].map(|k| c[k] - b[k]);
+        let dot: f64 = (0..3).map(|k| ba[k] * bc[k]).sum();
+        let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let recomputed = (dot / (norm(ba) * norm(bc))).acos().to_degrees();
+        assert!((recomputed - elbow).abs() < 0.01, "{recomputed} vs {elbow}");
         assert_eq!(first["foot_contact"]["left"], true);
         assert_eq!(first["foot_contact"]["right"], true);
         assert_eq!(first["speed_mps"], 0.0);
@@ -301,6 +313,12 @@ fn bad_scenarios_are_rejected_with_file_line_column_and_key() {
         &format!("{SMALL}\n[[imus]]\nname = \"imu1\"\nperson = 9\nsegment = \"left_wing\"\nprofile = \"xsens_mtw\"\n"),
         &[],
         &["imus[1].person", "no person has id 9", "imus[1].segment", "left_wing", "left_knee"],
+    );
+    // An IMU set whose names collide with an IMU and a sensor name.
+    rejects(
+        &format!("{SMALL}\n[[imu_sets]]\nperson = 3\nprofile = \"xsens_mtw\"\nsegments = [\"pelvis\", \"pelvis\"]\n"),
+        &[],
+        &["imu_sets[0].name", "`imu_3_pelvis` is already used"],
     );
     // Not TOML at all.
     rejects("duration_s = = 2", &[], &["bad.toml:1:", "not valid TOML"]);

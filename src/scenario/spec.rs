@@ -36,6 +36,9 @@ pub struct Scenario {
     /// IMUs on people's body segments.
     #[serde(default)]
     pub imus: Vec<ImuSpec>,
+    /// Sets of IMUs, one per segment, on a person (default: seed 004's 10 segments).
+    #[serde(default)]
+    pub imu_sets: Vec<ImuSetSpec>,
     /// What is written.
     #[serde(default)]
     pub output: OutputSpec,
@@ -390,6 +393,79 @@ pub struct ImuSpec {
     pub noise: bool,
 }
 
+/// Seed 004's 10 IMU segments, named by the joint that turns each: pelvis, chest, upper arms, forearms,
+/// thighs, shanks.
+pub const SEED004_SEGMENTS: [&str; 10] = [
+    "pelvis",
+    "chest",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "right_knee",
+];
+
+/// One IMU per segment on a person; each is named `<prefix>_<person>_<segment>`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuSetSpec {
+    /// Id of the person wearing them.
+    pub person: u32,
+    /// Built-in IMU profile.
+    pub profile: String,
+    /// Segments (joint names); default [`SEED004_SEGMENTS`].
+    #[serde(default)]
+    pub segments: Option<Vec<String>>,
+    /// Name prefix.
+    #[serde(default = "default_imu_prefix")]
+    pub prefix: String,
+    /// Sample rate, Hz; default the profile's.
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// White noise and bias random walk.
+    #[serde(default = "yes")]
+    pub noise: bool,
+}
+
+fn default_imu_prefix() -> String {
+    "imu".to_string()
+}
+
+impl Scenario {
+    /// Every IMU: the listed ones, then the sets expanded, with the key path each came from.
+    pub fn all_imus(&self) -> Vec<(KeyPath, ImuSpec)> {
+        let mut all: Vec<(KeyPath, ImuSpec)> = self
+            .imus
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (root("imus").index(i), s.clone()))
+            .collect();
+        for (i, set) in self.imu_sets.iter().enumerate() {
+            let segments: Vec<String> = set
+                .segments
+                .clone()
+                .unwrap_or_else(|| SEED004_SEGMENTS.iter().map(|s| s.to_string()).collect());
+            for segment in segments {
+                all.push((
+                    root("imu_sets").index(i),
+                    ImuSpec {
+                        name: format!("{}_{}_{}", set.prefix, set.person, segment),
+                        person: set.person,
+                        segment,
+                        profile: set.profile.clone(),
+                        rate_hz: set.rate_hz,
+                        noise: set.noise,
+                    },
+                ));
+            }
+        }
+        all
+    }
+}
+
 /// What a run writes.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -714,8 +790,8 @@ impl Scenario {
         }
         let people_count =
             self.people.len() as u64 + self.crowd.as_ref().map_or(0, |c| c.count as u64);
-        for (i, imu) in self.imus.iter().enumerate() {
-            let path = root("imus").index(i);
+        let imus = self.all_imus();
+        for (i, (path, imu)) in imus.iter().enumerate() {
             let name_ok = !imu.name.is_empty()
                 && imu
                     .name
@@ -731,7 +807,7 @@ impl Scenario {
                 ));
             }
             if self.sensors.iter().any(|s| s.name == imu.name)
-                || self.imus[..i].iter().any(|o| o.name == imu.name)
+                || imus[..i].iter().any(|(_, o)| o.name == imu.name)
             {
                 c.problems.push(Problem::new(
                     path.key("name"),
