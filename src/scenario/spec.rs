@@ -519,6 +519,22 @@ impl Checker {
         }
     }
 
+    /// A name that becomes a topic component and a frame id.
+    fn frame_name(&mut self, path: KeyPath, name: &str) {
+        let ok = !name.is_empty()
+            && name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
+        if !ok {
+            self.problems.push(Problem::new(
+                path,
+                format!(
+                    "{name:?}: use letters, digits, _ and - only (it becomes a topic and a frame)"
+                ),
+            ));
+        }
+    }
+
     fn finite(&mut self, path: KeyPath, values: &[f32]) {
         if values.iter().any(|v| !v.is_finite() || v.abs() > 1e5) {
             self.problems.push(Problem::new(
@@ -748,19 +764,7 @@ impl Scenario {
         }
         for (i, s) in self.sensors.iter().enumerate() {
             let path = root("sensors").index(i);
-            let name_ok = !s.name.is_empty()
-                && s.name
-                    .chars()
-                    .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
-            if !name_ok {
-                c.problems.push(Problem::new(
-                    path.key("name"),
-                    format!(
-                        "{:?}: use letters, digits, _ and - only (it becomes a topic and a frame)",
-                        s.name
-                    ),
-                ));
-            }
+            c.frame_name(path.key("name"), &s.name);
             if self.sensors[..i].iter().any(|o| o.name == s.name) {
                 c.problems.push(Problem::new(
                     path.key("name"),
@@ -792,20 +796,7 @@ impl Scenario {
             self.people.len() as u64 + self.crowd.as_ref().map_or(0, |c| c.count as u64);
         let imus = self.all_imus();
         for (i, (path, imu)) in imus.iter().enumerate() {
-            let name_ok = !imu.name.is_empty()
-                && imu
-                    .name
-                    .chars()
-                    .all(|ch| ch.is_ascii_alphanumeric() || ch == '_' || ch == '-');
-            if !name_ok {
-                c.problems.push(Problem::new(
-                    path.key("name"),
-                    format!(
-                        "{:?}: use letters, digits, _ and - only (it becomes a topic and a frame)",
-                        imu.name
-                    ),
-                ));
-            }
+            c.frame_name(path.key("name"), &imu.name);
             if self.sensors.iter().any(|s| s.name == imu.name)
                 || imus[..i].iter().any(|(_, o)| o.name == imu.name)
             {
