@@ -152,21 +152,18 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         Command::Profiles => {
             println!(
                 "{:<18} {:<22} {:>6} {:>14} {:>10} {:>12} {:>10} {:>9}",
-                "name",
-                "model",
-                "lasers",
-                "elevation °",
-                "rates Hz",
-                "cols@10Hz",
-                "range m",
-                "σ mm"
+                "name", "model", "lasers", "elevation °", "rates Hz", "columns", "range m", "σ mm"
             );
             for name in RotatingLidarProfile::built_in_names() {
                 let p = RotatingLidarProfile::built_in(name)?;
                 let lidar = RotatingLidar::new(
                     p.clone(),
                     &LidarSettings {
-                        rate_hz: 10.0,
+                        rate_hz: if p.rates_hz.contains(&10.0) {
+                            10.0
+                        } else {
+                            p.rates_hz[0]
+                        },
                         columns: None,
                         noise: true,
                     },

@@ -248,6 +248,19 @@ fn write_sweep(
         })
         .collect();
     recorder.log_point_cloud(&sensor.name, &sensor.name, t, &points)?;
+    if sweep.rings == 1 {
+        // A planar scanner: its scan line too, as Foxglove and ROS tools expect one.
+        let ranges: Vec<f32> = sweep.points.iter().map(|p| p.range_m).collect();
+        let intensities: Vec<f32> = sweep.points.iter().map(|p| p.intensity).collect();
+        recorder.log_laser_scan(
+            &sensor.name,
+            &sensor.name,
+            t,
+            sweep.angle_span_rad,
+            &ranges,
+            &intensities,
+        )?;
+    }
     recorder.log_people(t, &people_labels(&setup.world, sensor, sweep, seen))?;
     if write_scene && setup.scene {
         let bones: Vec<(usize, usize)> = Joint::ALL

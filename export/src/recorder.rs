@@ -22,7 +22,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use foxglove::messages::{
     line_primitive, scene_entity_deletion, Color, CubePrimitive, FrameTransform, FrameTransforms,
-    KeyValuePair, LinePrimitive, Point3, PointCloud, Pose, Quaternion, SceneEntity,
+    KeyValuePair, LaserScan, LinePrimitive, Point3, PointCloud, Pose, Quaternion, SceneEntity,
     SceneEntityDeletion, SceneUpdate, Timestamp, Vector3,
 };
 use foxglove::{
@@ -214,6 +214,8 @@ pub struct Recorder {
     points: BTreeMap<String, Channel<PointCloud>>,
     /// IMU channels by IMU name, made on its first sample.
     imus: BTreeMap<String, Arc<RawChannel>>,
+    /// Laser-scan channels by sensor name, made on a sensor's first scan.
+    scans: BTreeMap<String, Channel<LaserScan>>,
     counts: BTreeMap<String, u64>,
     context: Arc<Context>,
 }
@@ -395,6 +397,7 @@ impl Recorder {
             people,
             points: BTreeMap::new(),
             imus: BTreeMap::new(),
+            scans: BTreeMap::new(),
             counts: BTreeMap::new(),
             context,
         })
@@ -504,6 +507,39 @@ impl Recorder {
             point_stride: POINT_STRIDE_BYTES,
             fields: packed_fields(),
             data: pack_points(points).into(),
+        };
+        channel.log_with_time(&message, t_nanos);
+        self.check_io(&topic)
+    }
+
+    /// Publishes one planar scan on `/sensors/<sensor>/scan` as `foxglove.LaserScan` in `frame_id`: ranges
+    /// (metres; NaN where nothing returned) at equal steps from `start_angle_rad` to `end_angle_rad`
+    /// (counter-clockwise about the frame's z from +x), and their intensities.
+    pub fn log_laser_scan(
+        &mut self,
+        sensor: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        (start_angle_rad, end_angle_rad): (f32, f32),
+        ranges_m: &[f32],
+        intensities: &[f32],
+    ) -> Result<(), ExportError> {
+        check_name(&self.path, "sensor name", sensor)?;
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let topic = format!("/sensors/{sensor}/scan");
+        let context = &self.context;
+        let channel = self
+            .scans
+            .entry(sensor.to_string())
+            .or_insert_with(|| context.channel_builder(topic.clone()).build::<LaserScan>());
+        let message = LaserScan {
+            timestamp: Some(stamp),
+            frame_id: frame_id.to_string(),
+            pose: Some(identity_pose()),
+            start_angle: start_angle_rad.into(),
+            end_angle: end_angle_rad.into(),
+            ranges: ranges_m.iter().map(|&r| r.into()).collect(),
+            intensities: intensities.iter().map(|&i| i.into()).collect(),
         };
         channel.log_with_time(&message, t_nanos);
         self.check_io(&topic)

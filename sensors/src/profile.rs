@@ -60,6 +60,10 @@ pub struct RotatingLidarProfile {
     /// Firing time of each laser after its column's start, µs. Default 0 (all fire together).
     #[serde(default)]
     pub firing_offset_us: Vec<f64>,
+    /// Azimuths the sensor reports, `[from, to]` degrees in the sensor frame (counter-clockwise from +x,
+    /// within −180…180); default all round. A planar scanner's field of view (UTM-30LX: −135…135).
+    #[serde(default)]
+    pub field_of_view_deg: Option<[f32; 2]>,
 }
 
 /// One laser of a profile, SI units.
@@ -110,7 +114,7 @@ pub enum ProfileError {
     },
 }
 
-const BUILT_IN: [(&str, &str); 4] = [
+const BUILT_IN: [(&str, &str); 5] = [
     (
         "velodyne_hdl32e",
         include_str!("../../assets/sensors/velodyne_hdl32e.toml"),
@@ -126,6 +130,10 @@ const BUILT_IN: [(&str, &str); 4] = [
     (
         "robosense_rs16",
         include_str!("../../assets/sensors/robosense_rs16.toml"),
+    ),
+    (
+        "hokuyo_utm30lx",
+        include_str!("../../assets/sensors/hokuyo_utm30lx.toml"),
     ),
 ];
 
@@ -206,6 +214,13 @@ impl RotatingLidarProfile {
                 "range_resolution_m and range_noise_sigma_m must be >= 0 and dropout_probability in [0, 1)"
                     .into(),
             ));
+        }
+        if let Some([from, to]) = p.field_of_view_deg {
+            if !(-180.0..=180.0).contains(&from) || !(-180.0..=180.0).contains(&to) || from >= to {
+                return Err(invalid(format!(
+                    "field_of_view_deg [{from}, {to}] must satisfy −180 ≤ from < to ≤ 180"
+                )));
+            }
         }
         if let Some(cycle) = p.firing_cycle_us {
             let last = p.firing_offset_us.iter().cloned().fold(0.0, f64::max);

@@ -111,9 +111,27 @@ impl RotatingLidar {
         self.lasers.len()
     }
 
-    /// Columns per sweep.
+    /// Columns per revolution.
     pub fn columns(&self) -> usize {
         self.columns as usize
+    }
+
+    /// The columns the sensor reports, in firing order: all of them, or those whose head angle at their
+    /// start lies in the profile's field of view (within a thousandth of a step, so a table's end steps
+    /// count).
+    pub fn columns_in_view(&self) -> Vec<usize> {
+        match self.profile.field_of_view_deg {
+            None => (0..self.columns()).collect(),
+            Some([from, to]) => {
+                let slack = 1e-3 * std::f32::consts::TAU / self.columns as f32;
+                let (lo, hi) = (from.to_radians() - slack, to.to_radians() + slack);
+                (0..self.columns())
+                    .filter(|&c| {
+                        (lo..=hi).contains(&self.head_angle_in_sweep(self.column_offset(c)))
+                    })
+                    .collect()
+            }
+        }
     }
 
     /// Rotation rate, Hz.
@@ -248,7 +266,8 @@ mod tests {
     #[test]
     fn beams_come_out_at_table_elevations() {
         for name in RotatingLidarProfile::built_in_names() {
-            let l = lidar(name, 10.0);
+            let rate = RotatingLidarProfile::built_in(name).unwrap().rates_hz[0];
+            let l = lidar(name, rate);
             let table = &l.profile().elevation_deg;
             for laser in l.lasers() {
                 for head in [-3.0f32, -1.0, 0.0, 0.5, 2.9] {

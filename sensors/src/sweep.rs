@@ -115,7 +115,8 @@ pub struct SweepTimings {
     pub assemble_s: f64,
 }
 
-/// A whole sweep: the organised cloud, ring-major (`points[ring * columns + column]`).
+/// A whole sweep: the organised cloud, ring-major (`points[ring * columns + column]`), over the columns in
+/// the sensor's field of view (every column of a spinning LiDAR; a planar scanner's reported steps).
 #[derive(Clone, Debug)]
 pub struct Sweep {
     /// Sweep index (0 starts at t = 0).
@@ -126,8 +127,10 @@ pub struct Sweep {
     pub t_end: Nanos,
     /// Rows.
     pub rings: usize,
-    /// Columns.
+    /// Columns (in the field of view).
     pub columns: usize,
+    /// Head angle of the first and of the last column at its start, sensor frame, radians.
+    pub angle_span_rad: (f32, f32),
     /// `rings · columns` points, ring-major.
     pub points: Vec<SweepPoint>,
     /// Exact distance along each ray to the first surface within the sensor's maximum range (before
@@ -175,6 +178,8 @@ impl Wedge {
 
 /// What one column needs: its time, the sensor pose, and the people its rays can reach.
 struct ColumnPlan {
+    /// Column index within the revolution.
+    column: usize,
     t_nanos: Nanos,
     world_from_sensor: Affine3A,
     sensor_from_world: Affine3A,
@@ -260,7 +265,9 @@ impl<'w> LidarCaster<'w> {
         let settings = &self.settings;
         let t_start = lidar.sweep_start(sweep);
         let t_end = lidar.sweep_start(sweep + 1);
-        let columns = lidar.columns();
+        // Only the columns the sensor reports (all, or a planar scanner's field of view) are cast.
+        let view = lidar.columns_in_view();
+        let columns = view.len();
         let rings = lidar.rings();
         let max_fire = lidar.max_firing_offset_nanos();
 
@@ -331,9 +338,9 @@ impl<'w> LidarCaster<'w> {
             .iter()
             .map(|p| keep_static && matches!(p.motion, Motion::Standing { .. }))
             .collect();
-        let plans: Vec<ColumnPlan> = (0..columns)
-            .into_par_iter()
-            .map(|c| {
+        let plans: Vec<ColumnPlan> = view
+            .par_iter()
+            .map(|&c| {
                 let t = lidar.column_start(sweep, c);
                 let window = (((t - t_start) / window_nanos) as usize).min(window_count - 1);
                 let head = lidar.head_angle_in_sweep(t - t_start);
@@ -362,6 +369,7 @@ impl<'w> LidarCaster<'w> {
                         }
                     };
                 ColumnPlan {
+                    column: c,
                     t_nanos: t,
                     world_from_sensor,
                     sensor_from_world,
@@ -634,7 +642,7 @@ impl<'w> LidarCaster<'w> {
                     stream(
                         settings.seed,
                         StreamPurpose::RangeNoise,
-                        [settings.sensor_index, sweep, c as u64],
+                        [settings.sensor_index, sweep, plan.column as u64],
                     )
                 });
                 for (i, (laser, out)) in lasers.iter().zip(column.iter_mut()).enumerate() {
@@ -729,8 +737,13 @@ impl<'w> LidarCaster<'w> {
             cast_s,
             assemble_s: lap(),
         };
+        let angle_span_rad = (
+            lidar.head_angle_in_sweep(plans[0].t_nanos - t_start),
+            lidar.head_angle_in_sweep(plans[columns - 1].t_nanos - t_start),
+        );
         Sweep {
             index: sweep,
+            angle_span_rad,
             t_start,
             t_end,
             rings,

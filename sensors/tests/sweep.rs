@@ -93,7 +93,12 @@ fn columns_per_sweep_follow_the_rate() {
 fn floor_returns_match_the_closed_form_and_table_elevations() {
     // A sensor at height h sees a flat floor at r = h / sin(−elevation) for every downward laser.
     for name in RotatingLidarProfile::built_in_names() {
-        let l = lidar(name, 10.0, false);
+        let rate = RotatingLidarProfile::built_in(name).unwrap().rates_hz[0];
+        let l = lidar(name, rate, false);
+        if l.rings() == 1 {
+            // A planar scanner looks level: no floor (see the planar test below).
+            continue;
+        }
         let sweep = scan_sweep(&l, &static_track(), &floor_world(vec![]), 0, &settings());
         let table = &l.profile().elevation_deg;
         let resolution = l.profile().range_resolution_m;
@@ -481,4 +486,51 @@ fn a_walkers_body_angle_follows_the_walking_direction() {
         assert_eq!(o.state.posture.name(), "walking");
         assert!((o.state.speed_mps - 1.2).abs() < 1e-6);
     }
+}
+
+#[test]
+fn a_planar_scanner_reports_its_steps_and_sees_a_wall_where_it_stands() {
+    // UTM-30LX at 1 m facing a wall 2 m ahead (x = 2): steps −135…+135° at 0.25°, step 540 straight ahead,
+    // 25 ms per scan, range 2 / cos(θ) across the wall.
+    let mut statics = StaticSceneBuilder::default();
+    statics.add(
+        &TriangleMesh::cuboid(Vec3::new(0.05, 10.0, 2.0)),
+        &Affine3A::from_translation(Vec3::new(2.05, 0.0, 1.0)),
+        0.5,
+    );
+    let world = World {
+        statics: statics.build(),
+        people: vec![],
+    };
+    let l = lidar("hokuyo_utm30lx", 40.0, false);
+    let track = SensorTrack {
+        platform: PlatformMotion::Static {
+            world_from_platform: Affine3A::IDENTITY,
+        },
+        mount: Mount::from_position_rpy_deg(Vec3::new(0.0, 0.0, 1.0), Vec3::ZERO),
+    };
+    let sweep = scan_sweep(&l, &track, &world, 3, &settings());
+    assert_eq!((sweep.rings, sweep.columns), (1, 1081));
+    let (first, last) = sweep.angle_span_rad;
+    assert!((first.to_degrees() + 135.0).abs() < 1e-3 && (last.to_degrees() - 135.0).abs() < 1e-3);
+    assert_eq!(sweep.t_end - sweep.t_start, 25_000_000);
+    for (step, p) in sweep.points.iter().enumerate() {
+        let angle = (step as f32 - 540.0) * 0.25f32.to_radians();
+        // Steps are 25 ms / 1440 apart, counted from the −135° step's place in the revolution.
+        let expected_t = (step as f64 + 180.0) * 0.025 / 1440.0;
+        assert!((p.time_s as f64 - expected_t).abs() < 1e-7, "step {step}");
+        if angle.abs() < 60f32.to_radians() {
+            let expected = 2.0 / angle.cos();
+            assert!(
+                (p.range_m - expected).abs() <= 0.0005 + 1e-4,
+                "step {step}: {} vs {expected}",
+                p.range_m
+            );
+            assert!(
+                (p.position.y.atan2(p.position.x) - angle).abs() < 1e-3,
+                "step {step}"
+            );
+        }
+    }
+    assert!(sweep.points[540].position.y.abs() < 1e-4);
 }
