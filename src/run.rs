@@ -1,7 +1,7 @@
 //! `bodyscan run`: every sweep of every sensor, in time order, cast and written to one MCAP file.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -60,30 +60,9 @@ fn schedule(setup: &Setup) -> Vec<(Nanos, usize, u64)> {
     events
 }
 
-/// Runs the scenario into `output`; `stop` (set by Ctrl-C) ends it after the current sweep with a finished file.
+/// Runs the scenario into `output`; `stop` (set by Ctrl-C) ends it after the current sweep with a finished
+/// file. On an error nothing is left at `output` (the recorder removes its `.partial`).
 pub fn run(
-    loaded: &LoadedScenario,
-    setup: &Setup,
-    output: &Path,
-    stop: &AtomicBool,
-    progress: bool,
-) -> anyhow::Result<RunReport> {
-    let partial = partial_path(output);
-    let result = record(loaded, setup, output, stop, progress);
-    if result.is_err() {
-        // Never leave a half-written file that looks like output.
-        let _ = std::fs::remove_file(&partial);
-    }
-    result
-}
-
-fn partial_path(output: &Path) -> PathBuf {
-    let mut name = output.file_name().unwrap_or_default().to_os_string();
-    name.push(".partial");
-    output.with_file_name(name)
-}
-
-fn record(
     loaded: &LoadedScenario,
     setup: &Setup,
     output: &Path,

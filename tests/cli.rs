@@ -62,6 +62,19 @@ fn run(args: &[&str], threads: Option<usize>) -> Output {
     c.output().unwrap()
 }
 
+/// `bodyscan run SCENARIO -o OUT --quiet EXTRA...`.
+fn run_scenario(scenario: &Path, out: &Path, extra: &[&str], threads: Option<usize>) -> Output {
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    run(&args, threads)
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -81,16 +94,7 @@ fn run_writes_every_channel_with_labels_that_match_the_points() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = write(dir.path(), "small.toml", SMALL);
     let out = dir.path().join("out.mcap");
-    let o = run(
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
-        ],
-        None,
-    );
+    let o = run_scenario(&scenario, &out, &[], None);
     assert!(o.status.success(), "{}", stderr(&o));
     let counts = topic_counts(&out);
     assert_eq!(counts["/sensors/front/points"], 3);
@@ -172,16 +176,7 @@ fn same_scenario_and_seed_give_identical_bytes_on_any_thread_count() {
     let mut files = Vec::new();
     for threads in [1, 3] {
         let out = dir.path().join(format!("t{threads}.mcap"));
-        let o = run(
-            &[
-                "run",
-                scenario.to_str().unwrap(),
-                "-o",
-                out.to_str().unwrap(),
-                "--quiet",
-            ],
-            Some(threads),
-        );
+        let o = run_scenario(&scenario, &out, &[], Some(threads));
         assert!(o.status.success(), "{}", stderr(&o));
         files.push(std::fs::read(&out).unwrap());
     }
@@ -191,18 +186,7 @@ fn same_scenario_and_seed_give_identical_bytes_on_any_thread_count() {
     );
     // A different seed changes the noise, so the file.
     let out = dir.path().join("seed.mcap");
-    let o = run(
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
-            "--seed",
-            "6",
-        ],
-        None,
-    );
+    let o = run_scenario(&scenario, &out, &["--seed", "6"], None);
     assert!(o.status.success());
     assert!(std::fs::read(&out).unwrap() != files[0]);
 }
@@ -212,15 +196,7 @@ fn rejects(text: &str, extra: &[&str], needles: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let scenario = write(dir.path(), "bad.toml", text);
     let out = dir.path().join("bad.mcap");
-    let mut args = vec![
-        "run",
-        scenario.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--quiet",
-    ];
-    args.extend_from_slice(extra);
-    let o = run(&args, None);
+    let o = run_scenario(&scenario, &out, extra, None);
     let err = stderr(&o);
     assert!(!o.status.success(), "accepted: {text}");
     assert!(!err.contains("panicked"), "{err}");
@@ -354,18 +330,10 @@ fn set_overrides_a_value() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = write(dir.path(), "small.toml", SMALL);
     let out = dir.path().join("o.mcap");
-    let o = run(
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
-            "--set",
-            "sensors[0].rate_hz=20",
-            "--set",
-            "duration_s=0.2",
-        ],
+    let o = run_scenario(
+        &scenario,
+        &out,
+        &["--set", "sensors[0].rate_hz=20", "--set", "duration_s=0.2"],
         None,
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -378,17 +346,10 @@ fn dump_world_writes_the_posed_world_as_gltf() {
     let scenario = write(dir.path(), "small.toml", SMALL);
     let glb = dir.path().join("world.glb");
     let out = dir.path().join("o.mcap");
-    let o = run(
-        &[
-            "run",
-            scenario.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--quiet",
-            "--dump-world",
-            "0.1",
-            glb.to_str().unwrap(),
-        ],
+    let o = run_scenario(
+        &scenario,
+        &out,
+        &["--dump-world", "0.1", glb.to_str().unwrap()],
         None,
     );
     assert!(o.status.success(), "{}", stderr(&o));
@@ -469,18 +430,7 @@ fn shipped_scenarios_load() {
         let out =
             std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));
         let path = repo().join(scene);
-        let o = run(
-            &[
-                "run",
-                path.to_str().unwrap(),
-                "-o",
-                out.to_str().unwrap(),
-                "--quiet",
-                "--set",
-                "duration_s=0.1",
-            ],
-            None,
-        );
+        let o = run_scenario(&path, &out, &["--set", "duration_s=0.1"], None);
         assert!(o.status.success(), "{scene}: {}", stderr(&o));
         std::fs::remove_file(&out).ok();
     }

@@ -204,7 +204,7 @@ impl Seek for TrackedFile {
 /// ```
 pub struct Recorder {
     path: PathBuf,
-    partial_path: PathBuf,
+    partial_path: PartialFile,
     writer: McapWriterHandle<TrackedFile>,
     io_error: IoErrorSlot,
     tf: Channel<FrameTransforms>,
@@ -226,6 +226,36 @@ impl std::fmt::Debug for Recorder {
             .field("path", &self.path)
             .field("counts", &self.counts)
             .finish_non_exhaustive()
+    }
+}
+
+/// The `.partial` file being written: removed when dropped unless [`PartialFile::keep`] was called, so a
+/// recording that fails or is abandoned never leaves a half-written file behind.
+struct PartialFile {
+    path: PathBuf,
+    keep: bool,
+}
+
+impl PartialFile {
+    /// The file was renamed to its final name: nothing to clean up.
+    fn keep(&mut self) {
+        self.keep = true;
+    }
+}
+
+impl std::ops::Deref for PartialFile {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for PartialFile {
+    fn drop(&mut self) {
+        if !self.keep {
+            // Best effort: the file may not exist (creation failed) or may already be gone.
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }
 
@@ -333,7 +363,8 @@ const BOX_ALPHA: f64 = 0.25;
 
 impl Recorder {
     /// Writes to `<path>.partial` and renames to `path` in `finish()`, so a file at `path` is
-    /// always complete. A stale `.partial` from an earlier crash is overwritten; an existing
+    /// always complete; a recorder dropped without finishing (an error on the way) removes its
+    /// `.partial`. A stale `.partial` from an earlier crash is overwritten; an existing
     /// `path` is replaced only at finish.
     pub fn create(path: &Path, options: &RecorderOptions) -> Result<Recorder, ExportError> {
         let partial_path = partial_path_of(path)?;
@@ -389,7 +420,10 @@ impl Recorder {
 
         Ok(Recorder {
             path: path.to_path_buf(),
-            partial_path,
+            partial_path: PartialFile {
+                path: partial_path,
+                keep: false,
+            },
             writer,
             io_error,
             tf,
@@ -433,7 +467,7 @@ impl Recorder {
     fn check_io(&mut self, topic: &str) -> Result<(), ExportError> {
         if let Some((kind, msg)) = lock(&self.io_error).as_ref() {
             return Err(ExportError::io(
-                &self.partial_path,
+                &*self.partial_path,
                 "write",
                 io::Error::new(*kind, msg.clone()),
             ));
@@ -737,7 +771,7 @@ impl Recorder {
     pub fn finish(self) -> Result<RecordingSummary, ExportError> {
         let Recorder {
             path,
-            partial_path,
+            mut partial_path,
             writer,
             io_error,
             counts,
@@ -749,7 +783,7 @@ impl Recorder {
         // The summary is written by `close`; a failure there shows up here.
         if let Some((kind, msg)) = lock(&io_error).as_ref() {
             return Err(ExportError::io(
-                &partial_path,
+                &*partial_path,
                 "write",
                 io::Error::new(*kind, msg.clone()),
             ));
@@ -757,16 +791,17 @@ impl Recorder {
         let file = tracked
             .inner
             .into_inner()
-            .map_err(|e| ExportError::io(&partial_path, "flush", e.into_error()))?;
+            .map_err(|e| ExportError::io(&*partial_path, "flush", e.into_error()))?;
         // Durable before the rename: a file at `path` must be complete even after a power cut.
         file.sync_all()
-            .map_err(|e| ExportError::io(&partial_path, "sync", e))?;
+            .map_err(|e| ExportError::io(&*partial_path, "sync", e))?;
         let bytes = file
             .metadata()
-            .map_err(|e| ExportError::io(&partial_path, "stat", e))?
+            .map_err(|e| ExportError::io(&*partial_path, "stat", e))?
             .len();
         drop(file);
-        std::fs::rename(&partial_path, &path).map_err(|e| ExportError::io(&path, "rename", e))?;
+        std::fs::rename(&*partial_path, &path).map_err(|e| ExportError::io(&path, "rename", e))?;
+        partial_path.keep();
         let total_messages = counts.values().sum();
         Ok(RecordingSummary {
             path,
@@ -774,5 +809,24 @@ impl Recorder {
             messages_per_topic: counts,
             total_messages,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_abandoned_recording_leaves_nothing_and_a_finished_one_only_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.mcap");
+        let partial = dir.path().join("run.mcap.partial");
+        let recorder = Recorder::create(&path, &RecorderOptions::default()).unwrap();
+        assert!(partial.exists());
+        drop(recorder);
+        assert!(!partial.exists() && !path.exists());
+        let recorder = Recorder::create(&path, &RecorderOptions::default()).unwrap();
+        recorder.finish().unwrap();
+        assert!(path.exists() && !partial.exists());
     }
 }

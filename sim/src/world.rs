@@ -247,14 +247,6 @@ impl Person {
         state.position + Vec3::Z * (0.5 * self.body.phenotype.stature_m)
     }
 
-    /// Joint centres at a state, world frame, metres (no skinning: cheap enough for every label).
-    pub fn joints_world(&self, state: &PersonState) -> [Vec3; Joint::COUNT] {
-        let world_from_body = state.world_from_body();
-        self.skeleton(state)
-            .joints
-            .map(|j| world_from_body.transform_point3(j))
-    }
-
     /// The frame riding on the segment that `joint` turns (origin at the joint centre; axes those of the
     /// body frame at rest: x forward, y left, z up), world frame, at `t_nanos`.
     pub fn segment_frame(&self, joint: Joint, t_nanos: Nanos) -> Affine3A {

@@ -405,12 +405,6 @@ impl PostureSchedule {
             .unwrap_or(initial_yaw_rad)
     }
 
-    /// The posture that holds (or is being entered) at `t_s`, and how long it has been going.
-    pub fn posture_at(&self, t_s: f32) -> (PostureKind, f32) {
-        let i = self.step_at(t_s);
-        self.performed(i, (t_s - self.steps[i].start_s).max(0.0))
-    }
-
     /// Everything about the schedule at `t_s` for `body`, starting from the facing `initial_yaw_rad`.
     pub fn at(&self, body: &BodyModel, t_s: f32, initial_yaw_rad: f32) -> ScheduledPose {
         let i = self.step_at(t_s);
@@ -439,12 +433,6 @@ impl PostureSchedule {
             pose: blend(&from, &target, w),
             yaw_rad: crate::geometry::wrap_angle(prev_yaw + w * turn),
         }
-    }
-
-    /// The pose at `t_s` for `body`, with the posture it belongs to.
-    pub fn pose_at(&self, body: &BodyModel, t_s: f32) -> (PostureKind, Pose) {
-        let s = self.at(body, t_s, 0.0);
-        (s.kind, s.pose)
     }
 }
 
@@ -561,17 +549,17 @@ mod tests {
             0.8,
         )
         .unwrap();
-        assert_eq!(s.posture_at(1.0).0, PostureKind::Standing);
+        assert_eq!(s.at(&b, 1.0, 0.0).kind, PostureKind::Standing);
         assert_eq!(
-            s.pose_at(&b, 1.0).1,
+            s.at(&b, 1.0, 0.0).pose,
             posture_pose(&b, PostureKind::Standing, 1.0)
         );
         assert_eq!(
-            s.pose_at(&b, 3.0).1,
+            s.at(&b, 3.0, 0.0).pose,
             posture_pose(&b, PostureKind::SittingChair, 1.0)
         );
         // Mid-change the pelvis is between its standing and sitting heights.
-        let z = |t: f32| s.pose_at(&b, t).1.root_offset.z;
+        let z = |t: f32| s.at(&b, t, 0.0).pose.root_offset.z;
         assert!(z(2.4) < z(1.0) && z(2.4) > z(3.0));
         assert!(PostureSchedule::new(
             vec![(1.0, PostureKind::Lying), (0.5, PostureKind::Standing)],
