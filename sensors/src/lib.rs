@@ -2,15 +2,23 @@
 //! functions of time over a [`bodyscan_sim::world::World`]; this crate does no I/O.
 
 pub mod imu;
+pub mod mirror;
 pub mod mount;
 pub mod observe;
+pub mod pan;
+pub mod pan_scanner;
 pub mod profile;
 pub mod rotating;
 pub mod sweep;
 
 pub use imu::{segment_motion, ImuProfile, ImuSample, SegmentImu, GRAVITY_MPS2};
+pub use mirror::{trace_beam, BeamExit, DevicePart, Mirror};
 pub use mount::{Mount, PlatformMotion, SensorTrack};
 pub use observe::{observe_people, PersonObservation};
+pub use pan::{PanControl, PanLimits, PanTarget, PanTrajectory, PAN_STEP_NANOS};
+pub use pan_scanner::{
+    PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerProfile, PanScannerSettings,
+};
 pub use profile::{Laser, ProfileError, RotatingLidarProfile};
 pub use rotating::{LidarSettings, RotatingLidar};
 pub use sweep::{
