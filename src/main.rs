@@ -143,6 +143,24 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     ""
                 }
             );
+            for ((scanner, posture), (by_path, lines)) in &report.pan_points {
+                let direct = by_path.first().copied().unwrap_or(0);
+                let all: u64 = by_path.iter().sum();
+                println!(
+                    "{scanner}: {posture}: {lines} scan lines, {all} points on people ({direct} direct{}); with/without mirrors {}",
+                    by_path
+                        .iter()
+                        .skip(1)
+                        .enumerate()
+                        .map(|(i, n)| format!(", {n} via mirror {}", i + 1))
+                        .collect::<String>(),
+                    if direct > 0 {
+                        format!("{:.2}", all as f64 / direct as f64)
+                    } else {
+                        "n/a".to_string()
+                    }
+                );
+            }
             Ok(if report.interrupted {
                 ExitCode::from(130)
             } else {

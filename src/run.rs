@@ -9,16 +9,19 @@ use anyhow::Context as _;
 use glam::{Quat, Vec3};
 
 use bodyscan_export::{
-    CloudPoint, FrameTransformRecord, ImuMessage, PeopleLabels, PersonGeometry, PersonLabel,
-    Recorder, RecorderOptions, WORLD_FRAME,
+    CloudPoint, FrameTransformRecord, ImuMessage, PanCloudPoint, PeopleLabels, PersonGeometry,
+    PersonLabel, Recorder, RecorderOptions, ScanLineLabels, ScanLinePerson, WORLD_FRAME,
 };
-use bodyscan_sensors::{observe_people, LidarCaster, PersonObservation, ScanSettings, Sweep};
+use bodyscan_sensors::{
+    observe_people, LidarCaster, PanControl, PanScan, PanScanCaster, PanScanner, PanTarget,
+    PanTrajectory, PersonObservation, ScanSettings, Sweep, PAN_STEP_NANOS,
+};
 use bodyscan_sim::human::{Joint, JOINT_ANGLES};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
 use bodyscan_sim::world::World;
 
 use crate::scenario::LoadedScenario;
-use crate::setup::{ImuSetup, SensorSetup, Setup};
+use crate::setup::{ImuSetup, PanSetup, SensorSetup, Setup};
 
 /// Frame of the platform that carries the sensors.
 pub const PLATFORM_FRAME: &str = "platform";
@@ -44,18 +47,35 @@ pub struct RunReport {
     pub max_pose_error_nanos: Nanos,
     /// IMU samples written.
     pub imu_samples: u64,
+    /// Points on people seen by each pan scanner in each posture: `(scanner, posture)` → points per
+    /// path (index 0 direct, then each mirror), and the scan lines that crossed someone in that posture.
+    pub pan_points: BTreeMap<(String, String), (Vec<u64>, u64)>,
 }
 
-/// One sweep to cast: (start time, sensor index, sweep index); sorting gives the file's time order.
-fn schedule(setup: &Setup) -> Vec<(Nanos, usize, u64)> {
-    let mut events: Vec<(Nanos, usize, u64)> = setup
+/// What produces an event: a rotating/planar sensor or a pan scanner, by index.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Source {
+    Sensor(usize),
+    Pan(usize),
+}
+
+/// One sweep or scan to cast: (start time, source, index); sorting gives the file's time order.
+fn schedule(setup: &Setup) -> Vec<(Nanos, Source, u64)> {
+    let mut events: Vec<(Nanos, Source, u64)> = setup
         .sensors
         .iter()
         .enumerate()
         .flat_map(|(i, s)| {
-            (0..s.lidar.sweeps_in(setup.duration)).map(move |k| (s.lidar.sweep_start(k), i, k))
+            (0..s.lidar.sweeps_in(setup.duration))
+                .map(move |k| (s.lidar.sweep_start(k), Source::Sensor(i), k))
         })
         .collect();
+    for (j, p) in setup.pan_scanners.iter().enumerate() {
+        events.extend(
+            (0..p.device.scans_in(setup.duration))
+                .map(|k| (p.device.scan_start(k), Source::Pan(j), k)),
+        );
+    }
     events.sort_unstable();
     events
 }
@@ -107,16 +127,28 @@ pub fn run(
             LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, settings)
         })
         .collect();
+    let mut pans: Vec<PanRun> = setup.pan_scanners.iter().map(PanRun::new(setup)).collect();
     let mut report = RunReport::default();
     let started = Instant::now();
     // IMUs carry their noise state; each run starts them afresh.
     let mut imus: Vec<ImuSetup> = setup.imus.clone();
-    for &(t_sweep, si, k) in &events {
+    for &(t_sweep, source, k) in &events {
         if stop.load(Ordering::Relaxed) {
             report.interrupted = true;
             break;
         }
         write_imu_samples(&mut recorder, &setup.world, &mut imus, t_sweep, &mut report)?;
+        let si = match source {
+            Source::Sensor(si) => si,
+            Source::Pan(j) => {
+                let scan = pans[j].scan(setup, k);
+                write_pan_scan(&mut recorder, setup, &mut pans[j], &scan, &mut report)
+                    .with_context(|| format!("writing {}", output.display()))?;
+                bar.set_message(format!("t = {:.2} s", seconds_from_nanos(scan.t_end)));
+                bar.inc(1);
+                continue;
+            }
+        };
         let sensor = &setup.sensors[si];
         let sweep = casters[si].sweep(k);
         let seen = observe_people(&sensor.lidar, &sensor.track, &setup.world, &sweep);
@@ -136,6 +168,9 @@ pub fn run(
         bar.set_message(format!("t = {:.2} s", seconds_from_nanos(sweep.t_end)));
         bar.inc(1);
     }
+    for pan in &mut pans {
+        pan.flush_swing(&mut recorder)?;
+    }
     if !report.interrupted {
         write_imu_samples(
             &mut recorder,
@@ -150,6 +185,190 @@ pub fn run(
     let summary = recorder.finish()?;
     report.bytes = summary.bytes;
     Ok(report)
+}
+
+/// A pan scanner through a run: its head's trajectory, its caster and the swing being gathered.
+struct PanRun<'s> {
+    setup: &'s PanSetup,
+    trajectory: PanTrajectory,
+    caster: PanScanCaster<'s>,
+    /// Returns of the swing so far, and its direction of turn (+1, −1, 0 = not yet known).
+    swing: Vec<PanCloudPoint>,
+    swing_direction: f32,
+    swing_t: Nanos,
+}
+
+impl<'s> PanRun<'s> {
+    fn new(setup: &'s Setup) -> impl Fn(&'s PanSetup) -> PanRun<'s> {
+        move |pan| PanRun {
+            setup: pan,
+            trajectory: PanTrajectory::new(pan.device.pan_limits(), pan.control, pan.start_rad),
+            caster: PanScanCaster::new(&pan.device, &pan.track, &setup.world, pan.settings.clone()),
+            swing: Vec::new(),
+            swing_direction: 0.0,
+            swing_t: 0,
+        }
+    }
+
+    /// Runs the head up to the end of scan `k` (following the person's true position) and casts it.
+    fn scan(&mut self, setup: &Setup, k: u64) -> PanScan {
+        let pan = self.setup;
+        let last = pan.device.step_time(k, pan.device.steps() - 1);
+        let world = &setup.world;
+        self.trajectory.advance_to(last + PAN_STEP_NANOS, pan.target_period, |t| {
+            let person = &world.people[pan.person?];
+            let device_from_world = pan.track.world_from_sensor(t).inverse();
+            let p = device_from_world.transform_point3(person.state_at(t).position);
+            Some(PanTarget {
+                bearing_rad: p.y.atan2(p.x),
+                distance_m: p.truncate().length(),
+            })
+        });
+        self.caster.scan(k, &self.trajectory)
+    }
+
+    /// Writes the swing gathered so far, if any.
+    fn flush_swing(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
+        if !self.swing.is_empty() {
+            recorder.log_pan_swing(&self.setup.name, &self.setup.name, self.swing_t, &self.swing)?;
+            self.swing.clear();
+        }
+        Ok(())
+    }
+}
+
+fn write_pan_scan(
+    recorder: &mut Recorder,
+    setup: &Setup,
+    pan: &mut PanRun,
+    scan: &PanScan,
+    report: &mut RunReport,
+) -> anyhow::Result<()> {
+    let device = &pan.setup.device;
+    let name = &pan.setup.name;
+    let t = scan.t_start;
+    let track = &pan.setup.track;
+    let (_, q_wp, p_wp) = track
+        .platform
+        .world_from_platform(t)
+        .to_scale_rotation_translation();
+    let (_, q_pd, p_pd) = track.mount.platform_from_sensor.to_scale_rotation_translation();
+    let middle_pan = 0.5 * (scan.pan_span_rad.0 + scan.pan_span_rad.1);
+    let scanner_frame = format!("{name}_scanner");
+    recorder.log_transforms(
+        t,
+        &[
+            FrameTransformRecord {
+                parent: WORLD_FRAME,
+                child: PLATFORM_FRAME,
+                translation: p_wp,
+                rotation: q_wp,
+            },
+            FrameTransformRecord {
+                parent: PLATFORM_FRAME,
+                child: name,
+                translation: p_pd,
+                rotation: q_pd,
+            },
+            FrameTransformRecord {
+                parent: name,
+                child: &scanner_frame,
+                translation: Vec3::ZERO,
+                rotation: Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
+            },
+        ],
+    )?;
+    let points: Vec<PanCloudPoint> = scan
+        .points
+        .iter()
+        .map(|p| PanCloudPoint {
+            position: p.position,
+            intensity: p.intensity,
+            pan_rad: p.pan_rad,
+            time_s: p.time_s,
+            instance: p.instance,
+            step: p.step,
+            part: p.part,
+            mirror: p.mirror,
+        })
+        .collect();
+    recorder.log_pan_points(name, name, t, &points)?;
+    // The raw scan line as the scanner reports it: path lengths, folds not undone (in the scanner frame at
+    // the scan's middle pan).
+    let ranges: Vec<f32> = scan.points.iter().map(|p| p.range_m).collect();
+    let intensities: Vec<f32> = scan.points.iter().map(|p| p.intensity).collect();
+    recorder.log_laser_scan(
+        name,
+        &scanner_frame,
+        t,
+        (device.step_angle_rad(0), device.step_angle_rad(device.steps() - 1)),
+        &ranges,
+        &intensities,
+    )?;
+
+    // Who the line crossed, and in which posture.
+    let t_mid = t + (scan.t_end - t) / 2;
+    let device_from_world = track.world_from_sensor(t_mid).inverse();
+    let mut people = Vec::new();
+    for (i, counts) in scan.points_per_person.iter().enumerate() {
+        let total: u32 = counts.iter().sum();
+        if total == 0 {
+            continue;
+        }
+        let person = &setup.world.people[i];
+        let state = person.state_at(t_mid);
+        let local = device_from_world.transform_point3(state.position);
+        let posture = state.posture.name().to_string();
+        let entry = report
+            .pan_points
+            .entry((name.clone(), posture.clone()))
+            .or_insert_with(|| (vec![0; counts.len()], 0));
+        for (sum, &n) in entry.0.iter_mut().zip(counts) {
+            *sum += u64::from(n);
+        }
+        entry.1 += 1;
+        people.push(ScanLinePerson {
+            id: person.id,
+            posture,
+            num_points: total,
+            points_by_mirror: counts.clone(),
+            distance_m: local.truncate().length(),
+            bearing_rad: local.y.atan2(local.x),
+        });
+    }
+    recorder.log_scan_labels(
+        t,
+        &ScanLineLabels {
+            sensor: name.clone(),
+            scan: scan.index,
+            t_start_ns: scan.t_start,
+            t_end_ns: scan.t_end,
+            pan_start_rad: scan.pan_span_rad.0,
+            pan_end_rad: scan.pan_span_rad.1,
+            mirrors: device.profile().mirrors.iter().map(|m| m.name.clone()).collect(),
+            people,
+        },
+    )?;
+
+    // A swing ends where the head turns back; a fixed head has no swings.
+    if matches!(pan.setup.control, PanControl::Swing { .. }) {
+        let turn = scan.pan_span_rad.1 - scan.pan_span_rad.0;
+        let direction = if turn.abs() < 1e-6 { 0.0 } else { turn.signum() };
+        if direction != 0.0 && pan.swing_direction != 0.0 && direction != pan.swing_direction {
+            pan.flush_swing(recorder)?;
+        }
+        if direction != 0.0 {
+            pan.swing_direction = direction;
+        }
+        pan.swing.extend(points.iter().filter(|p| p.position.x.is_finite()));
+        pan.swing_t = t;
+    }
+
+    report.sweeps += 1;
+    report.rays += scan.points.len() as u64;
+    report.returns += scan.points.iter().filter(|p| p.range_m.is_finite()).count() as u64;
+    report.person_points += scan.points.iter().filter(|p| p.instance != 0).count() as u64;
+    Ok(())
 }
 
 /// Every IMU sample before `until` (ns), in time order per IMU.

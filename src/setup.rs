@@ -9,7 +9,8 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 use bodyscan_sensors::{
-    LidarSettings, Mount, PlatformMotion, RotatingLidar, SegmentImu, SensorTrack,
+    LidarSettings, Mount, PanControl, PanScanner, PanScannerSettings, PlatformMotion,
+    RotatingLidar, SegmentImu, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{
@@ -22,9 +23,12 @@ use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
 use crate::scenario::{
-    ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PersonSpec, PostureName, PostureStepSpec,
-    WalkSpec,
+    ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PanControlName, PersonSpec, PostureName,
+    PostureStepSpec, WalkSpec,
 };
+
+/// Added to a pan scanner's index to key its noise stream apart from the rotating sensors'.
+const PAN_NOISE_KEY: u64 = 1 << 32;
 
 /// One sensor of the run.
 pub struct SensorSetup {
@@ -36,6 +40,26 @@ pub struct SensorSetup {
     pub lidar: RotatingLidar,
     /// Where it is over time.
     pub track: SensorTrack,
+}
+
+/// One pan scanner of the run.
+pub struct PanSetup {
+    /// Name: frame id of the device and topic component.
+    pub name: String,
+    /// The device.
+    pub device: PanScanner,
+    /// Where the device frame is over time.
+    pub track: SensorTrack,
+    /// How its head is steered.
+    pub control: PanControl,
+    /// Pan angle at time 0, radians.
+    pub start_rad: f32,
+    /// Index (in the world) of the person followed, if any.
+    pub person: Option<usize>,
+    /// Target update period, ns.
+    pub target_period: Nanos,
+    /// Its settings (noise stream key, pose-time bound).
+    pub settings: PanScannerSettings,
 }
 
 /// One IMU of the run.
@@ -55,6 +79,8 @@ pub struct Setup {
     pub world: World,
     /// The sensors, in scenario order.
     pub sensors: Vec<SensorSetup>,
+    /// The pan scanners, in scenario order.
+    pub pan_scanners: Vec<PanSetup>,
     /// The IMUs, in scenario order.
     pub imus: Vec<ImuSetup>,
     /// Simulated time, ns.
@@ -143,6 +169,57 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
             },
         });
     }
+    let max_pose_error_nanos = nanos_from_seconds(s.output.max_pose_error_ms / 1000.0);
+    let mut pan_scanners = Vec::new();
+    for (i, spec) in s.pan_scanners.iter().enumerate() {
+        let profile = s
+            .pan_device_profile(spec, &loaded.base_dir)
+            .map_err(anyhow::Error::msg)?;
+        let settings = PanScannerSettings {
+            noise: spec.noise,
+            mirrors: spec.mirrors,
+            seed: s.seed,
+            // Noise streams apart from the rotating sensors' (which use their index).
+            sensor_index: PAN_NOISE_KEY + i as u64,
+            max_pose_error_nanos,
+        };
+        let device = PanScanner::new(profile, &settings)
+            .with_context(|| format!("pan_scanners[{i}].device"))?;
+        let pan = &spec.pan;
+        let control = match pan.control {
+            PanControlName::Fixed => PanControl::Fixed(pan.angle_deg.to_radians()),
+            PanControlName::Swing => PanControl::Swing {
+                slow_rad_s: pan.slow_deg_s.to_radians(),
+                fast_rad_s: pan.fast_deg_s.to_radians(),
+                body_width_m: pan.body_width_m,
+            },
+        };
+        let person = match pan.control {
+            PanControlName::Fixed => None,
+            PanControlName::Swing => Some(
+                people
+                    .iter()
+                    .position(|p| p.id == pan.person)
+                    .with_context(|| format!("pan_scanners[{i}].pan.person"))?,
+            ),
+        };
+        pan_scanners.push(PanSetup {
+            name: spec.name.clone(),
+            device,
+            track: SensorTrack {
+                platform: platform.clone(),
+                mount: Mount::from_position_rpy_deg(
+                    Vec3::from(spec.position_m),
+                    Vec3::new(0.0, 0.0, spec.yaw_deg),
+                ),
+            },
+            control,
+            start_rad: pan.angle_deg.to_radians(),
+            person,
+            target_period: nanos_from_seconds(1.0 / pan.target_rate_hz),
+            settings,
+        });
+    }
     let mut imus = Vec::new();
     for (i, (_, spec)) in s.all_imus().iter().enumerate() {
         let profile = bodyscan_sensors::ImuProfile::built_in(&spec.profile)?;
@@ -164,10 +241,11 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
     Ok(Setup {
         world: World { statics, people },
         sensors,
+        pan_scanners,
         imus,
         duration: nanos_from_seconds(s.duration_s),
         seed: s.seed,
-        max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),
+        max_pose_error_nanos,
         scene: s.output.scene,
     })
 }

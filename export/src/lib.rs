@@ -6,6 +6,9 @@
 //!   (`foxglove.SceneUpdate`), zstd-compressed chunks with a summary and indexes, so the
 //!   Foxglove app opens a file with no setup and readers can seek.
 //! - `/sensors/<imu>/imu`: [`ImuMessage`] as JSON (schema [`imu_json_schema`]).
+//! - A pan scanner (seed 002's device): `/sensors/<name>/points` and `/sensors/<name>/swing` in the
+//!   layout of [`PAN_POINT_FIELDS`], `/sensors/<name>/scan` (`foxglove.LaserScan`) and
+//!   `/sensors/<name>/scan_labels` ([`ScanLineLabels`]).
 //! - [`inspect`] lists what an MCAP file holds, from its summary.
 //! - [`write_glb`] dumps a triangle soup as binary glTF.
 //!
@@ -25,6 +28,7 @@ mod glb;
 mod imu;
 mod inspect;
 pub mod labels;
+mod pan;
 mod recorder;
 
 pub use cloud::{CloudPoint, POINT_FIELDS, POINT_STRIDE_BYTES};
@@ -33,6 +37,10 @@ pub use glb::{world_to_gltf, write_glb};
 pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};
 pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
+pub use pan::{
+    scan_line_labels_json_schema, PanCloudPoint, ScanLineLabels, ScanLinePerson,
+    PAN_POINT_FIELDS, PAN_POINT_STRIDE_BYTES, SCAN_LINE_LABELS_SCHEMA_NAME,
+};
 pub use recorder::{
     points_topic, ChunkCompression, FrameTransformRecord, PersonGeometry, Recorder,
     RecorderOptions, RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,

@@ -216,6 +216,9 @@ pub struct Recorder {
     imus: BTreeMap<String, Arc<RawChannel>>,
     /// Laser-scan channels by sensor name, made on a sensor's first scan.
     scans: BTreeMap<String, Channel<LaserScan>>,
+    /// Clouds of other layouts and JSON channels, by topic, made on first use.
+    topic_clouds: BTreeMap<String, Channel<PointCloud>>,
+    topic_json: BTreeMap<String, Arc<RawChannel>>,
     counts: BTreeMap<String, u64>,
     context: Arc<Context>,
 }
@@ -432,6 +435,8 @@ impl Recorder {
             points: BTreeMap::new(),
             imus: BTreeMap::new(),
             scans: BTreeMap::new(),
+            topic_clouds: BTreeMap::new(),
+            topic_json: BTreeMap::new(),
             counts: BTreeMap::new(),
             context,
         })
@@ -577,6 +582,66 @@ impl Recorder {
         };
         channel.log_with_time(&message, t_nanos);
         self.check_io(&topic)
+    }
+
+    /// Publishes a `foxglove.PointCloud` of any packed layout on `topic` in `frame_id` (identity pose),
+    /// timestamp = log time = `t_nanos`.
+    pub(crate) fn log_packed_cloud(
+        &mut self,
+        topic: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        (point_stride, fields): (u32, Vec<foxglove::messages::PackedElementField>),
+        data: Vec<u8>,
+    ) -> Result<(), ExportError> {
+        if frame_id.is_empty() {
+            return Err(ExportError::invalid(&self.path, "empty frame id"));
+        }
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let context = &self.context;
+        let channel = self
+            .topic_clouds
+            .entry(topic.to_string())
+            .or_insert_with(|| context.channel_builder(topic).build::<PointCloud>());
+        let message = PointCloud {
+            timestamp: Some(stamp),
+            frame_id: frame_id.to_string(),
+            pose: Some(identity_pose()),
+            point_stride,
+            fields,
+            data: data.into(),
+        };
+        channel.log_with_time(&message, t_nanos);
+        self.check_io(topic)
+    }
+
+    /// Publishes `value` as JSON on `topic` with the JSON schema `schema` named `schema_name` (made on
+    /// the topic's first message), log time = `t_nanos`.
+    pub(crate) fn log_json<T: serde::Serialize>(
+        &mut self,
+        topic: &str,
+        (schema_name, schema): (&str, &serde_json::Value),
+        t_nanos: u64,
+        value: &T,
+    ) -> Result<(), ExportError> {
+        let json_error = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| ExportError::Json { path, source }
+        };
+        if !self.topic_json.contains_key(topic) {
+            let schema = serde_json::to_vec(schema).map_err(json_error(&self.path))?;
+            let channel = self
+                .context
+                .channel_builder(topic)
+                .message_encoding("json")
+                .schema(Schema::new(schema_name, "jsonschema", schema))
+                .build_raw()
+                .map_err(|source| Self::write_error(&self.path, &self.io_error, source))?;
+            self.topic_json.insert(topic.to_string(), channel);
+        }
+        let json = serde_json::to_vec(value).map_err(json_error(&self.path))?;
+        self.topic_json[topic].log_with_meta(&json, PartialMetadata::with_log_time(t_nanos));
+        self.check_io(topic)
     }
 
     /// Publishes one IMU sample on `/sensors/<frame_id>/imu`: JSON, schema [`crate::imu_json_schema`],

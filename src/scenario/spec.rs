@@ -31,8 +31,12 @@ pub struct Scenario {
     /// What carries the sensors.
     #[serde(default)]
     pub platform: PlatformSpec,
-    /// Rotating LiDARs.
+    /// Rotating LiDARs and planar scanners.
+    #[serde(default)]
     pub sensors: Vec<SensorSpec>,
+    /// Vertical scanners on pan mounts, with mirrors (seed 002's device).
+    #[serde(default)]
+    pub pan_scanners: Vec<PanScannerSpec>,
     /// IMUs on people's body segments.
     #[serde(default)]
     pub imus: Vec<ImuSpec>,
@@ -371,6 +375,100 @@ fn default_rate() -> f64 {
 }
 fn yes() -> bool {
     true
+}
+
+/// A vertical planar scanner on a pan mount, with mirrors (seed 002's device).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PanScannerSpec {
+    /// Frame and topic name: `/sensors/<name>/points`, `/swing`, `/scan`, `/scan_labels`.
+    pub name: String,
+    /// Built-in device profile (see `bodyscan profiles`) or a path to one, relative to the scenario.
+    #[serde(default = "default_pan_device")]
+    pub device: String,
+    /// The pan axis's foot on the platform, at the scanner's centre height, metres.
+    pub position_m: [f32; 3],
+    /// The device frame's heading on the platform (pan angle 0), degrees.
+    #[serde(default)]
+    pub yaw_deg: f32,
+    /// Mirrors fitted; `false` removes them (for comparison).
+    #[serde(default = "yes")]
+    pub mirrors: bool,
+    /// Range noise and dropout.
+    #[serde(default = "yes")]
+    pub noise: bool,
+    /// How the head is steered.
+    #[serde(default)]
+    pub pan: PanSpec,
+}
+
+fn default_pan_device() -> String {
+    "seed002_pan_mirrors".to_string()
+}
+
+/// How a pan head is steered.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PanControlName {
+    /// Seed 002's Algorithm 1 across the followed person.
+    #[default]
+    Swing,
+    /// Held at `angle_deg`.
+    Fixed,
+}
+
+/// A pan head's controller.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PanSpec {
+    /// `swing` (Algorithm 1) or `fixed`.
+    #[serde(default)]
+    pub control: PanControlName,
+    /// The fixed angle, or where a swing starts, degrees.
+    #[serde(default)]
+    pub angle_deg: f32,
+    /// Speed inside the swing range, degrees per second.
+    #[serde(default = "default_slow")]
+    pub slow_deg_s: f32,
+    /// Speed back into the range, degrees per second.
+    #[serde(default = "default_fast")]
+    pub fast_deg_s: f32,
+    /// Body width the swing covers at the person, metres.
+    #[serde(default = "one")]
+    pub body_width_m: f32,
+    /// Id of the person followed (their true position is the target).
+    #[serde(default = "first_person")]
+    pub person: u32,
+    /// How often the target is updated, Hz (the tracking LiDAR's rate).
+    #[serde(default = "default_target_rate")]
+    pub target_rate_hz: f64,
+}
+
+impl Default for PanSpec {
+    fn default() -> Self {
+        PanSpec {
+            control: PanControlName::Swing,
+            angle_deg: 0.0,
+            slow_deg_s: default_slow(),
+            fast_deg_s: default_fast(),
+            body_width_m: 1.0,
+            person: 1,
+            target_rate_hz: default_target_rate(),
+        }
+    }
+}
+
+fn default_slow() -> f32 {
+    15.0
+}
+fn default_fast() -> f32 {
+    60.0
+}
+fn first_person() -> u32 {
+    1
+}
+fn default_target_rate() -> f64 {
+    40.0
 }
 
 /// An IMU strapped to a body segment.
@@ -756,10 +854,10 @@ impl Scenario {
             c.walk(&platform.key("path"), w, 30.0);
         }
 
-        if self.sensors.is_empty() {
+        if self.sensors.is_empty() && self.pan_scanners.is_empty() {
             c.problems.push(Problem::new(
                 root("sensors"),
-                "add at least one [[sensors]] entry",
+                "add at least one [[sensors]] or [[pan_scanners]] entry",
             ));
         }
         for (i, s) in self.sensors.iter().enumerate() {
@@ -794,10 +892,58 @@ impl Scenario {
         }
         let people_count =
             self.people.len() as u64 + self.crowd.as_ref().map_or(0, |c| c.count as u64);
+        for (i, d) in self.pan_scanners.iter().enumerate() {
+            let path = root("pan_scanners").index(i);
+            c.frame_name(path.key("name"), &d.name);
+            if self.sensors.iter().any(|o| o.name == d.name)
+                || self.pan_scanners[..i].iter().any(|o| o.name == d.name)
+            {
+                c.problems.push(Problem::new(
+                    path.key("name"),
+                    format!("`{}` is used by an earlier sensor", d.name),
+                ));
+            }
+            c.finite(path.key("position_m"), &d.position_m);
+            c.finite(path.key("yaw_deg"), &[d.yaw_deg]);
+            let pan = path.key("pan");
+            c.finite(pan.key("angle_deg"), &[d.pan.angle_deg]);
+            match self.pan_device_profile(d, base_dir) {
+                Err(message) => c.problems.push(Problem::new(path.key("device"), message)),
+                Ok(profile) => {
+                    let max = f64::from(profile.pan_max_rate_deg_s);
+                    let settings = bodyscan_sensors::PanScannerSettings {
+                        noise: d.noise,
+                        mirrors: d.mirrors,
+                        seed: 0,
+                        sensor_index: 0,
+                        max_pose_error_nanos: 1,
+                    };
+                    if let Err(e) = bodyscan_sensors::PanScanner::new(profile, &settings) {
+                        c.problems.push(Problem::new(path.key("device"), e.to_string()));
+                    }
+                    c.range(pan.key("slow_deg_s"), d.pan.slow_deg_s, 0.1, max, " °/s (the drive's limit)");
+                    c.range(pan.key("fast_deg_s"), d.pan.fast_deg_s, 0.1, max, " °/s (the drive's limit)");
+                }
+            }
+            c.range(pan.key("body_width_m"), d.pan.body_width_m, 0.05, 10.0, " m");
+            c.range(pan.key("target_rate_hz"), d.pan.target_rate_hz, 1.0, 1000.0, " Hz");
+            if d.pan.control == PanControlName::Swing
+                && (d.pan.person == 0 || u64::from(d.pan.person) > people_count)
+            {
+                c.problems.push(Problem::new(
+                    pan.key("person"),
+                    format!(
+                        "no person has id {} to follow (ids run 1..={people_count}); add people or use control = \"fixed\"",
+                        d.pan.person
+                    ),
+                ));
+            }
+        }
         let imus = self.all_imus();
         for (i, (path, imu)) in imus.iter().enumerate() {
             c.frame_name(path.key("name"), &imu.name);
             if self.sensors.iter().any(|s| s.name == imu.name)
+                || self.pan_scanners.iter().any(|s| s.name == imu.name)
                 || imus[..i].iter().any(|(_, o)| o.name == imu.name)
             {
                 c.problems.push(Problem::new(
@@ -847,6 +993,24 @@ impl Scenario {
             " ms",
         );
         c.problems
+    }
+
+    /// The device profile a pan scanner names: built-in, or a TOML file relative to `base_dir`.
+    pub fn pan_device_profile(
+        &self,
+        d: &PanScannerSpec,
+        base_dir: &Path,
+    ) -> Result<bodyscan_sensors::PanScannerProfile, String> {
+        use bodyscan_sensors::PanScannerProfile;
+        if d.device.ends_with(".toml") {
+            let file = base_dir.join(&d.device);
+            let text = std::fs::read_to_string(&file)
+                .map_err(|e| format!("cannot read device profile {}: {e}", file.display()))?;
+            PanScannerProfile::from_toml(&text, &file.display().to_string())
+                .map_err(|e| e.to_string())
+        } else {
+            PanScannerProfile::built_in(&d.device).map_err(|e| e.to_string())
+        }
     }
 
     /// The profile a sensor names: built-in, or a TOML file relative to `base_dir`.
