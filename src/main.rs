@@ -208,6 +208,23 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     p.range_noise_sigma_m * 1000.0,
                 );
             }
+            println!("\npan scanners ([[pan_scanners]] device):");
+            for name in bodyscan_sensors::PanScannerProfile::built_in_names() {
+                let p = bodyscan_sensors::PanScannerProfile::built_in(name)?;
+                let mirrors: Vec<&str> = p.mirrors.iter().map(|m| m.name.as_str()).collect();
+                println!(
+                    "{:<20} {} — scanner {}, mirrors {}, pan ≤ {}°/s",
+                    p.name,
+                    p.model,
+                    p.scanner,
+                    if mirrors.is_empty() {
+                        "none".to_string()
+                    } else {
+                        mirrors.join(" + ")
+                    },
+                    p.pan_max_rate_deg_s
+                );
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Inspect { file } => {

@@ -215,22 +215,28 @@ impl<'s> PanRun<'s> {
         let pan = self.setup;
         let last = pan.device.step_time(k, pan.device.steps() - 1);
         let world = &setup.world;
-        self.trajectory.advance_to(last + PAN_STEP_NANOS, pan.target_period, |t| {
-            let person = &world.people[pan.person?];
-            let device_from_world = pan.track.world_from_sensor(t).inverse();
-            let p = device_from_world.transform_point3(person.state_at(t).position);
-            Some(PanTarget {
-                bearing_rad: p.y.atan2(p.x),
-                distance_m: p.truncate().length(),
-            })
-        });
+        self.trajectory
+            .advance_to(last + PAN_STEP_NANOS, pan.target_period, |t| {
+                let person = &world.people[pan.person?];
+                let device_from_world = pan.track.world_from_sensor(t).inverse();
+                let p = device_from_world.transform_point3(person.state_at(t).position);
+                Some(PanTarget {
+                    bearing_rad: p.y.atan2(p.x),
+                    distance_m: p.truncate().length(),
+                })
+            });
         self.caster.scan(k, &self.trajectory)
     }
 
     /// Writes the swing gathered so far, if any.
     fn flush_swing(&mut self, recorder: &mut Recorder) -> anyhow::Result<()> {
         if !self.swing.is_empty() {
-            recorder.log_pan_swing(&self.setup.name, &self.setup.name, self.swing_t, &self.swing)?;
+            recorder.log_pan_swing(
+                &self.setup.name,
+                &self.setup.name,
+                self.swing_t,
+                &self.swing,
+            )?;
             self.swing.clear();
         }
         Ok(())
@@ -252,7 +258,10 @@ fn write_pan_scan(
         .platform
         .world_from_platform(t)
         .to_scale_rotation_translation();
-    let (_, q_pd, p_pd) = track.mount.platform_from_sensor.to_scale_rotation_translation();
+    let (_, q_pd, p_pd) = track
+        .mount
+        .platform_from_sensor
+        .to_scale_rotation_translation();
     let middle_pan = 0.5 * (scan.pan_span_rad.0 + scan.pan_span_rad.1);
     let scanner_frame = format!("{name}_scanner");
     recorder.log_transforms(
@@ -301,7 +310,10 @@ fn write_pan_scan(
         name,
         &scanner_frame,
         t,
-        (device.step_angle_rad(0), device.step_angle_rad(device.steps() - 1)),
+        (
+            device.step_angle_rad(0),
+            device.step_angle_rad(device.steps() - 1),
+        ),
         &ranges,
         &intensities,
     )?;
@@ -345,7 +357,12 @@ fn write_pan_scan(
             t_end_ns: scan.t_end,
             pan_start_rad: scan.pan_span_rad.0,
             pan_end_rad: scan.pan_span_rad.1,
-            mirrors: device.profile().mirrors.iter().map(|m| m.name.clone()).collect(),
+            mirrors: device
+                .profile()
+                .mirrors
+                .iter()
+                .map(|m| m.name.clone())
+                .collect(),
             people,
         },
     )?;
@@ -353,14 +370,19 @@ fn write_pan_scan(
     // A swing ends where the head turns back; a fixed head has no swings.
     if matches!(pan.setup.control, PanControl::Swing { .. }) {
         let turn = scan.pan_span_rad.1 - scan.pan_span_rad.0;
-        let direction = if turn.abs() < 1e-6 { 0.0 } else { turn.signum() };
+        let direction = if turn.abs() < 1e-6 {
+            0.0
+        } else {
+            turn.signum()
+        };
         if direction != 0.0 && pan.swing_direction != 0.0 && direction != pan.swing_direction {
             pan.flush_swing(recorder)?;
         }
         if direction != 0.0 {
             pan.swing_direction = direction;
         }
-        pan.swing.extend(points.iter().filter(|p| p.position.x.is_finite()));
+        pan.swing
+            .extend(points.iter().filter(|p| p.position.x.is_finite()));
         pan.swing_t = t;
     }
 

@@ -426,6 +426,8 @@ fn shipped_scenarios_load() {
         "scenes/seed004_lab_os0_imu.toml",
         "scenes/seed000_rehab_4m.toml",
         "scenes/postures_room.toml",
+        "scenes/seed002_static_postures.toml",
+        "scenes/seed002_room.toml",
     ] {
         let out =
             std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));
@@ -434,4 +436,92 @@ fn shipped_scenarios_load() {
         assert!(o.status.success(), "{scene}: {}", stderr(&o));
         std::fs::remove_file(&out).ok();
     }
+}
+
+/// `(posture, direct points, all points)` from the per-posture lines a run prints for its pan scanners.
+fn pan_counts(stdout: &str) -> Vec<(String, u64, u64)> {
+    stdout
+        .lines()
+        .filter(|l| l.contains("with/without mirrors"))
+        .map(|l| {
+            let parts: Vec<&str> = l.split(": ").collect();
+            let number_before = |tail: &str| -> u64 {
+                let head = &l[..l.find(tail).unwrap()];
+                head.rsplit(|c: char| !c.is_ascii_digit())
+                    .find(|w| !w.is_empty())
+                    .unwrap()
+                    .parse()
+                    .unwrap()
+            };
+            (
+                parts[1].to_string(),
+                number_before(" direct"),
+                number_before(" points on people"),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_pan_scanner_writes_its_channels_deterministically_and_mirrors_off_keep_the_direct_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo().join("scenes/seed002_static_postures.toml");
+    let short = ["--set", "duration_s=1.5"];
+    let mut files = Vec::new();
+    let mut with_mirrors = String::new();
+    for threads in [1, 2] {
+        let out = dir.path().join(format!("t{threads}.mcap"));
+        let o = run_scenario(&scene, &out, &short, Some(threads));
+        assert!(o.status.success(), "{}", stderr(&o));
+        with_mirrors = String::from_utf8_lossy(&o.stdout).into_owned();
+        files.push(std::fs::read(&out).unwrap());
+    }
+    assert!(
+        files[0] == files[1],
+        "pan scanner output differs between 1 and 2 threads"
+    );
+    let counts = topic_counts(&dir.path().join("t1.mcap"));
+    // 40 scans a second for 1.5 s; the head swings across the person at least once in that time.
+    for topic in ["points", "scan", "scan_labels"] {
+        assert_eq!(counts[&format!("/sensors/pan_utm/{topic}")], 60, "{topic}");
+    }
+    assert!(counts["/sensors/pan_utm/swing"] >= 1);
+
+    let out = dir.path().join("off.mcap");
+    let mut args = short.to_vec();
+    args.extend(["--set", "pan_scanners.0.mirrors=false"]);
+    let o = run_scenario(&scene, &out, &args, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let without = String::from_utf8_lossy(&o.stdout).into_owned();
+    let (on, off) = (pan_counts(&with_mirrors), pan_counts(&without));
+    assert_eq!(on.len(), 1, "{with_mirrors}");
+    // Without mirrors the direct points are the same ones, and they are all there is.
+    assert_eq!(on[0].1, off[0].1, "{with_mirrors}\n{without}");
+    assert_eq!(off[0].1, off[0].2);
+    assert!(on[0].2 as f64 > 1.5 * on[0].1 as f64, "{with_mirrors}");
+}
+
+#[test]
+fn bad_pan_scanners_are_rejected_with_the_key_and_the_fix() {
+    let base = std::fs::read_to_string(repo().join("scenes/seed002_room.toml")).unwrap();
+    rejects(
+        &base.replace("person = 1,", "person = 4,"),
+        &[],
+        &["pan_scanners[0].pan.person", "no person has id 4"],
+    );
+    rejects(
+        &base.replace("device = \"seed002_pan_mirrors\"", "device = \"seed003\""),
+        &[],
+        &["pan_scanners[0].device", "seed002_pan_mirrors"],
+    );
+    rejects(
+        &base.replace("slow_deg_s = 15.0", "slow_deg_s = 400.0"),
+        &[],
+        &["pan_scanners[0].pan.slow_deg_s", "drive"],
+    );
+    rejects(
+        &base.replace("name = \"utm_track\"", "name = \"pan_utm\""),
+        &[],
+        &["`pan_utm` is used"],
+    );
 }

@@ -38,8 +38,8 @@ pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};
 pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
 pub use pan::{
-    scan_line_labels_json_schema, PanCloudPoint, ScanLineLabels, ScanLinePerson,
-    PAN_POINT_FIELDS, PAN_POINT_STRIDE_BYTES, SCAN_LINE_LABELS_SCHEMA_NAME,
+    scan_line_labels_json_schema, PanCloudPoint, ScanLineLabels, ScanLinePerson, PAN_POINT_FIELDS,
+    PAN_POINT_STRIDE_BYTES, SCAN_LINE_LABELS_SCHEMA_NAME,
 };
 pub use recorder::{
     points_topic, ChunkCompression, FrameTransformRecord, PersonGeometry, Recorder,

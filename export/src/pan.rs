@@ -226,7 +226,10 @@ impl Recorder {
         let topic = format!("/sensors/{}/scan_labels", labels.sensor);
         self.log_json(
             &topic,
-            (SCAN_LINE_LABELS_SCHEMA_NAME, &scan_line_labels_json_schema()),
+            (
+                SCAN_LINE_LABELS_SCHEMA_NAME,
+                &scan_line_labels_json_schema(),
+            ),
             t_nanos,
             labels,
         )
@@ -250,7 +253,7 @@ mod tests {
             assert_eq!(offset % size, 0, "{name}");
             end = offset + size;
         }
-        assert!(end <= PAN_POINT_STRIDE_BYTES && PAN_POINT_STRIDE_BYTES % 4 == 0);
+        assert!(end <= PAN_POINT_STRIDE_BYTES && PAN_POINT_STRIDE_BYTES.is_multiple_of(4));
         let p = PanCloudPoint {
             position: glam::Vec3::new(1.0, 2.0, 3.0),
             intensity: 0.5,

@@ -919,14 +919,39 @@ impl Scenario {
                         max_pose_error_nanos: 1,
                     };
                     if let Err(e) = bodyscan_sensors::PanScanner::new(profile, &settings) {
-                        c.problems.push(Problem::new(path.key("device"), e.to_string()));
+                        c.problems
+                            .push(Problem::new(path.key("device"), e.to_string()));
                     }
-                    c.range(pan.key("slow_deg_s"), d.pan.slow_deg_s, 0.1, max, " °/s (the drive's limit)");
-                    c.range(pan.key("fast_deg_s"), d.pan.fast_deg_s, 0.1, max, " °/s (the drive's limit)");
+                    c.range(
+                        pan.key("slow_deg_s"),
+                        d.pan.slow_deg_s,
+                        0.1,
+                        max,
+                        " °/s (the drive's limit)",
+                    );
+                    c.range(
+                        pan.key("fast_deg_s"),
+                        d.pan.fast_deg_s,
+                        0.1,
+                        max,
+                        " °/s (the drive's limit)",
+                    );
                 }
             }
-            c.range(pan.key("body_width_m"), d.pan.body_width_m, 0.05, 10.0, " m");
-            c.range(pan.key("target_rate_hz"), d.pan.target_rate_hz, 1.0, 1000.0, " Hz");
+            c.range(
+                pan.key("body_width_m"),
+                d.pan.body_width_m,
+                0.05,
+                10.0,
+                " m",
+            );
+            c.range(
+                pan.key("target_rate_hz"),
+                d.pan.target_rate_hz,
+                1.0,
+                1000.0,
+                " Hz",
+            );
             if d.pan.control == PanControlName::Swing
                 && (d.pan.person == 0 || u64::from(d.pan.person) > people_count)
             {

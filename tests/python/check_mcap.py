@@ -22,6 +22,19 @@ EXPECTED_FIELDS = {  # name: (offset, Foxglove NumericType)
 }
 
 
+# A pan scanner's clouds (seed 002's device): 36-byte records, see export/src/pan.rs.
+PAN_FIELDS = {
+    "x": (0, 7), "y": (4, 7), "z": (8, 7), "intensity": (12, 7), "pan": (16, 7), "time": (20, 7),
+    "instance": (24, 5), "step": (28, 3), "part": (30, 3), "mirror": (32, 1),
+}
+PAN_DTYPE = np.dtype({
+    "names": list(PAN_FIELDS),
+    "formats": ["<f4"] * 6 + ["<u4", "<u2", "<u2", "u1"],
+    "offsets": [o for o, _ in PAN_FIELDS.values()],
+    "itemsize": 36,
+})
+
+
 class JsonDecoderFactory(McapDecoderFactory):
     """Decodes `json` channels (the label channels)."""
 
@@ -37,6 +50,29 @@ POINT_DTYPE = np.dtype([
 ])
 
 
+def check_pan_cloud(topic, decoded, pan_points):
+    """A pan scanner's scan (organised, NaN for no return) or swing (returns only) cloud."""
+    fields = {fl.name: (fl.offset, fl.type) for fl in decoded.fields}
+    if fields != PAN_FIELDS or decoded.point_stride != 36 or len(decoded.data) % 36:
+        fail(f"{topic}: pan cloud layout {fields}, stride {decoded.point_stride}")
+    sensor, kind = topic.split("/")[2], topic.split("/")[3]
+    if decoded.frame_id != sensor:
+        fail(f"{topic}: frame_id {decoded.frame_id}")
+    points = np.frombuffer(decoded.data, dtype=PAN_DTYPE)
+    miss = np.isnan(points["x"])
+    if (points["instance"][miss] != 0).any():
+        fail(f"{topic}: a miss carries an instance")
+    if kind == "swing":
+        if miss.any():
+            fail(f"{topic}: a swing cloud holds returns only")
+        return
+    if (np.diff(points["step"].astype(int)) != 1).any() or (np.diff(points["time"]) <= 0).any():
+        fail(f"{topic}: steps are not in order, one point each, with rising times")
+    on = ~miss & (points["instance"] != 0)
+    per = Counter(zip(points["instance"][on].tolist(), points["mirror"][on].tolist()))
+    pan_points.setdefault(sensor, []).append(per)
+
+
 def fail(msg):
     print(f"FAIL: {msg}")
     sys.exit(1)
@@ -46,6 +82,8 @@ def main(path):
     counts = Counter()
     people_points = {}  # (sensor, sweep) -> Counter(instance -> points)
     labels = {}
+    pan_points = {}  # sensor -> [per-scan Counter((instance, mirror) -> points)]
+    pan_labels = {}  # sensor -> [scan-line labels]
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
         summary = reader.get_summary()
@@ -54,7 +92,11 @@ def main(path):
         sweep_of_sensor = Counter()
         for schema, channel, message, decoded in reader.iter_decoded_messages():
             counts[channel.topic] += 1
-            if schema.name == "foxglove.PointCloud":
+            if schema.name == "foxglove.PointCloud" and {fl.name for fl in decoded.fields} == set(PAN_FIELDS):
+                check_pan_cloud(channel.topic, decoded, pan_points)
+            elif schema.name == "bodyscan.ScanLineLabels":
+                pan_labels.setdefault(decoded["sensor"], []).append(decoded)
+            elif schema.name == "foxglove.PointCloud":
                 fields = {fl.name: (fl.offset, fl.type) for fl in decoded.fields}
                 if fields != EXPECTED_FIELDS:
                     fail(f"{channel.topic}: fields {fields}")
@@ -99,6 +141,20 @@ def main(path):
         extra = set(per) - set(lab)
         if extra:
             fail(f"{key}: points on unlabelled instances {extra}")
+    for sensor, scans in pan_points.items():
+        lines = pan_labels.get(sensor, [])
+        if len(lines) != len(scans):
+            fail(f"{sensor}: {len(scans)} scans but {len(lines)} scan-line labels")
+        for per, line in zip(scans, lines):
+            for person in line["people"]:
+                by_mirror = [per.get((person["id"], m), 0) for m in range(len(line["mirrors"]) + 1)]
+                if by_mirror != person["points_by_mirror"] or sum(by_mirror) != person["num_points"]:
+                    fail(f"{sensor} scan {line['scan']}: person {person['id']} labelled "
+                         f"{person['points_by_mirror']}, cloud has {by_mirror}")
+            labelled = {p["id"] for p in line["people"]}
+            if {i for i, _ in per} - labelled:
+                fail(f"{sensor} scan {line['scan']}: points on unlabelled people")
+        print(f"ok: {sensor}: {len(scans)} pan scans, scan-line labels agree with points by mirror")
     print(f"ok: {path}: " + ", ".join(f"{t} {n}" for t, n in sorted(counts.items())))
     print(f"ok: {len(people_points)} clouds decoded, labels agree with points for every person and sweep")
 
