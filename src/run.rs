@@ -14,7 +14,7 @@ use bodyscan_export::{
 };
 use bodyscan_sensors::{
     observe_people, LidarCaster, PanControl, PanScan, PanScanCaster, PanScanner, PanTarget,
-    PanTrajectory, PersonObservation, ScanSettings, Sweep, PAN_STEP_NANOS,
+    PanTrajectory, PersonObservation, ScanSettings, SensorTrack, Sweep, PAN_STEP_NANOS,
 };
 use bodyscan_sim::human::{Joint, JOINT_ANGLES};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
@@ -243,6 +243,41 @@ impl<'s> PanRun<'s> {
     }
 }
 
+/// `world → platform → <sensor>` at `t`, and `extra` below the sensor if given, on `/tf`.
+fn log_mount(
+    recorder: &mut Recorder,
+    track: &SensorTrack,
+    sensor: &str,
+    t: Nanos,
+    extra: Option<FrameTransformRecord>,
+) -> anyhow::Result<()> {
+    let (_, q_wp, p_wp) = track
+        .platform
+        .world_from_platform(t)
+        .to_scale_rotation_translation();
+    let (_, q_ps, p_ps) = track
+        .mount
+        .platform_from_sensor
+        .to_scale_rotation_translation();
+    let mut transforms = vec![
+        FrameTransformRecord {
+            parent: WORLD_FRAME,
+            child: PLATFORM_FRAME,
+            translation: p_wp,
+            rotation: q_wp,
+        },
+        FrameTransformRecord {
+            parent: PLATFORM_FRAME,
+            child: sensor,
+            translation: p_ps,
+            rotation: q_ps,
+        },
+    ];
+    transforms.extend(extra);
+    recorder.log_transforms(t, &transforms)?;
+    Ok(())
+}
+
 fn write_pan_scan(
     recorder: &mut Recorder,
     setup: &Setup,
@@ -254,38 +289,19 @@ fn write_pan_scan(
     let name = &pan.setup.name;
     let t = scan.t_start;
     let track = &pan.setup.track;
-    let (_, q_wp, p_wp) = track
-        .platform
-        .world_from_platform(t)
-        .to_scale_rotation_translation();
-    let (_, q_pd, p_pd) = track
-        .mount
-        .platform_from_sensor
-        .to_scale_rotation_translation();
     let middle_pan = 0.5 * (scan.pan_span_rad.0 + scan.pan_span_rad.1);
     let scanner_frame = format!("{name}_scanner");
-    recorder.log_transforms(
+    log_mount(
+        recorder,
+        track,
+        name,
         t,
-        &[
-            FrameTransformRecord {
-                parent: WORLD_FRAME,
-                child: PLATFORM_FRAME,
-                translation: p_wp,
-                rotation: q_wp,
-            },
-            FrameTransformRecord {
-                parent: PLATFORM_FRAME,
-                child: name,
-                translation: p_pd,
-                rotation: q_pd,
-            },
-            FrameTransformRecord {
-                parent: name,
-                child: &scanner_frame,
-                translation: Vec3::ZERO,
-                rotation: Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
-            },
-        ],
+        Some(FrameTransformRecord {
+            parent: name,
+            child: &scanner_frame,
+            translation: Vec3::ZERO,
+            rotation: Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
+        }),
     )?;
     let points: Vec<PanCloudPoint> = scan
         .points
@@ -431,30 +447,7 @@ fn write_sweep(
     write_scene: bool,
 ) -> anyhow::Result<()> {
     let t = sweep.t_start;
-    let world_from_platform = sensor.track.platform.world_from_platform(t);
-    let (_, q_wp, p_wp) = world_from_platform.to_scale_rotation_translation();
-    let (_, q_ps, p_ps) = sensor
-        .track
-        .mount
-        .platform_from_sensor
-        .to_scale_rotation_translation();
-    recorder.log_transforms(
-        t,
-        &[
-            FrameTransformRecord {
-                parent: WORLD_FRAME,
-                child: PLATFORM_FRAME,
-                translation: p_wp,
-                rotation: q_wp,
-            },
-            FrameTransformRecord {
-                parent: PLATFORM_FRAME,
-                child: &sensor.name,
-                translation: p_ps,
-                rotation: q_ps,
-            },
-        ],
-    )?;
+    log_mount(recorder, &sensor.track, &sensor.name, t, None)?;
     let points: Vec<CloudPoint> = sweep
         .points
         .iter()

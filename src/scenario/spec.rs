@@ -1027,15 +1027,12 @@ impl Scenario {
         base_dir: &Path,
     ) -> Result<bodyscan_sensors::PanScannerProfile, String> {
         use bodyscan_sensors::PanScannerProfile;
-        if d.device.ends_with(".toml") {
-            let file = base_dir.join(&d.device);
-            let text = std::fs::read_to_string(&file)
-                .map_err(|e| format!("cannot read device profile {}: {e}", file.display()))?;
-            PanScannerProfile::from_toml(&text, &file.display().to_string())
-                .map_err(|e| e.to_string())
-        } else {
-            PanScannerProfile::built_in(&d.device).map_err(|e| e.to_string())
-        }
+        named_profile(
+            &d.device,
+            base_dir,
+            PanScannerProfile::from_toml,
+            PanScannerProfile::built_in,
+        )
     }
 
     /// The profile a sensor names: built-in, or a TOML file relative to `base_dir`.
@@ -1044,14 +1041,28 @@ impl Scenario {
         s: &SensorSpec,
         base_dir: &Path,
     ) -> Result<RotatingLidarProfile, String> {
-        if s.profile.ends_with(".toml") {
-            let file = base_dir.join(&s.profile);
-            let text = std::fs::read_to_string(&file)
-                .map_err(|e| format!("cannot read profile file {}: {e}", file.display()))?;
-            RotatingLidarProfile::from_toml(&text, &file.display().to_string())
-                .map_err(|e| e.to_string())
-        } else {
-            RotatingLidarProfile::built_in(&s.profile).map_err(|e| e.to_string())
-        }
+        named_profile(
+            &s.profile,
+            base_dir,
+            RotatingLidarProfile::from_toml,
+            RotatingLidarProfile::built_in,
+        )
+    }
+}
+
+/// A profile named in a scenario: a `.toml` path relative to `base_dir`, or a built-in name.
+fn named_profile<T>(
+    key: &str,
+    base_dir: &Path,
+    from_toml: impl Fn(&str, &str) -> Result<T, bodyscan_sensors::ProfileError>,
+    built_in: impl Fn(&str) -> Result<T, bodyscan_sensors::ProfileError>,
+) -> Result<T, String> {
+    if key.ends_with(".toml") {
+        let file = base_dir.join(key);
+        let text = std::fs::read_to_string(&file)
+            .map_err(|e| format!("cannot read profile file {}: {e}", file.display()))?;
+        from_toml(&text, &file.display().to_string()).map_err(|e| e.to_string())
+    } else {
+        built_in(key).map_err(|e| e.to_string())
     }
 }
