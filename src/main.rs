@@ -161,6 +161,15 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     }
                 );
             }
+            for (scanner, score) in &report.tracking {
+                println!(
+                    "{scanner}: tracker found the person in {} of {} scans; error from the true position mean {:.3} m, max {:.3} m",
+                    score.found,
+                    score.scans,
+                    score.sum_error_m / score.found.max(1) as f64,
+                    score.max_error_m
+                );
+            }
             Ok(if report.interrupted {
                 ExitCode::from(130)
             } else {

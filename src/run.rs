@@ -8,6 +8,7 @@ use std::time::Instant;
 use anyhow::Context as _;
 use glam::{Quat, Vec3};
 
+use bodyscan_estimators::{HipTracker, HipTrackerSettings, ScanReturn};
 use bodyscan_export::{
     CloudPoint, FrameTransformRecord, ImuMessage, PanCloudPoint, PeopleLabels, PersonGeometry,
     PersonLabel, Recorder, RecorderOptions, ScanLineLabels, ScanLinePerson, WORLD_FRAME,
@@ -18,7 +19,7 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::human::{Joint, JOINT_ANGLES};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
-use bodyscan_sim::world::World;
+use bodyscan_sim::world::{CastScene, World};
 
 use crate::scenario::LoadedScenario;
 use crate::setup::{ImuSetup, PanSetup, SensorSetup, Setup};
@@ -50,6 +51,21 @@ pub struct RunReport {
     /// Points on people seen by each pan scanner in each posture: `(scanner, posture)` → points per
     /// path (index 0 direct, then each mirror), and the scan lines that crossed someone in that posture.
     pub pan_points: BTreeMap<(String, String), (Vec<u64>, u64)>,
+    /// Per pan scanner with a tracker: how well it followed the person.
+    pub tracking: BTreeMap<String, TrackingScore>,
+}
+
+/// How a pan scanner's tracker did against the truth.
+#[derive(Debug, Default)]
+pub struct TrackingScore {
+    /// Tracker-sensor scans fed to it.
+    pub scans: u64,
+    /// Scans with an estimate.
+    pub found: u64,
+    /// Sum of horizontal errors from the followed person's true position, m.
+    pub sum_error_m: f64,
+    /// Largest error, m.
+    pub max_error_m: f32,
 }
 
 /// What produces an event: a rotating/planar sensor or a pan scanner, by index.
@@ -120,8 +136,14 @@ pub fn run(
         .sensors
         .iter()
         .map(|sensor| {
+            // A tracker needs the rays of its sensor, to know the empty room's range along each.
+            let tracked_on = setup
+                .pan_scanners
+                .iter()
+                .any(|p| p.tracker_sensor == Some(sensor.index as usize));
             let settings = ScanSettings {
                 max_pose_error_nanos: setup.max_pose_error_nanos,
+                keep_rays: tracked_on,
                 ..ScanSettings::new(setup.seed, sensor.index)
             };
             LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, settings)
@@ -151,6 +173,11 @@ pub fn run(
         };
         let sensor = &setup.sensors[si];
         let sweep = casters[si].sweep(k);
+        for pan in pans.iter_mut() {
+            if pan.setup.tracker_sensor == Some(si) {
+                pan.track_on(setup, sensor, &sweep, &mut report);
+            }
+        }
         let seen = observe_people(&sensor.lidar, &sensor.track, &setup.world, &sweep);
         write_sweep(&mut recorder, setup, sensor, &sweep, &seen, si == 0)
             .with_context(|| format!("writing {}", output.display()))?;
@@ -196,6 +223,12 @@ struct PanRun<'s> {
     swing: Vec<PanCloudPoint>,
     swing_direction: f32,
     swing_t: Nanos,
+    /// With a tracker: the tracker, and its estimates of the hip centre (world frame, floor height) with the
+    /// time each became known (the end of the scan it came from).
+    tracker: Option<HipTracker>,
+    estimates: Vec<(Nanos, Option<Vec3>)>,
+    /// The empty room's range along each tracker-sensor ray, kept while the sensor is static.
+    background: Option<Vec<f32>>,
 }
 
 impl<'s> PanRun<'s> {
@@ -207,6 +240,11 @@ impl<'s> PanRun<'s> {
             swing: Vec::new(),
             swing_direction: 0.0,
             swing_t: 0,
+            tracker: pan
+                .tracker_sensor
+                .map(|_| HipTracker::new(HipTrackerSettings::default())),
+            estimates: Vec::new(),
+            background: None,
         }
     }
 
@@ -215,17 +253,81 @@ impl<'s> PanRun<'s> {
         let pan = self.setup;
         let last = pan.device.step_time(k, pan.device.steps() - 1);
         let world = &setup.world;
+        let (tracking, estimates) = (self.tracker.is_some(), &self.estimates);
         self.trajectory
             .advance_to(last + PAN_STEP_NANOS, pan.target_period, |t| {
-                let person = &world.people[pan.person?];
+                let target_world = if tracking {
+                    // The latest estimate known at `t`.
+                    let known = estimates.partition_point(|&(at, _)| at <= t);
+                    estimates[..known].last()?.1?
+                } else {
+                    world.people[pan.person?].state_at(t).position
+                };
                 let device_from_world = pan.track.world_from_sensor(t).inverse();
-                let p = device_from_world.transform_point3(person.state_at(t).position);
+                let p = device_from_world.transform_point3(target_world);
                 Some(PanTarget {
                     bearing_rad: p.y.atan2(p.x),
                     distance_m: p.truncate().length(),
                 })
             });
         self.caster.scan(k, &self.trajectory)
+    }
+
+    /// Feeds one sweep of the tracker's planar sensor to the tracker, and scores its estimate against the
+    /// followed person's true position.
+    fn track_on(
+        &mut self,
+        setup: &Setup,
+        sensor: &SensorSetup,
+        sweep: &Sweep,
+        report: &mut RunReport,
+    ) {
+        let Some(tracker) = self.tracker.as_mut() else {
+            return;
+        };
+        // The background scan "captured in advance": the same rays against the static world alone.
+        let empty_room = CastScene::new(&setup.world.statics, std::iter::empty());
+        let cast_background = || -> Vec<f32> {
+            sweep
+                .rays
+                .iter()
+                .map(|r| empty_room.cast(r).map_or(f32::INFINITY, |h| h.t))
+                .collect()
+        };
+        let background = match (&self.background, sensor.track.is_static()) {
+            (Some(b), true) => b.clone(),
+            _ => {
+                let b = cast_background();
+                self.background = Some(b.clone());
+                b
+            }
+        };
+        let scan: Vec<ScanReturn> = sweep
+            .points
+            .iter()
+            .zip(&background)
+            .map(|(p, &background_m)| ScanReturn {
+                point: p.position.truncate(),
+                range_m: p.range_m,
+                background_m,
+            })
+            .collect();
+        let t_mid = sweep.t_start + (sweep.t_end - sweep.t_start) / 2;
+        let world_from_sensor = sensor.track.world_from_sensor(t_mid);
+        let estimate = tracker.update(&scan).map(|c| {
+            let w = world_from_sensor.transform_point3(c.extend(0.0));
+            Vec3::new(w.x, w.y, 0.0)
+        });
+        self.estimates.push((sweep.t_end, estimate));
+        let score = report.tracking.entry(self.setup.name.clone()).or_default();
+        score.scans += 1;
+        if let (Some(e), Some(i)) = (estimate, self.setup.person) {
+            let truth = setup.world.people[i].state_at(t_mid).position;
+            let error = (e - truth).truncate().length();
+            score.found += 1;
+            score.sum_error_m += f64::from(error);
+            score.max_error_m = score.max_error_m.max(error);
+        }
     }
 
     /// Writes the swing gathered so far, if any.

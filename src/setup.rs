@@ -23,8 +23,8 @@ use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
 use crate::scenario::{
-    ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PanControlName, PersonSpec, PostureName,
-    PostureStepSpec, WalkSpec,
+    ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PanControlName, PanTargetName,
+    PersonSpec, PostureName, PostureStepSpec, WalkSpec,
 };
 
 /// Added to a pan scanner's index to key its noise stream apart from the rotating sensors'.
@@ -54,8 +54,10 @@ pub struct PanSetup {
     pub control: PanControl,
     /// Pan angle at time 0, radians.
     pub start_rad: f32,
-    /// Index (in the world) of the person followed, if any.
+    /// Index (in the world) of the person followed (or scored against, with a tracker), if any.
     pub person: Option<usize>,
+    /// With a tracker: the index in [`Setup::sensors`] of the planar sensor it tracks on.
+    pub tracker_sensor: Option<usize>,
     /// Target update period, ns.
     pub target_period: Nanos,
     /// Its settings (noise stream key, pose-time bound).
@@ -216,6 +218,15 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
             control,
             start_rad: pan.angle_deg.to_radians(),
             person,
+            tracker_sensor: match pan.target {
+                PanTargetName::GroundTruth => None,
+                PanTargetName::Tracker => Some(
+                    s.sensors
+                        .iter()
+                        .position(|o| Some(&o.name) == pan.tracker_sensor.as_ref())
+                        .with_context(|| format!("pan_scanners[{i}].pan.tracker_sensor"))?,
+                ),
+            },
             target_period: nanos_from_seconds(1.0 / pan.target_rate_hz),
             settings,
         });

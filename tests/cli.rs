@@ -524,4 +524,58 @@ fn bad_pan_scanners_are_rejected_with_the_key_and_the_fix() {
         &[],
         &["`pan_utm` is used"],
     );
+    rejects(
+        &base.replace("tracker_sensor = \"utm_track\", ", ""),
+        &[],
+        &["pan_scanners[0].pan.tracker_sensor", "needs tracker_sensor"],
+    );
+    rejects(
+        &base.replace(
+            "profile = \"hokuyo_utm30lx\"\nrate_hz = 40.0",
+            "profile = \"velodyne_vlp16\"\nrate_hz = 10.0",
+        ),
+        &[],
+        &["pan_scanners[0].pan.tracker_sensor", "not a planar"],
+    );
+}
+
+#[test]
+fn a_pan_head_steered_by_the_hip_tracker_follows_the_person() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo().join("scenes/seed002_room.toml");
+    let mut outputs = Vec::new();
+    for threads in [1, 2] {
+        let out = dir.path().join(format!("room{threads}.mcap"));
+        let o = run_scenario(&scene, &out, &["--set", "duration_s=4"], Some(threads));
+        assert!(o.status.success(), "{}", stderr(&o));
+        outputs.push((
+            std::fs::read(&out).unwrap(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+        ));
+    }
+    assert!(
+        outputs[0].0 == outputs[1].0,
+        "tracker-steered run differs between 1 and 2 threads"
+    );
+    let stdout = &outputs[0].1;
+    let line = stdout
+        .lines()
+        .find(|l| l.contains("tracker found the person"))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    // "... found the person in F of N scans; error from the true position mean E m, max M m"
+    let numbers: Vec<f64> = line
+        .split(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let (found, scans, mean) = (numbers[0], numbers[1], numbers[2]);
+    assert_eq!(scans, 160.0, "{line}");
+    assert!(found >= 0.95 * scans, "{line}");
+    // The hip centre lies within a hip radius or so of the floor point between the feet.
+    assert!(mean < 0.2, "{line}");
+    // And the head swings across the person: most scan lines cross them.
+    let walking = pan_counts(stdout);
+    assert!(
+        !walking.is_empty() && walking.iter().all(|(_, direct, _)| *direct > 0),
+        "{stdout}"
+    );
 }

@@ -34,8 +34,10 @@ fn crates_depend_only_downwards() {
             "export depends on {dep}"
         );
     }
+    // Estimators see data, not the simulator: no bodyscan crate at all.
+    assert_eq!(bodyscan_deps("estimators"), Vec::<String>::new());
     // Nothing depends on the CLI package.
-    for dir in ["sim", "sensors", "export"] {
+    for dir in ["sim", "sensors", "export", "estimators"] {
         assert!(
             !bodyscan_deps(dir).contains(&"bodyscan".to_string()),
             "{dir} depends on the CLI"

@@ -417,6 +417,17 @@ pub enum PanControlName {
     Fixed,
 }
 
+/// Where a swinging pan head gets its target.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum PanTargetName {
+    /// The followed person's true position.
+    #[default]
+    GroundTruth,
+    /// Seed 002's hip tracker on the horizontal scan of the planar sensor `tracker_sensor`.
+    Tracker,
+}
+
 /// A pan head's controller.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -436,7 +447,13 @@ pub struct PanSpec {
     /// Body width the swing covers at the person, metres.
     #[serde(default = "one")]
     pub body_width_m: f32,
-    /// Id of the person followed (their true position is the target).
+    /// `ground_truth` or `tracker`.
+    #[serde(default)]
+    pub target: PanTargetName,
+    /// With `target = "tracker"`: the planar sensor (a `[[sensors]]` name) whose scans it tracks on.
+    #[serde(default)]
+    pub tracker_sensor: Option<String>,
+    /// Id of the person followed with `target = "ground_truth"` (and scored against with a tracker).
     #[serde(default = "first_person")]
     pub person: u32,
     /// How often the target is updated, Hz (the tracking LiDAR's rate).
@@ -452,6 +469,8 @@ impl Default for PanSpec {
             slow_deg_s: default_slow(),
             fast_deg_s: default_fast(),
             body_width_m: 1.0,
+            target: PanTargetName::GroundTruth,
+            tracker_sensor: None,
             person: 1,
             target_rate_hz: default_target_rate(),
         }
@@ -952,6 +971,31 @@ impl Scenario {
                 1000.0,
                 " Hz",
             );
+            if d.pan.target == PanTargetName::Tracker {
+                match &d.pan.tracker_sensor {
+                    None => c.problems.push(Problem::new(
+                        pan.key("tracker_sensor"),
+                        "target = \"tracker\" needs tracker_sensor = the name of a planar [[sensors]] entry",
+                    )),
+                    Some(name) => match self.sensors.iter().find(|s| &s.name == name) {
+                        None => c.problems.push(Problem::new(
+                            pan.key("tracker_sensor"),
+                            format!("no [[sensors]] entry is named `{name}`"),
+                        )),
+                        Some(s) => {
+                            let planar = self
+                                .sensor_profile(s, base_dir)
+                                .is_ok_and(|p| p.elevation_deg.len() == 1);
+                            if !planar {
+                                c.problems.push(Problem::new(
+                                    pan.key("tracker_sensor"),
+                                    format!("`{name}` is not a planar (one-beam) scanner such as hokuyo_utm30lx"),
+                                ));
+                            }
+                        }
+                    },
+                }
+            }
             if d.pan.control == PanControlName::Swing
                 && (d.pan.person == 0 || u64::from(d.pan.person) > people_count)
             {
