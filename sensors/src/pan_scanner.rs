@@ -84,10 +84,16 @@ pub struct PanScannerProfile {
     pub parts: Vec<PartSpec>,
 }
 
-const BUILT_IN: [(&str, &str); 1] = [(
-    "seed002_pan_mirrors",
-    include_str!("../../assets/sensors/seed002_pan_mirrors.toml"),
-)];
+const BUILT_IN: [(&str, &str); 2] = [
+    (
+        "seed002_pan_mirrors",
+        include_str!("../../assets/sensors/seed002_pan_mirrors.toml"),
+    ),
+    (
+        "seed002_pan_mirrors_wide",
+        include_str!("../../assets/sensors/seed002_pan_mirrors_wide.toml"),
+    ),
+];
 
 impl PanScannerProfile {
     /// Names of the built-in device profiles.

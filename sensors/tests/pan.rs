@@ -17,8 +17,12 @@ const DEVICE_HEIGHT_M: f32 = 1.0;
 const WALL_X_M: f32 = 1.5;
 
 fn device(mirrors: bool, noise: bool) -> PanScanner {
+    device_named("seed002_pan_mirrors", mirrors, noise)
+}
+
+fn device_named(name: &str, mirrors: bool, noise: bool) -> PanScanner {
     PanScanner::new(
-        PanScannerProfile::built_in("seed002_pan_mirrors").unwrap(),
+        PanScannerProfile::built_in(name).unwrap(),
         &PanScannerSettings {
             noise,
             mirrors,
@@ -110,10 +114,19 @@ fn steps_follow_the_urg_convention_stood_up() {
 
 #[test]
 fn a_wall_seen_through_each_mirror_lands_where_the_reflection_puts_it() {
-    let d = device(true, false);
+    // Upper mirror: catches +92…+117° (wide: +92…+134°); lower: −117…−92° (−134…−92°).
+    for (name, last_caught_deg) in [
+        ("seed002_pan_mirrors", 117.0),
+        ("seed002_pan_mirrors_wide", 134.0),
+    ] {
+        wall_through_mirrors(&device_named(name, true, false), last_caught_deg);
+    }
+}
+
+fn wall_through_mirrors(d: &PanScanner, last_caught_deg: f32) {
     let world = wall_world(vec![]);
-    let pan = fixed_pan(0.0, &d, 1_000_000_000);
-    let s = scan(&d, &world, 3, &pan);
+    let pan = fixed_pan(0.0, d, 1_000_000_000);
+    let s = scan(d, &world, 3, &pan);
     let mirrors = d.mirrors();
     assert_eq!(mirrors.len(), 2);
     let mut seen = [0usize; 3];
@@ -150,13 +163,14 @@ fn a_wall_seen_through_each_mirror_lands_where_the_reflection_puts_it() {
         assert!((p.range_m - along).abs() < 1e-3, "step {}", p.step);
     }
     // Both mirrors send beams onto the wall, each from its own virtual scanner.
-    assert!(seen.iter().all(|&n| n > 100), "{seen:?}");
-    // Upper mirror: beams caught at +92…+134°; lower: −134…−92°.
+    assert!(seen.iter().all(|&n| n > 50), "{seen:?}");
+    // Each mirror catches the beams its profile says.
+    let caught = |deg: f32| (91.9..last_caught_deg + 0.1).contains(&deg);
     for p in s.points.iter().filter(|p| p.mirror != 0) {
         let deg = d.step_angle_rad(p.step as usize).to_degrees();
         match p.mirror {
-            1 => assert!((91.9..134.1).contains(&deg), "{deg}"),
-            2 => assert!((-134.1..-91.9).contains(&deg), "{deg}"),
+            1 => assert!(caught(deg), "{deg}"),
+            2 => assert!(caught(-deg), "{deg}"),
             m => panic!("mirror {m}"),
         }
     }
