@@ -1,6 +1,7 @@
 //! bodyscan-sensors: sensor models — ray patterns, timing, mounts, noise and per-point labels. Pure
 //! functions of time over a [`bodyscan_sim::world::World`]; this crate does no I/O.
 
+pub mod camera;
 pub mod imu;
 pub mod mount;
 pub mod observe;
@@ -8,6 +9,10 @@ pub mod profile;
 pub mod rotating;
 pub mod sweep;
 
+pub use camera::{
+    CameraError, CameraFrame, CameraProfile, CameraRenderer, CameraSettings, PersonAnnotation,
+    PinholeCamera,
+};
 pub use imu::{segment_motion, ImuProfile, ImuSample, SegmentImu, GRAVITY_MPS2};
 pub use mount::{Mount, PlatformMotion, SensorTrack};
 pub use observe::{observe_people, PersonObservation};

@@ -1,0 +1,643 @@
+//! One camera frame cast against the world: colour, metric depth, instance and part segmentation and
+//! (optionally) normals, every pixel by a ray through its undistorted centre.
+//!
+//! Time: frame `k` starts at `k / rate`. A global shutter exposes every row then; a rolling shutter
+//! exposes row `r` at `start + r / (height − 1) · readout`, from the camera pose at that instant. People
+//! are posed once per *band* of rows, at the band's middle, so no row sees a pose more than the pose-error
+//! bound from its own time (a global shutter has one band: one pose per person per frame).
+//!
+//! Only people whose reach sphere is in the camera's view are posed, and a row's rays test only the
+//! people whose posed bounds its rays can reach (the row's rays span a known range of y/z slopes), so
+//! the cost is the static world plus the pixels near people. A person whose state has not changed since
+//! the frame before keeps their posed mesh.
+
+use std::sync::Arc;
+
+use glam::{Affine3A, DVec2, Mat3, Quat, Vec3};
+use rand::Rng;
+use rand_distr::StandardNormal;
+use rayon::prelude::*;
+
+use bodyscan_sim::geometry::Ray;
+use bodyscan_sim::human::BodyPart;
+use bodyscan_sim::rng::{stream, StreamPurpose};
+use bodyscan_sim::time::Nanos;
+use bodyscan_sim::world::{CastScene, Hit, PersonState, PosedPerson, World};
+
+use crate::camera::depth::DepthModel;
+use crate::camera::intrinsics::Intrinsics;
+use crate::camera::profile::CameraProfile;
+use crate::camera::CameraError;
+use crate::mount::SensorTrack;
+
+const NANOS_PER_SECOND: f64 = 1e9;
+
+/// This run's settings of one camera.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraSettings {
+    /// Frame rate, Hz (one of the profile's).
+    pub rate_hz: f64,
+    /// Colour and depth noise from the profile.
+    pub noise: bool,
+    /// Antialiasing: `n` gives `n × n` colour samples per pixel (1 = one ray through the centre). Depth,
+    /// segmentation and normals always come from the centre ray, so labels stay exact.
+    pub supersampling: u32,
+    /// Also render per-pixel normals.
+    pub normals: bool,
+    /// Scenario seed (noise streams derive from it).
+    pub seed: u64,
+    /// This camera's index in the scenario (keys its noise streams).
+    pub camera_index: u64,
+    /// Largest allowed |pose time − row time| for people, nanoseconds (rolling shutter).
+    pub max_pose_error_nanos: Nanos,
+}
+
+impl CameraSettings {
+    /// Defaults at `rate_hz`: noise on, one sample per pixel, no normals, seed 0, 5 ms pose error.
+    pub fn new(rate_hz: f64) -> CameraSettings {
+        CameraSettings {
+            rate_hz,
+            noise: true,
+            supersampling: 1,
+            normals: false,
+            seed: 0,
+            camera_index: 0,
+            max_pose_error_nanos: 5_000_000,
+        }
+    }
+}
+
+/// The optical frame (x right, y down, z forward) in the camera's body frame (x forward, y left, z up).
+pub fn body_from_optical() -> Quat {
+    Quat::from_mat3(&Mat3::from_cols(
+        Vec3::new(0.0, -1.0, 0.0),
+        Vec3::new(0.0, 0.0, -1.0),
+        Vec3::new(1.0, 0.0, 0.0),
+    ))
+}
+
+/// A pinhole camera: its profile, calibrated model, settings and the ray of every pixel.
+#[derive(Clone, Debug)]
+pub struct PinholeCamera {
+    profile: CameraProfile,
+    intrinsics: Intrinsics,
+    settings: CameraSettings,
+    depth: DepthModel,
+    /// Unit direction through each pixel centre, optical frame, row-major; NaN outside the lens's field.
+    centre_rays: Vec<Vec3>,
+    /// `supersampling²` directions per pixel (only with supersampling > 1).
+    sample_rays: Vec<Vec3>,
+    /// Smallest and largest y/z slope of each row's rays.
+    row_slopes: Vec<(f32, f32)>,
+}
+
+impl PinholeCamera {
+    /// A camera of `profile` run with `settings`; undistorts every pixel once (a few tens of ms at HD).
+    pub fn new(
+        profile: CameraProfile,
+        settings: CameraSettings,
+    ) -> Result<PinholeCamera, CameraError> {
+        if !profile
+            .rates_hz
+            .iter()
+            .any(|&r| (r - settings.rate_hz).abs() < 1e-9)
+        {
+            return Err(CameraError::Rate {
+                camera: profile.name.clone(),
+                rate_hz: settings.rate_hz,
+                allowed: profile.rates_hz.clone(),
+            });
+        }
+        if !(1..=8).contains(&settings.supersampling) {
+            return Err(CameraError::Supersampling(settings.supersampling));
+        }
+        let intrinsics = profile.intrinsics();
+        let (w, h) = (intrinsics.width_px as usize, intrinsics.height_px as usize);
+        let direction = |u: f64, v: f64| {
+            intrinsics
+                .ray_direction(DVec2::new(u, v))
+                .map_or(Vec3::NAN, |d| d.as_vec3())
+        };
+        let centre_rays: Vec<Vec3> = (0..w * h)
+            .into_par_iter()
+            .map(|i| direction((i % w) as f64, (i / w) as f64))
+            .collect();
+        let n = settings.supersampling as usize;
+        let sample_rays: Vec<Vec3> = if n > 1 {
+            (0..w * h * n * n)
+                .into_par_iter()
+                .map(|i| {
+                    let (pixel, s) = (i / (n * n), i % (n * n));
+                    let du = ((s % n) as f64 + 0.5) / n as f64 - 0.5;
+                    let dv = ((s / n) as f64 + 0.5) / n as f64 - 0.5;
+                    direction((pixel % w) as f64 + du, (pixel / w) as f64 + dv)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let row_slopes = centre_rays
+            .chunks(w)
+            .enumerate()
+            .map(|(row, rays)| {
+                let mut lo = f32::INFINITY;
+                let mut hi = f32::NEG_INFINITY;
+                let samples = sample_rays.get(row * w * n * n..(row + 1) * w * n * n);
+                for d in rays.iter().chain(samples.into_iter().flatten()) {
+                    if d.is_finite() {
+                        lo = lo.min(d.y / d.z);
+                        hi = hi.max(d.y / d.z);
+                    }
+                }
+                (lo - 1e-4, hi + 1e-4)
+            })
+            .collect();
+        Ok(PinholeCamera {
+            depth: DepthModel::of(&profile, &intrinsics),
+            profile,
+            intrinsics,
+            settings,
+            centre_rays,
+            sample_rays,
+            row_slopes,
+        })
+    }
+
+    /// The profile.
+    pub fn profile(&self) -> &CameraProfile {
+        &self.profile
+    }
+
+    /// The calibrated model.
+    pub fn intrinsics(&self) -> &Intrinsics {
+        &self.intrinsics
+    }
+
+    /// The run settings.
+    pub fn settings(&self) -> &CameraSettings {
+        &self.settings
+    }
+
+    /// The unit ray direction through pixel (`column`, `row`)'s centre, optical frame; `None` outside the
+    /// lens's field.
+    pub fn pixel_ray(&self, column: u32, row: u32) -> Option<Vec3> {
+        let w = self.intrinsics.width_px as usize;
+        self.centre_rays
+            .get(row as usize * w + column as usize)
+            .copied()
+            .filter(|d| d.is_finite())
+    }
+
+    /// When frame `k` starts (its first row's exposure), ns.
+    pub fn frame_start(&self, k: u64) -> Nanos {
+        (k as f64 * NANOS_PER_SECOND / self.settings.rate_hz).round() as Nanos
+    }
+
+    /// Number of frames whose first row is exposed within `[0, duration]`.
+    pub fn frames_in(&self, duration: Nanos) -> u64 {
+        let mut n = (duration as f64 * self.settings.rate_hz / NANOS_PER_SECOND).floor() as u64 + 1;
+        while n > 0 && self.frame_start(n - 1) > duration {
+            n -= 1;
+        }
+        n
+    }
+
+    /// Time between the first and the last row's exposure, ns (0 for a global shutter).
+    pub fn readout_nanos(&self) -> Nanos {
+        (self.profile.readout_ms * 1e6).round() as Nanos
+    }
+
+    /// When row `row` (0 = top) of frame `k` is exposed, ns.
+    pub fn row_time(&self, k: u64, row: f64) -> Nanos {
+        let h = self.intrinsics.height_px;
+        let start = self.frame_start(k);
+        if h <= 1 {
+            return start;
+        }
+        let f = (row / (h - 1) as f64).clamp(0.0, 1.0);
+        start + (f * self.readout_nanos() as f64).round() as Nanos
+    }
+}
+
+/// One rendered frame. Images are row-major, row 0 at the top, column 0 at the left.
+#[derive(Clone, Debug)]
+pub struct CameraFrame {
+    /// Frame index.
+    pub index: u64,
+    /// First row's exposure time, ns.
+    pub t_nanos: Nanos,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Colour, sRGB 8-bit, 3 bytes per pixel (RGB).
+    pub rgb: Vec<u8>,
+    /// Depth as the camera reports it: distance along the optical axis (z), metres; NaN where there is no
+    /// valid measurement. Exact for a colour camera; with the profile's noise and invalid pixels for a
+    /// time-of-flight or stereo camera.
+    pub depth_m: Vec<f32>,
+    /// Person id per pixel (0 = background or nothing).
+    pub instance: Vec<u16>,
+    /// Body part id per pixel (0 = background or nothing).
+    pub part: Vec<u16>,
+    /// Unit surface normal per pixel, optical frame, 3 floats per pixel (NaN where nothing); only with
+    /// [`CameraSettings::normals`].
+    pub normals: Option<Vec<f32>>,
+    /// `world_from_optical` at the first row's exposure.
+    pub world_from_optical: Affine3A,
+}
+
+/// Rows posed together: the people as they are at `t_pose`.
+pub(crate) struct Band {
+    pub(crate) rows: std::ops::Range<usize>,
+    pub(crate) people: Vec<Arc<PosedPerson>>,
+}
+
+/// Renders the frames of one camera moving along a track, keeping the poses of people who did not move.
+pub struct CameraRenderer<'w> {
+    pub(crate) camera: &'w PinholeCamera,
+    pub(crate) track: &'w SensorTrack,
+    pub(crate) world: &'w World,
+    /// The latest pose of each person, kept while their state stays the same.
+    cache: Vec<Option<Arc<PosedPerson>>>,
+    /// The bands of the frame rendered last (for its annotations).
+    pub(crate) bands: Vec<Band>,
+    pub(crate) frame: u64,
+}
+
+/// Surface colours of one person: linear RGB.
+#[derive(Clone, Copy)]
+struct Outfit {
+    skin: Vec3,
+    top: Vec3,
+    bottom: Vec3,
+    shoes: Vec3,
+}
+
+impl Outfit {
+    /// Drawn from the seed per person id, the same in every frame and camera.
+    fn of(seed: u64, id: u32) -> Outfit {
+        const SKIN_SRGB: [[f32; 3]; 6] = [
+            [0.96, 0.80, 0.69],
+            [0.90, 0.72, 0.60],
+            [0.78, 0.57, 0.44],
+            [0.63, 0.44, 0.32],
+            [0.45, 0.30, 0.21],
+            [0.33, 0.22, 0.15],
+        ];
+        let mut rng = stream(seed, StreamPurpose::Appearance, [u64::from(id), 1, 0]);
+        let skin = Vec3::from(SKIN_SRGB[rng.random_range(0..SKIN_SRGB.len())]);
+        let cloth = |rng: &mut bodyscan_sim::rng::SimRng| {
+            hsv(
+                rng.random::<f32>(),
+                rng.random_range(0.15..0.7),
+                rng.random_range(0.2..0.85),
+            )
+        };
+        let top = cloth(&mut rng);
+        let bottom = cloth(&mut rng);
+        let shoes = Vec3::splat(rng.random_range(0.08..0.3));
+        Outfit {
+            skin: srgb_to_linear(skin),
+            top: srgb_to_linear(top),
+            bottom: srgb_to_linear(bottom),
+            shoes: srgb_to_linear(shoes),
+        }
+    }
+
+    fn albedo(&self, part: u16) -> Vec3 {
+        use BodyPart::*;
+        match BodyPart::from_id(part) {
+            Some(Head | Neck | LeftHand | RightHand) => self.skin,
+            Some(Torso | LeftUpperArm | LeftLowerArm | RightUpperArm | RightLowerArm) => self.top,
+            Some(LeftFoot | RightFoot) => self.shoes,
+            _ => self.bottom,
+        }
+    }
+}
+
+fn hsv(h: f32, s: f32, v: f32) -> Vec3 {
+    let k = |n: f32| {
+        let k = (n + h * 6.0) % 6.0;
+        v - v * s * k.min(4.0 - k).clamp(0.0, 1.0)
+    };
+    Vec3::new(k(5.0), k(3.0), k(1.0))
+}
+
+fn srgb_to_linear(c: Vec3) -> Vec3 {
+    c.to_array()
+        .map(|x| {
+            if x <= 0.04045 {
+                x / 12.92
+            } else {
+                ((x + 0.055) / 1.055).powf(2.4)
+            }
+        })
+        .into()
+}
+
+/// Linear [0, 1] → sRGB 8-bit, by table (powf per channel would dominate a frame).
+struct SrgbTable(Vec<u8>);
+
+impl SrgbTable {
+    const SIZE: usize = 4096;
+    fn new() -> SrgbTable {
+        SrgbTable(
+            (0..Self::SIZE)
+                .map(|i| {
+                    let x = i as f32 / (Self::SIZE - 1) as f32;
+                    let s = if x <= 0.003_130_8 {
+                        12.92 * x
+                    } else {
+                        1.055 * x.powf(1.0 / 2.4) - 0.055
+                    };
+                    (s * 255.0).round().clamp(0.0, 255.0) as u8
+                })
+                .collect(),
+        )
+    }
+    #[inline]
+    fn encode(&self, x: f32) -> u8 {
+        self.0[(x.clamp(0.0, 1.0) * (Self::SIZE - 1) as f32) as usize]
+    }
+}
+
+/// Where the light comes from (world frame): a sky above and a little in front of +x.
+const LIGHT_FROM: Vec3 = Vec3::new(0.35, 0.25, 0.9);
+/// Share of light that reaches every surface whatever its orientation.
+const AMBIENT: f32 = 0.35;
+
+/// Lambert + ambient: albedo of the hit surface (per person part, floor tiles, walls) lit from the sky.
+fn shade(hit: &Hit, point: Vec3, outfits: &[Option<Outfit>]) -> Vec3 {
+    let albedo = if hit.instance != 0 {
+        outfits
+            .get(hit.instance as usize)
+            .copied()
+            .flatten()
+            .map_or(Vec3::splat(0.5), |o| o.albedo(hit.part))
+    } else if hit.normal.z > 0.99 && point.z.abs() < 0.01 {
+        // The floor: 0.5 m tiles, so the eye (and a network) sees perspective.
+        let tile = ((point.x * 2.0).floor() as i64 + (point.y * 2.0).floor() as i64) & 1;
+        let base = Vec3::new(0.62, 0.55, 0.47) * (hit.reflectance / 0.3).clamp(0.2, 2.0);
+        if tile == 0 {
+            base
+        } else {
+            base * 0.85
+        }
+    } else {
+        Vec3::new(1.0, 0.97, 0.92) * hit.reflectance
+    };
+    let sun = hit.normal.dot(LIGHT_FROM.normalize()).max(0.0);
+    // A little light from the camera's side too, so surfaces facing away from the sky keep their shape.
+    albedo * (AMBIENT + 0.5 * sun + 0.15 * hit.cos_incidence)
+}
+
+/// A sphere (optical-frame centre, radius) can meet a ray whose y/z slope lies in `[lo, hi]` (z > 0).
+#[inline]
+fn sphere_meets_slab(c: Vec3, r: f32, (lo, hi): (f32, f32)) -> bool {
+    c.z >= -r
+        && (c.y - lo * c.z) >= -r * (1.0 + lo * lo).sqrt()
+        && (c.y - hi * c.z) <= r * (1.0 + hi * hi).sqrt()
+}
+
+impl<'w> CameraRenderer<'w> {
+    /// A renderer for `camera` on `track` in `world`.
+    pub fn new(
+        camera: &'w PinholeCamera,
+        track: &'w SensorTrack,
+        world: &'w World,
+    ) -> CameraRenderer<'w> {
+        CameraRenderer {
+            camera,
+            track,
+            world,
+            cache: vec![None; world.people.len()],
+            bands: Vec::new(),
+            frame: 0,
+        }
+    }
+
+    /// `world_from_optical` at `t_nanos`.
+    pub fn world_from_optical(&self, t_nanos: Nanos) -> Affine3A {
+        self.track.world_from_sensor(t_nanos) * Affine3A::from_quat(body_from_optical())
+    }
+
+    /// The people as posed for the rows of frame `k` around `row`: the band holding it.
+    pub(crate) fn band_of_row(&self, row: usize) -> Option<&Band> {
+        self.bands.iter().find(|b| b.rows.contains(&row))
+    }
+
+    /// Poses the people in view for each band of frame `k`.
+    fn plan_bands(&mut self, k: u64) {
+        let camera = self.camera;
+        let h = camera.intrinsics.height_px as usize;
+        let readout = camera.readout_nanos();
+        let window = (2 * camera.settings.max_pose_error_nanos).max(1);
+        let count = (readout.div_ceil(window).max(1) as usize).min(h);
+        let rows_per_band = h.div_ceil(count);
+        let world = self.world;
+        let mut bands = Vec::with_capacity(count);
+        for b in 0..count {
+            let rows = b * rows_per_band..((b + 1) * rows_per_band).min(h);
+            if rows.is_empty() {
+                continue;
+            }
+            let middle = 0.5 * (rows.start + rows.end - 1) as f64;
+            let t_pose = camera.row_time(k, middle);
+            let optical_from_world = self.world_from_optical(t_pose).inverse();
+            let (lo, hi) = rows
+                .clone()
+                .map(|r| camera.row_slopes[r])
+                .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (l, h)| {
+                    (a.min(l), b.max(h))
+                });
+            let states: Vec<(usize, PersonState)> = world
+                .people
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (i, p.state_at(t_pose)))
+                .filter(|(i, s)| {
+                    let p = &world.people[*i];
+                    let c = optical_from_world.transform_point3(p.reach_center(s));
+                    lo <= hi && sphere_meets_slab(c, p.reach_radius_m(), (lo, hi))
+                })
+                .collect();
+            let cache = &self.cache;
+            let people: Vec<Arc<PosedPerson>> = states
+                .into_par_iter()
+                .map(|(i, state)| match &cache[i] {
+                    Some(kept) if kept.state == state => Arc::clone(kept),
+                    _ => Arc::new(PosedPerson::from_state(i, &world.people[i], t_pose, state)),
+                })
+                .collect();
+            for p in &people {
+                self.cache[p.person] = Some(Arc::clone(p));
+            }
+            bands.push(Band { rows, people });
+        }
+        self.bands = bands;
+    }
+
+    /// Renders frame `k`.
+    pub fn render(&mut self, k: u64) -> CameraFrame {
+        self.frame = k;
+        self.plan_bands(k);
+        let camera = self.camera;
+        let settings = &camera.settings;
+        let (w, h) = (
+            camera.intrinsics.width_px as usize,
+            camera.intrinsics.height_px as usize,
+        );
+        let n2 = (settings.supersampling * settings.supersampling) as usize;
+        let max_id = self.world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
+        let mut outfits = vec![None; max_id + 1];
+        for p in &self.world.people {
+            outfits[p.id as usize] = Some(Outfit::of(settings.seed, p.id));
+        }
+        let srgb = SrgbTable::new();
+        let noise = settings.noise;
+        let color_sigma = camera.profile.color_noise_sigma;
+        let max_t = camera.profile.max_depth_m.max(1.0) * 2.0;
+        let global = camera.readout_nanos() == 0;
+        let frame_pose = self.world_from_optical(camera.frame_start(k));
+        let statics = &self.world.statics;
+
+        let rows: Vec<RowOut> = (0..h)
+            .into_par_iter()
+            .map(|row| {
+                let world_from_optical = if global {
+                    frame_pose
+                } else {
+                    self.world_from_optical(camera.row_time(k, row as f64))
+                };
+                let optical_from_world = world_from_optical.inverse();
+                let band = self
+                    .band_of_row(row)
+                    .map(|b| b.people.as_slice())
+                    .unwrap_or(&[]);
+                let slopes = camera.row_slopes[row];
+                let scene = CastScene::new(
+                    statics,
+                    band.iter()
+                        .filter(|p| {
+                            let b = p.bounds();
+                            let c = optical_from_world.transform_point3(b.center());
+                            sphere_meets_slab(c, 0.5 * b.size().length() + 1e-3, slopes)
+                        })
+                        .map(|p| &**p),
+                );
+                let origin: Vec3 = world_from_optical.translation.into();
+                let rotation = Mat3::from(world_from_optical.matrix3);
+                let mut out = RowOut::new(w, settings.normals);
+                let mut rng = noise.then(|| {
+                    stream(
+                        settings.seed,
+                        StreamPurpose::CameraNoise,
+                        [settings.camera_index, k, row as u64],
+                    )
+                });
+                let cast = |d: Vec3| -> Option<(Hit, Vec3)> {
+                    if !d.is_finite() {
+                        return None;
+                    }
+                    let ray = Ray::new(origin, rotation * d, max_t);
+                    scene.cast(&ray).map(|hit| (hit, ray.at(hit.t)))
+                };
+                for col in 0..w {
+                    let pixel = row * w + col;
+                    let d = camera.centre_rays[pixel];
+                    let centre = cast(d);
+                    let mut color = Vec3::ZERO;
+                    if n2 > 1 {
+                        for s in &camera.sample_rays[pixel * n2..(pixel + 1) * n2] {
+                            if let Some((hit, p)) = cast(*s) {
+                                color += shade(&hit, p, &outfits);
+                            }
+                        }
+                        color /= n2 as f32;
+                    } else if let Some((hit, p)) = &centre {
+                        color = shade(hit, *p, &outfits);
+                    }
+                    // Draw every number whatever happens, so one pixel's outcome never shifts the next's.
+                    let (color_noise, depth_noise) = match rng.as_mut() {
+                        Some(rng) => (
+                            Vec3::new(
+                                rng.sample(StandardNormal),
+                                rng.sample(StandardNormal),
+                                rng.sample(StandardNormal),
+                            ),
+                            rng.sample(StandardNormal),
+                        ),
+                        None => (Vec3::ZERO, 0.0f32),
+                    };
+                    let lin = color + color_noise * color_sigma;
+                    out.rgb[3 * col] = srgb.encode(lin.x);
+                    out.rgb[3 * col + 1] = srgb.encode(lin.y);
+                    out.rgb[3 * col + 2] = srgb.encode(lin.z);
+                    let Some((hit, point)) = centre else {
+                        continue;
+                    };
+                    out.instance[col] = hit.instance as u16;
+                    out.part[col] = hit.part;
+                    let z = hit.t * d.z;
+                    out.depth[col] = camera.depth.measure(
+                        z,
+                        point,
+                        &scene,
+                        &world_from_optical,
+                        noise.then_some(depth_noise),
+                    );
+                    if let Some(normals) = out.normals.as_mut() {
+                        let n = optical_from_world.transform_vector3(hit.normal);
+                        normals[3 * col..3 * col + 3].copy_from_slice(&n.to_array());
+                    }
+                }
+                out
+            })
+            .collect();
+
+        let mut frame = CameraFrame {
+            index: k,
+            t_nanos: camera.frame_start(k),
+            width: w as u32,
+            height: h as u32,
+            rgb: Vec::with_capacity(3 * w * h),
+            depth_m: Vec::with_capacity(w * h),
+            instance: Vec::with_capacity(w * h),
+            part: Vec::with_capacity(w * h),
+            normals: settings.normals.then(|| Vec::with_capacity(3 * w * h)),
+            world_from_optical: frame_pose,
+        };
+        for r in rows {
+            frame.rgb.extend_from_slice(&r.rgb);
+            frame.depth_m.extend_from_slice(&r.depth);
+            frame.instance.extend_from_slice(&r.instance);
+            frame.part.extend_from_slice(&r.part);
+            if let (Some(all), Some(n)) = (frame.normals.as_mut(), r.normals.as_ref()) {
+                all.extend_from_slice(n);
+            }
+        }
+        frame
+    }
+}
+
+/// One rendered row.
+struct RowOut {
+    rgb: Vec<u8>,
+    depth: Vec<f32>,
+    instance: Vec<u16>,
+    part: Vec<u16>,
+    normals: Option<Vec<f32>>,
+}
+
+impl RowOut {
+    fn new(w: usize, normals: bool) -> RowOut {
+        RowOut {
+            rgb: vec![0; 3 * w],
+            depth: vec![f32::NAN; w],
+            instance: vec![0; w],
+            part: vec![0; w],
+            normals: normals.then(|| vec![f32::NAN; 3 * w]),
+        }
+    }
+}
