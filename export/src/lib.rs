@@ -7,6 +7,10 @@
 //!   Foxglove app opens a file with no setup and readers can seek.
 //! - `/sensors/<imu>/imu`: [`ImuMessage`] as JSON (schema [`imu_json_schema`]).
 //! - [`inspect`] lists what an MCAP file holds, from its summary.
+//! - Cameras: `/sensors/<camera>/image`, `depth`, `instance`, `part` (`foxglove.RawImage`),
+//!   `calibration` (`foxglove.CameraCalibration`), `annotations` (`foxglove.ImageAnnotations`) and
+//!   `labels` ([`CameraLabels`] as JSON); [`CocoDataset`] and [`image`] write the same as COCO JSON,
+//!   PNG and EXR files.
 //! - [`write_glb`] dumps a triangle soup as binary glTF.
 //!
 //! Units and frames: lengths in metres, angles in radians, times as `u64` nanoseconds since the
@@ -19,14 +23,19 @@
 //! runs in the calling thread by default, so the same calls give byte-identical files on any
 //! machine.
 
+pub mod camera;
 mod cloud;
 mod error;
 mod glb;
+pub mod image;
 mod imu;
 mod inspect;
 pub mod labels;
 mod recorder;
 
+pub use camera::{
+    camera_labels_json_schema, CameraLabels, CameraPersonLabel, CocoDataset, FootLabel,
+};
 pub use cloud::{CloudPoint, POINT_FIELDS, POINT_STRIDE_BYTES};
 pub use error::ExportError;
 pub use glb::{world_to_gltf, write_glb};
@@ -34,6 +43,7 @@ pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};
 pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
 pub use recorder::{
-    points_topic, ChunkCompression, FrameTransformRecord, PersonGeometry, Recorder,
-    RecorderOptions, RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
+    camera_topic, points_topic, CameraCalibrationRecord, CameraImage, ChunkCompression,
+    FrameTransformRecord, PersonGeometry, Recorder, RecorderOptions, RecordingSummary,
+    PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };

@@ -21,15 +21,19 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use foxglove::messages::{
-    line_primitive, scene_entity_deletion, Color, CubePrimitive, FrameTransform, FrameTransforms,
-    KeyValuePair, LaserScan, LinePrimitive, Point3, PointCloud, Pose, Quaternion, SceneEntity,
-    SceneEntityDeletion, SceneUpdate, Timestamp, Vector3,
+    line_primitive, points_annotation, scene_entity_deletion, CameraCalibration, Color,
+    CubePrimitive, FrameTransform, FrameTransforms, ImageAnnotations, KeyValuePair, LaserScan,
+    LinePrimitive, Point2, Point3, PointCloud, PointsAnnotation, Pose, Quaternion, RawImage,
+    SceneEntity, SceneEntityDeletion, SceneUpdate, TextAnnotation, Timestamp, Vector3,
 };
 use foxglove::{
     Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle, PartialMetadata,
     RawChannel, Schema,
 };
 
+use crate::camera::{
+    camera_labels_json_schema, CameraLabels, CAMERA_LABELS_SCHEMA_NAME, COCO17_SKELETON,
+};
 use crate::cloud::{pack_points, packed_fields, CloudPoint, POINT_STRIDE_BYTES};
 use crate::labels::{
     people_labels_json_schema, PeopleLabels, PEOPLE_LABELS_SCHEMA_NAME,
@@ -216,6 +220,11 @@ pub struct Recorder {
     imus: BTreeMap<String, Arc<RawChannel>>,
     /// Laser-scan channels by sensor name, made on a sensor's first scan.
     scans: BTreeMap<String, Channel<LaserScan>>,
+    /// Camera channels by topic, made on their first message.
+    camera_images: BTreeMap<String, Channel<RawImage>>,
+    calibrations: BTreeMap<String, Channel<CameraCalibration>>,
+    image_annotations: BTreeMap<String, Channel<ImageAnnotations>>,
+    camera_labels: BTreeMap<String, Arc<RawChannel>>,
     counts: BTreeMap<String, u64>,
     context: Arc<Context>,
 }
@@ -432,6 +441,10 @@ impl Recorder {
             points: BTreeMap::new(),
             imus: BTreeMap::new(),
             scans: BTreeMap::new(),
+            camera_images: BTreeMap::new(),
+            calibrations: BTreeMap::new(),
+            image_annotations: BTreeMap::new(),
+            camera_labels: BTreeMap::new(),
             counts: BTreeMap::new(),
             context,
         })
@@ -809,6 +822,316 @@ impl Recorder {
             messages_per_topic: counts,
             total_messages,
         })
+    }
+}
+
+/// The pixels of one camera image, row-major, top row first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CameraImage<'a> {
+    /// 8-bit sRGB colour, 3 bytes per pixel (`rgb8`).
+    Rgb8(&'a [u8]),
+    /// Metric depth along the optical axis, metres, NaN = invalid (`32FC1`).
+    Depth32F(&'a [f32]),
+    /// 16-bit ids: instance or body part (`16UC1`).
+    Mono16(&'a [u16]),
+}
+
+/// A camera's calibration as ROS `CameraInfo` has it (`plumb_bob`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraCalibrationRecord {
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+    /// Distortion `[k1, k2, p1, p2, k3]`.
+    pub d: [f64; 5],
+    /// Intrinsic matrix, row-major.
+    pub k: [f64; 9],
+    /// Projection matrix, row-major.
+    pub p: [f64; 12],
+}
+
+/// Topic of one of a camera's streams: `/sensors/<camera>/<stream>` (`image`, `depth`, `instance`,
+/// `part`, `calibration`, `annotations`, `labels`).
+pub fn camera_topic(camera: &str, stream: &str) -> String {
+    format!("/sensors/{camera}/{stream}")
+}
+
+// Cameras: images, calibration, 2D annotations and labels, each on its camera's own topics.
+impl Recorder {
+    /// Publishes an image on `/sensors/<camera>/<stream>` as `foxglove.RawImage` in `frame_id` (the
+    /// camera's optical frame), timestamp = log time = `t_nanos`.
+    pub fn log_camera_image(
+        &mut self,
+        camera: &str,
+        stream: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        (width, height): (u32, u32),
+        image: CameraImage,
+    ) -> Result<(), ExportError> {
+        check_name(&self.path, "camera name", camera)?;
+        check_name(&self.path, "image stream", stream)?;
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let pixels = width as usize * height as usize;
+        let (encoding, step, data, len): (&str, u32, Vec<u8>, usize) = match image {
+            CameraImage::Rgb8(d) => ("rgb8", 3 * width, d.to_vec(), d.len() / 3),
+            CameraImage::Depth32F(d) => (
+                "32FC1",
+                4 * width,
+                d.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                d.len(),
+            ),
+            CameraImage::Mono16(d) => (
+                "16UC1",
+                2 * width,
+                d.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                d.len(),
+            ),
+        };
+        if len != pixels || data.len() != step as usize * height as usize {
+            return Err(ExportError::invalid(
+                &self.path,
+                format!("camera {camera} {stream}: {len} pixels for a {width} × {height} image"),
+            ));
+        }
+        let topic = camera_topic(camera, stream);
+        let context = &self.context;
+        let channel = self
+            .camera_images
+            .entry(topic.clone())
+            .or_insert_with(|| context.channel_builder(topic.clone()).build::<RawImage>());
+        let message = RawImage {
+            timestamp: Some(stamp),
+            frame_id: frame_id.to_string(),
+            width,
+            height,
+            encoding: encoding.to_string(),
+            step,
+            data: data.into(),
+        };
+        channel.log_with_time(&message, t_nanos);
+        self.check_io(&topic)
+    }
+
+    /// Publishes the calibration on `/sensors/<camera>/calibration` as `foxglove.CameraCalibration`
+    /// (`plumb_bob`, R = identity) in `frame_id`, the optical frame.
+    pub fn log_camera_calibration(
+        &mut self,
+        camera: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        calibration: &CameraCalibrationRecord,
+    ) -> Result<(), ExportError> {
+        check_name(&self.path, "camera name", camera)?;
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let c = calibration;
+        let all: Vec<f32> =
+            c.d.iter()
+                .chain(&c.k)
+                .chain(&c.p)
+                .map(|&v| v as f32)
+                .collect();
+        check_finite(&self.path, || format!("camera {camera} calibration"), &all)?;
+        let topic = camera_topic(camera, "calibration");
+        let context = &self.context;
+        let channel = self.calibrations.entry(topic.clone()).or_insert_with(|| {
+            context
+                .channel_builder(topic.clone())
+                .build::<CameraCalibration>()
+        });
+        let message = CameraCalibration {
+            timestamp: Some(stamp),
+            frame_id: frame_id.to_string(),
+            width: c.width,
+            height: c.height,
+            distortion_model: "plumb_bob".to_string(),
+            d: c.d.to_vec(),
+            k: c.k.to_vec(),
+            r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            p: c.p.to_vec(),
+        };
+        channel.log_with_time(&message, t_nanos);
+        self.check_io(&topic)
+    }
+
+    /// Publishes a frame's 2D ground truth on `/sensors/<camera>/annotations` as
+    /// `foxglove.ImageAnnotations`: per person the visible keypoints (filled) and occluded ones (outlined),
+    /// the skeleton between them, the person box and the foot boxes with their class.
+    pub fn log_image_annotations(
+        &mut self,
+        t_nanos: u64,
+        labels: &CameraLabels,
+    ) -> Result<(), ExportError> {
+        check_name(&self.path, "camera name", &labels.camera)?;
+        let stamp = timestamp(&self.path, t_nanos)?;
+        let point = |x: f32, y: f32| Point2 {
+            x: x.into(),
+            y: y.into(),
+        };
+        let mut message = ImageAnnotations {
+            timestamp: Some(stamp),
+            ..Default::default()
+        };
+        let box_points = |b: [f32; 4]| {
+            vec![
+                point(b[0], b[1]),
+                point(b[0] + b[2], b[1]),
+                point(b[0] + b[2], b[1] + b[3]),
+                point(b[0], b[1] + b[3]),
+            ]
+        };
+        let outline =
+            |points: Vec<Point2>, color: Color, kind: points_annotation::Type| PointsAnnotation {
+                timestamp: Some(stamp),
+                r#type: kind as i32,
+                points,
+                outline_color: Some(color),
+                thickness: 2.0,
+                ..Default::default()
+            };
+        for p in &labels.people {
+            let color = person_color(p.id, 1.0);
+            if let Some(b) = p.bbox_xywh {
+                message.points.push(outline(
+                    box_points(b),
+                    color,
+                    points_annotation::Type::LineLoop,
+                ));
+                message.texts.push(TextAnnotation {
+                    timestamp: Some(stamp),
+                    position: Some(point(b[0], b[1] - 4.0)),
+                    text: format!("person {}", p.id),
+                    font_size: 14.0,
+                    text_color: Some(color),
+                    background_color: Some(Color {
+                        r: 0.0,
+                        g: 0.0,
+                        b: 0.0,
+                        a: 0.5,
+                    }),
+                    ..Default::default()
+                });
+            }
+            let seen = |i: usize| p.keypoints.get(i).filter(|k| k[2] > 0.0);
+            let mut bones = Vec::new();
+            for [a, b] in COCO17_SKELETON {
+                if let (Some(ka), Some(kb)) = (seen(a as usize - 1), seen(b as usize - 1)) {
+                    bones.push(point(ka[0], ka[1]));
+                    bones.push(point(kb[0], kb[1]));
+                }
+            }
+            if !bones.is_empty() {
+                message
+                    .points
+                    .push(outline(bones, color, points_annotation::Type::LineList));
+            }
+            for k in p.keypoints.iter().filter(|k| k[2] > 0.0) {
+                let visible = k[2] > 1.5;
+                message.circles.push(foxglove::messages::CircleAnnotation {
+                    timestamp: Some(stamp),
+                    position: Some(point(k[0], k[1])),
+                    diameter: 7.0,
+                    thickness: 2.0,
+                    fill_color: Some(if visible {
+                        color
+                    } else {
+                        Color { a: 0.0, ..color }
+                    }),
+                    outline_color: Some(color),
+                    ..Default::default()
+                });
+            }
+            for f in &p.feet {
+                let Some(b) = f.bbox_xywh else { continue };
+                let c = if f.class == "on_ground" {
+                    Color {
+                        r: 0.1,
+                        g: 0.9,
+                        b: 0.2,
+                        a: 1.0,
+                    }
+                } else {
+                    Color {
+                        r: 1.0,
+                        g: 0.3,
+                        b: 0.1,
+                        a: 1.0,
+                    }
+                };
+                message
+                    .points
+                    .push(outline(box_points(b), c, points_annotation::Type::LineLoop));
+                message.texts.push(TextAnnotation {
+                    timestamp: Some(stamp),
+                    position: Some(point(b[0], b[1] + b[3] + 14.0)),
+                    text: format!("{} {:.2} m", f.class, f.ground_distance_m),
+                    font_size: 12.0,
+                    text_color: Some(c),
+                    background_color: Some(Color {
+                        r: 0.0,
+                        g: 0.0,
+                        b: 0.0,
+                        a: 0.5,
+                    }),
+                    ..Default::default()
+                });
+            }
+        }
+        let topic = camera_topic(&labels.camera, "annotations");
+        let context = &self.context;
+        let channel = self
+            .image_annotations
+            .entry(topic.clone())
+            .or_insert_with(|| {
+                context
+                    .channel_builder(topic.clone())
+                    .build::<ImageAnnotations>()
+            });
+        channel.log_with_time(&message, t_nanos);
+        self.check_io(&topic)
+    }
+
+    /// Publishes a frame's labels on `/sensors/<camera>/labels`: JSON, schema
+    /// [`crate::camera_labels_json_schema`]. Fails without writing if a value is not finite.
+    pub fn log_camera_labels(
+        &mut self,
+        t_nanos: u64,
+        labels: &CameraLabels,
+    ) -> Result<(), ExportError> {
+        check_name(&self.path, "camera name", &labels.camera)?;
+        if !labels.is_finite() {
+            return Err(ExportError::invalid(
+                &self.path,
+                format!(
+                    "camera {} frame {} has a non-finite label",
+                    labels.camera, labels.frame
+                ),
+            ));
+        }
+        let topic = camera_topic(&labels.camera, "labels");
+        if !self.camera_labels.contains_key(&topic) {
+            let schema = serde_json::to_vec(&camera_labels_json_schema()).map_err(|source| {
+                ExportError::Json {
+                    path: self.path.clone(),
+                    source,
+                }
+            })?;
+            let channel = self
+                .context
+                .channel_builder(topic.clone())
+                .message_encoding("json")
+                .schema(Schema::new(CAMERA_LABELS_SCHEMA_NAME, "jsonschema", schema))
+                .build_raw()
+                .map_err(|source| Self::write_error(&self.path, &self.io_error, source))?;
+            self.camera_labels.insert(topic.clone(), channel);
+        }
+        let json = serde_json::to_vec(labels).map_err(|source| ExportError::Json {
+            path: self.path.clone(),
+            source,
+        })?;
+        self.camera_labels[&topic].log_with_meta(&json, PartialMetadata::with_log_time(t_nanos));
+        self.check_io(&topic)
     }
 }
 
