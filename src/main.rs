@@ -126,9 +126,10 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             let report = run::run(&loaded, &setup, &output, &stop, !quiet)?;
             println!(
-                "{}: {} sweeps, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
+                "{}: {} sweeps, {} camera frames, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
                 output.display(),
                 report.sweeps,
+                report.camera_frames,
                 setup.world.people.len(),
                 report.rays,
                 report.returns,

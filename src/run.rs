@@ -1,7 +1,7 @@
 //! `bodyscan run`: every sweep of every sensor, in time order, cast and written to one MCAP file.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -9,16 +9,21 @@ use anyhow::Context as _;
 use glam::{Quat, Vec3};
 
 use bodyscan_export::{
-    CloudPoint, FrameTransformRecord, ImuMessage, PeopleLabels, PersonGeometry, PersonLabel,
-    Recorder, RecorderOptions, WORLD_FRAME,
+    image, CameraCalibrationRecord, CameraImage, CameraLabels, CameraPersonLabel, CloudPoint,
+    CocoDataset, FootLabel, FrameTransformRecord, ImuMessage, PeopleLabels, PersonGeometry,
+    PersonLabel, Recorder, RecorderOptions, WORLD_FRAME,
 };
-use bodyscan_sensors::{observe_people, LidarCaster, PersonObservation, ScanSettings, Sweep};
+use bodyscan_sensors::camera::{body_from_optical, Visibility};
+use bodyscan_sensors::{
+    observe_people, CameraFrame, CameraRenderer, LidarCaster, PersonAnnotation, PersonObservation,
+    ScanSettings, Sweep,
+};
 use bodyscan_sim::human::{Joint, JOINT_ANGLES};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
 use bodyscan_sim::world::World;
 
-use crate::scenario::LoadedScenario;
-use crate::setup::{ImuSetup, SensorSetup, Setup};
+use crate::scenario::{CameraStream, LoadedScenario};
+use crate::setup::{CameraSetup, ImuSetup, SensorSetup, Setup};
 
 /// Frame of the platform that carries the sensors.
 pub const PLATFORM_FRAME: &str = "platform";
@@ -44,6 +49,8 @@ pub struct RunReport {
     pub max_pose_error_nanos: Nanos,
     /// IMU samples written.
     pub imu_samples: u64,
+    /// Camera frames written (all cameras).
+    pub camera_frames: u64,
 }
 
 /// One sweep to cast: (start time, sensor index, sweep index); sorting gives the file's time order.
@@ -111,12 +118,14 @@ pub fn run(
     let started = Instant::now();
     // IMUs carry their noise state; each run starts them afresh.
     let mut imus: Vec<ImuSetup> = setup.imus.clone();
+    let mut cameras = CameraRuns::new(setup, output)?;
     for &(t_sweep, si, k) in &events {
         if stop.load(Ordering::Relaxed) {
             report.interrupted = true;
             break;
         }
         write_imu_samples(&mut recorder, &setup.world, &mut imus, t_sweep, &mut report)?;
+        cameras.write_until(&mut recorder, setup, t_sweep, stop, &mut report)?;
         let sensor = &setup.sensors[si];
         let sweep = casters[si].sweep(k);
         let seen = observe_people(&sensor.lidar, &sensor.track, &setup.world, &sweep);
@@ -144,7 +153,10 @@ pub fn run(
             setup.duration + 1,
             &mut report,
         )?;
+        cameras.write_until(&mut recorder, setup, setup.duration + 1, stop, &mut report)?;
+        report.interrupted = stop.load(Ordering::Relaxed) && cameras.unfinished(setup);
     }
+    cameras.finish()?;
     bar.finish_and_clear();
     report.wall_s = started.elapsed().as_secs_f64();
     let summary = recorder.finish()?;
@@ -352,4 +364,247 @@ fn people_labels(
         t_end_ns: sweep.t_end,
         people,
     }
+}
+
+// Cameras: every frame of every camera in time order, between the LiDAR sweeps.
+
+/// The cameras of a run and where their outputs go.
+struct CameraRuns<'a> {
+    renderers: Vec<(&'a CameraSetup, CameraRenderer<'a>, u64)>,
+    /// `OUT.coco.json`, the run's COCO dataset.
+    coco_path: PathBuf,
+    coco: CocoDataset,
+    /// `OUT_frames/`: image files, when the scenario asks for them.
+    frames_dir: Option<PathBuf>,
+    /// How the COCO file names the frames folder (relative to the COCO file).
+    frames_rel: String,
+}
+
+impl<'a> CameraRuns<'a> {
+    fn new(setup: &'a Setup, output: &Path) -> anyhow::Result<CameraRuns<'a>> {
+        let stem = output
+            .file_stem()
+            .map_or_else(|| "run".to_string(), |s| s.to_string_lossy().into_owned());
+        let folder = output.parent().unwrap_or(Path::new(""));
+        let frames_rel = format!("{stem}_frames");
+        let frames_dir =
+            (setup.camera_files && !setup.cameras.is_empty()).then(|| folder.join(&frames_rel));
+        if let Some(dir) = &frames_dir {
+            for c in &setup.cameras {
+                let d = dir.join(&c.name);
+                std::fs::create_dir_all(&d)
+                    .with_context(|| format!("cannot create the frames folder {}", d.display()))?;
+            }
+        }
+        Ok(CameraRuns {
+            renderers: setup
+                .cameras
+                .iter()
+                .map(|c| (c, CameraRenderer::new(&c.camera, &c.track, &setup.world), 0))
+                .collect(),
+            coco_path: folder.join(format!("{stem}.coco.json")),
+            coco: CocoDataset::default(),
+            frames_dir,
+            frames_rel,
+        })
+    }
+
+    /// Whether some camera has frames left in the scenario.
+    fn unfinished(&self, setup: &Setup) -> bool {
+        self.renderers
+            .iter()
+            .any(|(c, _, next)| *next < c.camera.frames_in(setup.duration))
+    }
+
+    /// Writes every frame that starts before `until` (ns), in time order over the cameras.
+    fn write_until(
+        &mut self,
+        recorder: &mut Recorder,
+        setup: &Setup,
+        until: Nanos,
+        stop: &AtomicBool,
+        report: &mut RunReport,
+    ) -> anyhow::Result<()> {
+        loop {
+            if stop.load(Ordering::Relaxed) {
+                return Ok(());
+            }
+            let next = self
+                .renderers
+                .iter()
+                .enumerate()
+                .filter(|(_, (c, _, k))| *k < c.camera.frames_in(setup.duration))
+                .map(|(i, (c, _, k))| (c.camera.frame_start(*k), i))
+                .min();
+            let Some((t, i)) = next.filter(|&(t, _)| t < until) else {
+                return Ok(());
+            };
+            let (cam, renderer, k) = &mut self.renderers[i];
+            let frame = renderer.render(*k);
+            let people = renderer.annotate(&frame);
+            *k += 1;
+            let labels = camera_labels(cam, &frame, &people);
+            write_camera_frame(recorder, cam, t, &frame, &labels)
+                .with_context(|| format!("writing camera {} frame {}", cam.name, frame.index))?;
+            let rgb_name = format!(
+                "{}/{}/{:06}_rgb.png",
+                self.frames_rel, cam.name, frame.index
+            );
+            if let Some(dir) = &self.frames_dir {
+                write_frame_files(&dir.join(&cam.name), cam, &frame)?;
+            }
+            self.coco
+                .add_frame(&rgb_name, frame.width, frame.height, &labels);
+            report.camera_frames += 1;
+        }
+    }
+
+    /// Writes the COCO dataset (when the run had cameras).
+    fn finish(self) -> anyhow::Result<()> {
+        if self.renderers.is_empty() {
+            return Ok(());
+        }
+        self.coco.write(&self.coco_path)?;
+        Ok(())
+    }
+}
+
+/// A frame's labels for export: people in view, pixel coordinates with the image's corner at (0, 0).
+fn camera_labels(
+    cam: &CameraSetup,
+    frame: &CameraFrame,
+    people: &[PersonAnnotation],
+) -> CameraLabels {
+    let xyz = |v: Vec3| v.to_array();
+    CameraLabels {
+        camera: cam.name.clone(),
+        frame: frame.index,
+        t_ns: frame.t_nanos,
+        camera_height_m: frame.world_from_optical.translation.z,
+        people: people
+            .iter()
+            .filter(|p| p.in_view())
+            .map(|p| CameraPersonLabel {
+                id: p.id,
+                t_ns: p.t_nanos,
+                bbox_xywh: p.bbox.map(|b| b.coco_xywh()),
+                visible_pixels: p.visible_pixels,
+                keypoints: p
+                    .keypoints
+                    .iter()
+                    .map(|k| match k.visibility {
+                        Visibility::Outside => [0.0, 0.0, 0.0],
+                        v => [
+                            (k.pixel.x + 0.5) as f32,
+                            (k.pixel.y + 0.5) as f32,
+                            v as u8 as f32,
+                        ],
+                    })
+                    .collect(),
+                keypoints_world: p.keypoints_world.iter().map(|&k| xyz(k)).collect(),
+                ground_distance_m: p.ground_distance_m,
+                feet: ["left", "right"]
+                    .iter()
+                    .zip(&p.feet)
+                    .map(|(side, f)| FootLabel {
+                        side: side.to_string(),
+                        class: if f.on_ground { "on_ground" } else { "in_air" }.to_string(),
+                        bbox_xywh: f.bbox.map(|b| b.coco_xywh()),
+                        pixels: f.pixels,
+                        lift_m: f.lift_m,
+                        ground_distance_m: f.ground_distance_m,
+                        position_world: xyz(f.position_world),
+                    })
+                    .collect(),
+            })
+            .collect(),
+    }
+}
+
+fn write_camera_frame(
+    recorder: &mut Recorder,
+    cam: &CameraSetup,
+    t: Nanos,
+    frame: &CameraFrame,
+    labels: &CameraLabels,
+) -> anyhow::Result<()> {
+    let (_, q_wp, p_wp) = cam
+        .track
+        .platform
+        .world_from_platform(t)
+        .to_scale_rotation_translation();
+    let (_, q_pc, p_pc) = cam
+        .track
+        .mount
+        .platform_from_sensor
+        .to_scale_rotation_translation();
+    let optical = format!("{}_optical", cam.name);
+    recorder.log_transforms(
+        t,
+        &[
+            FrameTransformRecord {
+                parent: WORLD_FRAME,
+                child: PLATFORM_FRAME,
+                translation: p_wp,
+                rotation: q_wp,
+            },
+            FrameTransformRecord {
+                parent: PLATFORM_FRAME,
+                child: &cam.name,
+                translation: p_pc,
+                rotation: q_pc,
+            },
+            FrameTransformRecord {
+                parent: &cam.name,
+                child: &optical,
+                translation: Vec3::ZERO,
+                rotation: body_from_optical(),
+            },
+        ],
+    )?;
+    let k = cam.camera.intrinsics();
+    recorder.log_camera_calibration(
+        &cam.name,
+        &optical,
+        t,
+        &CameraCalibrationRecord {
+            width: k.width_px,
+            height: k.height_px,
+            d: k.distortion.to_array(),
+            k: k.k_matrix(),
+            p: k.p_matrix(),
+        },
+    )?;
+    let size = (frame.width, frame.height);
+    for stream in &cam.streams {
+        let (name, image) = match stream {
+            CameraStream::Image => ("image", CameraImage::Rgb8(&frame.rgb)),
+            CameraStream::Depth => ("depth", CameraImage::Depth32F(&frame.depth_m)),
+            CameraStream::Instance => ("instance", CameraImage::Mono16(&frame.instance)),
+            CameraStream::Part => ("part", CameraImage::Mono16(&frame.part)),
+        };
+        recorder.log_camera_image(&cam.name, name, &optical, t, size, image)?;
+    }
+    recorder.log_image_annotations(t, labels)?;
+    recorder.log_camera_labels(t, labels)?;
+    Ok(())
+}
+
+/// `DIR/<frame>_rgb.png`, `_depth.exr`, `_instance.png`, `_part.png` for the camera's streams.
+fn write_frame_files(dir: &Path, cam: &CameraSetup, frame: &CameraFrame) -> anyhow::Result<()> {
+    let (w, h) = (frame.width, frame.height);
+    let file = |suffix: &str| dir.join(format!("{:06}_{suffix}", frame.index));
+    for stream in &cam.streams {
+        match stream {
+            CameraStream::Image => image::write_png_rgb8(&file("rgb.png"), w, h, &frame.rgb)?,
+            CameraStream::Depth => {
+                image::write_exr_depth(&file("depth.exr"), w, h, &frame.depth_m)?
+            }
+            CameraStream::Instance => {
+                image::write_png_gray16(&file("instance.png"), w, h, &frame.instance)?
+            }
+            CameraStream::Part => image::write_png_gray16(&file("part.png"), w, h, &frame.part)?,
+        }
+    }
+    Ok(())
 }

@@ -22,8 +22,8 @@ use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
 use crate::scenario::{
-    ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PersonSpec, PostureName, PostureStepSpec,
-    WalkSpec,
+    ArmsName, CameraStream, CrowdSpec, EnvironmentKind, LoadedScenario, PersonSpec, PostureName,
+    PostureStepSpec, WalkSpec,
 };
 
 /// One sensor of the run.
@@ -57,6 +57,10 @@ pub struct Setup {
     pub sensors: Vec<SensorSetup>,
     /// The IMUs, in scenario order.
     pub imus: Vec<ImuSetup>,
+    /// The cameras, in scenario order.
+    pub cameras: Vec<CameraSetup>,
+    /// Write camera frames as files beside the MCAP.
+    pub camera_files: bool,
     /// Simulated time, ns.
     pub duration: Nanos,
     /// The seed.
@@ -161,10 +165,13 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
             imu: SegmentImu::new(profile, person, joint, rate, spec.noise, s.seed, i as u64),
         });
     }
+    let cameras = build_cameras(loaded, &platform)?;
     Ok(Setup {
         world: World { statics, people },
         sensors,
         imus,
+        cameras,
+        camera_files: s.output.camera_files,
         duration: nanos_from_seconds(s.duration_s),
         seed: s.seed,
         max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),
@@ -363,4 +370,59 @@ fn crowd_people(
         ));
     }
     Ok(people)
+}
+
+// Cameras.
+
+/// One camera of the run.
+pub struct CameraSetup {
+    /// Name: frame id of its body frame (`<name>_optical` is the optical frame) and topic component.
+    pub name: String,
+    /// The camera model with its run settings.
+    pub camera: bodyscan_sensors::PinholeCamera,
+    /// Where it is over time.
+    pub track: SensorTrack,
+    /// What is written, sorted.
+    pub streams: Vec<CameraStream>,
+}
+
+fn build_cameras(
+    loaded: &LoadedScenario,
+    platform: &PlatformMotion,
+) -> anyhow::Result<Vec<CameraSetup>> {
+    let s = &loaded.scenario;
+    let mut cameras = Vec::new();
+    for (i, spec) in s.cameras.iter().enumerate() {
+        let profile = s
+            .camera_profile(spec, &loaded.base_dir)
+            .map_err(anyhow::Error::msg)?;
+        let rate_hz = spec
+            .rate_hz
+            .unwrap_or_else(|| profile.rates_hz.iter().cloned().fold(0.0, f64::max));
+        let streams = spec.streams_or_default(&profile);
+        let settings = bodyscan_sensors::CameraSettings {
+            rate_hz,
+            noise: spec.noise,
+            supersampling: spec.supersampling,
+            normals: false,
+            seed: s.seed,
+            camera_index: i as u64,
+            max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),
+        };
+        let camera = bodyscan_sensors::PinholeCamera::new(profile, settings)
+            .with_context(|| format!("cameras[{i}]"))?;
+        cameras.push(CameraSetup {
+            name: spec.name.clone(),
+            camera,
+            track: SensorTrack {
+                platform: platform.clone(),
+                mount: Mount::from_position_rpy_deg(
+                    Vec3::from(spec.position_m),
+                    Vec3::from(spec.rpy_deg),
+                ),
+            },
+            streams,
+        });
+    }
+    Ok(cameras)
 }

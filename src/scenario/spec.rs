@@ -32,7 +32,11 @@ pub struct Scenario {
     #[serde(default)]
     pub platform: PlatformSpec,
     /// Rotating LiDARs.
+    #[serde(default)]
     pub sensors: Vec<SensorSpec>,
+    /// Pinhole and depth cameras.
+    #[serde(default)]
+    pub cameras: Vec<CameraSpec>,
     /// IMUs on people's body segments.
     #[serde(default)]
     pub imus: Vec<ImuSpec>,
@@ -476,6 +480,9 @@ pub struct OutputSpec {
     /// Write the `/scene` channel (skeletons and boxes).
     #[serde(default = "yes")]
     pub scene: bool,
+    /// Also write every camera frame as files beside the MCAP (PNG colour and masks, EXR depth).
+    #[serde(default)]
+    pub camera_files: bool,
 }
 
 impl Default for OutputSpec {
@@ -483,6 +490,7 @@ impl Default for OutputSpec {
         OutputSpec {
             max_pose_error_ms: default_pose_error(),
             scene: true,
+            camera_files: false,
         }
     }
 }
@@ -756,10 +764,10 @@ impl Scenario {
             c.walk(&platform.key("path"), w, 30.0);
         }
 
-        if self.sensors.is_empty() {
+        if self.sensors.is_empty() && self.cameras.is_empty() {
             c.problems.push(Problem::new(
                 root("sensors"),
-                "add at least one [[sensors]] entry",
+                "add at least one [[sensors]] or [[cameras]] entry",
             ));
         }
         for (i, s) in self.sensors.iter().enumerate() {
@@ -798,6 +806,7 @@ impl Scenario {
         for (i, (path, imu)) in imus.iter().enumerate() {
             c.frame_name(path.key("name"), &imu.name);
             if self.sensors.iter().any(|s| s.name == imu.name)
+                || self.cameras.iter().any(|s| s.name == imu.name)
                 || imus[..i].iter().any(|(_, o)| o.name == imu.name)
             {
                 c.problems.push(Problem::new(
@@ -839,6 +848,7 @@ impl Scenario {
                 c.range(path.key("rate_hz"), rate, 1.0, 2000.0, " Hz");
             }
         }
+        self.check_cameras(&mut c, base_dir);
         c.range(
             root("output").key("max_pose_error_ms"),
             self.output.max_pose_error_ms,
@@ -863,6 +873,137 @@ impl Scenario {
                 .map_err(|e| e.to_string())
         } else {
             RotatingLidarProfile::built_in(&s.profile).map_err(|e| e.to_string())
+        }
+    }
+}
+
+// Cameras: the `[[cameras]]` list.
+
+/// What a camera writes.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraStream {
+    /// Colour (`/sensors/<name>/image`).
+    Image,
+    /// Metric depth (`/sensors/<name>/depth`).
+    Depth,
+    /// Person ids (`/sensors/<name>/instance`).
+    Instance,
+    /// Body part ids (`/sensors/<name>/part`).
+    Part,
+}
+
+/// One camera on the platform.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// Frame and topic name: `/sensors/<name>/image` (letters, digits, `_`, `-`); the optical frame is
+    /// `<name>_optical`.
+    pub name: String,
+    /// Built-in camera profile (see `bodyscan profiles`) or a profile TOML relative to the scenario.
+    pub profile: String,
+    /// Frame rate, Hz (one of the profile's); default its highest.
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+    /// Colour and depth noise from the profile.
+    #[serde(default = "yes")]
+    pub noise: bool,
+    /// Mount position on the platform, metres (the camera body frame: x forward, y left, z up).
+    pub position_m: [f32; 3],
+    /// Mount orientation: roll, pitch, yaw in degrees (ROS rpy; positive pitch tilts it down).
+    #[serde(default)]
+    pub rpy_deg: [f32; 3],
+    /// Antialiasing: n × n colour rays per pixel (1 – 8).
+    #[serde(default = "one_u32")]
+    pub supersampling: u32,
+    /// What is written; default colour, depth, instance and part for a colour camera, and depth,
+    /// instance and part for a depth camera.
+    #[serde(default)]
+    pub streams: Option<Vec<CameraStream>>,
+}
+
+fn one_u32() -> u32 {
+    1
+}
+
+impl CameraSpec {
+    /// The streams written, sorted.
+    pub fn streams_or_default(
+        &self,
+        profile: &bodyscan_sensors::CameraProfile,
+    ) -> Vec<CameraStream> {
+        let mut streams = self.streams.clone().unwrap_or_else(|| {
+            let mut all = vec![
+                CameraStream::Depth,
+                CameraStream::Instance,
+                CameraStream::Part,
+            ];
+            if profile.depth_kind() == bodyscan_sensors::camera::DepthKind::Exact {
+                all.insert(0, CameraStream::Image);
+            }
+            all
+        });
+        streams.sort();
+        streams.dedup();
+        streams
+    }
+}
+
+impl Scenario {
+    /// The camera profile a camera names: built-in, or a TOML file relative to `base_dir`.
+    pub fn camera_profile(
+        &self,
+        s: &CameraSpec,
+        base_dir: &Path,
+    ) -> Result<bodyscan_sensors::CameraProfile, String> {
+        if s.profile.ends_with(".toml") {
+            let file = base_dir.join(&s.profile);
+            let text = std::fs::read_to_string(&file)
+                .map_err(|e| format!("cannot read camera profile file {}: {e}", file.display()))?;
+            bodyscan_sensors::CameraProfile::from_toml(&text, &file.display().to_string())
+                .map_err(|e| e.to_string())
+        } else {
+            bodyscan_sensors::CameraProfile::built_in(&s.profile).map_err(|e| e.to_string())
+        }
+    }
+
+    fn check_cameras(&self, c: &mut Checker, base_dir: &Path) {
+        for (i, cam) in self.cameras.iter().enumerate() {
+            let path = root("cameras").index(i);
+            c.frame_name(path.key("name"), &cam.name);
+            if self.sensors.iter().any(|s| s.name == cam.name)
+                || self.cameras[..i].iter().any(|o| o.name == cam.name)
+            {
+                c.problems.push(Problem::new(
+                    path.key("name"),
+                    format!("`{}` is used by an earlier sensor or camera", cam.name),
+                ));
+            }
+            c.finite(path.key("position_m"), &cam.position_m);
+            c.finite(path.key("rpy_deg"), &cam.rpy_deg);
+            c.range(path.key("supersampling"), cam.supersampling, 1.0, 8.0, "");
+            if cam.streams.as_ref().is_some_and(|s| s.is_empty()) {
+                c.problems.push(Problem::new(
+                    path.key("streams"),
+                    "list at least one of image, depth, instance, part",
+                ));
+            }
+            match self.camera_profile(cam, base_dir) {
+                Err(message) => c.problems.push(Problem::new(path.key("profile"), message)),
+                Ok(profile) => {
+                    if let Some(rate) = cam.rate_hz {
+                        if !profile.rates_hz.iter().any(|&r| (r - rate).abs() < 1e-9) {
+                            c.problems.push(Problem::new(
+                                path.key("rate_hz"),
+                                format!(
+                                    "{rate} Hz is not a rate of {}: use one of {:?}",
+                                    profile.name, profile.rates_hz
+                                ),
+                            ));
+                        }
+                    }
+                }
+            }
         }
     }
 }
