@@ -205,3 +205,71 @@ fn write_file(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
+
+/// Frames rendered for the camera figure (each at its own time, so people are posed anew).
+const CAMERA_FRAMES: u64 = 12;
+
+/// `bodyscan bench --camera`: render time of camera 0 of `setup`, one full frame (colour, metric depth,
+/// instance and part segmentation from one cast per pixel, people posed for it), and of its 2D labels.
+pub fn bench_camera(setup: &Setup) -> anyhow::Result<()> {
+    let cam = setup
+        .cameras
+        .first()
+        .context("the benchmark scenario has no [[cameras]] entry")?;
+    let k = cam.camera.intrinsics();
+    println!(
+        "bench --camera: {} people, {} static triangles, {} {} ({} x {}, supersampling {}), {} threads",
+        setup.world.people.len(),
+        setup.world.statics.mesh().triangle_count(),
+        cam.name,
+        cam.camera.profile().model,
+        k.width_px,
+        k.height_px,
+        cam.camera.settings().supersampling,
+        rayon::current_num_threads(),
+    );
+    let frames = cam.camera.frames_in(setup.duration).clamp(1, CAMERA_FRAMES);
+    // Timed twice: as a run renders (a static camera keeps each pixel's hit on the static world), and with
+    // nothing kept from the frame before.
+    for keep_work in [true, false] {
+        let mut camera = cam.camera.clone();
+        camera.set_keep_work(keep_work);
+        let mut renderer = bodyscan_sensors::CameraRenderer::new(&camera, &cam.track, &setup.world);
+        // One frame first: the ray table and the people's trees paged in, the kept work made.
+        std::hint::black_box(renderer.render(0));
+        let (mut render_s, mut best_s, mut annotate_s) = (0.0, f64::INFINITY, 0.0);
+        let mut person_pixels = 0u64;
+        for f in 1..=frames {
+            let t0 = Instant::now();
+            let frame = renderer.render(f);
+            let dt = t0.elapsed().as_secs_f64();
+            render_s += dt;
+            best_s = best_s.min(dt);
+            let t1 = Instant::now();
+            let labels = std::hint::black_box(renderer.annotate(&frame));
+            annotate_s += t1.elapsed().as_secs_f64();
+            person_pixels += labels.iter().map(|p| p.visible_pixels as u64).sum::<u64>();
+        }
+        let n = frames as f64;
+        println!(
+            "camera frame {} x {} with depth and segmentation, people posed per frame{}: {:.1} ms mean, {:.1} ms best over {} frames; {:.0} person pixels a frame; 2D labels {:.2} ms",
+            k.width_px,
+            k.height_px,
+            if keep_work {
+                if cam.track.is_static() {
+                    ", static world kept"
+                } else {
+                    " (moving camera: nothing to keep)"
+                }
+            } else {
+                ", from scratch"
+            },
+            1e3 * render_s / n,
+            1e3 * best_s,
+            frames,
+            person_pixels as f64 / n,
+            1e3 * annotate_s / n
+        );
+    }
+    Ok(())
+}

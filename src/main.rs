@@ -58,9 +58,13 @@ enum Command {
         /// Folder for world.glb, rays.bin, hits.bin, time.txt.
         #[arg(long)]
         dump: Option<PathBuf>,
-        /// Benchmark scenario.
-        #[arg(long, default_value = "scenes/bench_hall.toml")]
-        scenario: PathBuf,
+        /// Benchmark scenario (default scenes/bench_hall.toml; with --camera
+        /// scenes/bench_camera.toml).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Times camera 0 instead: one 1280 x 720 frame with depth and segmentation.
+        #[arg(long)]
+        camera: bool,
     },
 }
 
@@ -220,10 +224,25 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { dump, scenario } => {
+        Command::Bench {
+            dump,
+            scenario,
+            camera,
+        } => {
+            let scenario = scenario.unwrap_or_else(|| {
+                PathBuf::from(if camera {
+                    "scenes/bench_camera.toml"
+                } else {
+                    "scenes/bench_hall.toml"
+                })
+            });
             let loaded = scenario::load(&scenario, &[], None)?;
             let setup = setup::build(&loaded)?;
-            bench::bench(&setup, dump.as_deref())?;
+            if camera {
+                bench::bench_camera(&setup)?;
+            } else {
+                bench::bench(&setup, dump.as_deref())?;
+            }
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -408,6 +408,7 @@ fn build_cameras(
             seed: s.seed,
             camera_index: i as u64,
             max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),
+            keep_work: true,
         };
         let camera = bodyscan_sensors::PinholeCamera::new(profile, settings)
             .with_context(|| format!("cameras[{i}]"))?;

@@ -50,6 +50,9 @@ pub struct CameraSettings {
     pub camera_index: u64,
     /// Largest allowed |pose time − row time| for people, nanoseconds (rolling shutter).
     pub max_pose_error_nanos: Nanos,
+    /// Keep what stays true between frames: a static camera's pixel rays repeat exactly, so what they
+    /// meet of the static world is cast once. Off casts everything anew; the frames are the same.
+    pub keep_work: bool,
 }
 
 impl CameraSettings {
@@ -63,6 +66,7 @@ impl CameraSettings {
             seed: 0,
             camera_index: 0,
             max_pose_error_nanos: 5_000_000,
+            keep_work: true,
         }
     }
 }
@@ -178,6 +182,11 @@ impl PinholeCamera {
         &self.settings
     }
 
+    /// Turns [`CameraSettings::keep_work`] on or off (the frames are the same either way).
+    pub fn set_keep_work(&mut self, keep_work: bool) {
+        self.settings.keep_work = keep_work;
+    }
+
     /// The unit ray direction through pixel (`column`, `row`)'s centre, optical frame; `None` outside the
     /// lens's field.
     pub fn pixel_ray(&self, column: u32, row: u32) -> Option<Vec3> {
@@ -260,6 +269,8 @@ pub struct CameraRenderer<'w> {
     pub(crate) world: &'w World,
     /// The latest pose of each person, kept while their state stays the same.
     cache: Vec<Option<Arc<PosedPerson>>>,
+    /// A static camera's hit on the static world for each pixel's centre ray, from its first frame on.
+    background: Option<Vec<Option<Hit>>>,
     /// The bands of the frame rendered last (for its annotations).
     pub(crate) bands: Vec<Band>,
     pub(crate) frame: u64,
@@ -362,8 +373,8 @@ impl SrgbTable {
     }
 }
 
-/// Where the light comes from (world frame): a sky above and a little in front of +x.
-const LIGHT_FROM: Vec3 = Vec3::new(0.35, 0.25, 0.9);
+/// Where the light comes from (world frame, unit): a sky above and a little towards +x, +y.
+const LIGHT_FROM: Vec3 = Vec3::new(0.350_878, 0.250_627, 0.902_258);
 /// Share of light that reaches every surface whatever its orientation.
 const AMBIENT: f32 = 0.35;
 
@@ -387,7 +398,7 @@ fn shade(hit: &Hit, point: Vec3, outfits: &[Option<Outfit>]) -> Vec3 {
     } else {
         Vec3::new(1.0, 0.97, 0.92) * hit.reflectance
     };
-    let sun = hit.normal.dot(LIGHT_FROM.normalize()).max(0.0);
+    let sun = hit.normal.dot(LIGHT_FROM).max(0.0);
     // A little light from the camera's side too, so surfaces facing away from the sky keep their shape.
     albedo * (AMBIENT + 0.5 * sun + 0.15 * hit.cos_incidence)
 }
@@ -412,6 +423,7 @@ impl<'w> CameraRenderer<'w> {
             track,
             world,
             cache: vec![None; world.people.len()],
+            background: None,
             bands: Vec::new(),
             frame: 0,
         }
@@ -497,10 +509,29 @@ impl<'w> CameraRenderer<'w> {
         let srgb = SrgbTable::new();
         let noise = settings.noise;
         let color_sigma = camera.profile.color_noise_sigma;
+        let noisy_depth = !matches!(camera.depth, DepthModel::Exact { .. });
         let max_t = camera.profile.max_depth_m.max(1.0) * 2.0;
         let global = camera.readout_nanos() == 0;
         let frame_pose = self.world_from_optical(camera.frame_start(k));
         let statics = &self.world.statics;
+        let keep_background = settings.keep_work && self.track.is_static();
+        if keep_background && self.background.is_none() {
+            let scene = CastScene::new(statics, []);
+            let origin: Vec3 = frame_pose.translation.into();
+            let rotation = Mat3::from(frame_pose.matrix3);
+            self.background = Some(
+                camera
+                    .centre_rays
+                    .par_iter()
+                    .map(|d| {
+                        d.is_finite()
+                            .then(|| scene.cast_background(&Ray::new(origin, rotation * *d, max_t)))
+                            .flatten()
+                    })
+                    .collect(),
+            );
+        }
+        let background = self.background.as_deref().filter(|_| keep_background);
 
         let rows: Vec<RowOut> = (0..h)
             .into_par_iter()
@@ -546,7 +577,16 @@ impl<'w> CameraRenderer<'w> {
                 for col in 0..w {
                     let pixel = row * w + col;
                     let d = camera.centre_rays[pixel];
-                    let centre = cast(d);
+                    let centre = match background {
+                        // A static camera: the same ray as every frame; only people can change its hit.
+                        Some(b) if d.is_finite() => {
+                            let ray = Ray::new(origin, rotation * d, max_t);
+                            scene
+                                .cast_people(&ray, b[pixel])
+                                .map(|hit| (hit, ray.at(hit.t)))
+                        }
+                        _ => cast(d),
+                    };
                     let mut color = Vec3::ZERO;
                     if n2 > 1 {
                         for s in &camera.sample_rays[pixel * n2..(pixel + 1) * n2] {
@@ -558,15 +598,24 @@ impl<'w> CameraRenderer<'w> {
                     } else if let Some((hit, p)) = &centre {
                         color = shade(hit, *p, &outfits);
                     }
-                    // Draw every number whatever happens, so one pixel's outcome never shifts the next's.
+                    // Each pixel draws a fixed count (whatever it hits), so one pixel's outcome never
+                    // shifts the next's draws; a camera without colour or depth noise draws none for it.
                     let (color_noise, depth_noise) = match rng.as_mut() {
                         Some(rng) => (
-                            Vec3::new(
-                                rng.sample(StandardNormal),
-                                rng.sample(StandardNormal),
-                                rng.sample(StandardNormal),
-                            ),
-                            rng.sample(StandardNormal),
+                            if color_sigma > 0.0 {
+                                Vec3::new(
+                                    rng.sample(StandardNormal),
+                                    rng.sample(StandardNormal),
+                                    rng.sample(StandardNormal),
+                                )
+                            } else {
+                                Vec3::ZERO
+                            },
+                            if noisy_depth {
+                                rng.sample(StandardNormal)
+                            } else {
+                                0.0f32
+                            },
                         ),
                         None => (Vec3::ZERO, 0.0f32),
                     };
