@@ -361,3 +361,74 @@ fn frames_are_the_same_at_any_thread_count() {
     };
     assert!(render(1) == render(3));
 }
+
+#[test]
+fn kept_work_and_supersampling_change_no_label() {
+    // A static camera keeps each pixel's static hit; the frames must equal those cast from scratch.
+    let profile = CameraProfile::built_in("realsense_d415_color").unwrap();
+    let t = track(Vec3::new(0.0, 0.0, 1.3), 5.0);
+    let path =
+        PlanarPath::new(vec![Vec2::new(2.5, -1.0), Vec2::new(2.5, 1.0)], 1.2, false).unwrap();
+    let w = world(
+        &[(Vec3::new(0.5, 0.5, 0.8), Vec3::new(3.5, 0.8, 0.4))],
+        vec![person(1, Motion::Walking(path))],
+    );
+    let frames = |keep_work: bool, supersampling: u32| {
+        let cam = PinholeCamera::new(
+            profile.clone(),
+            CameraSettings {
+                keep_work,
+                supersampling,
+                seed: 3,
+                ..CameraSettings::new(30.0)
+            },
+        )
+        .unwrap();
+        let mut r = CameraRenderer::new(&cam, &t, &w);
+        (0..3).map(|k| r.render(k)).collect::<Vec<_>>()
+    };
+    let kept = frames(true, 1);
+    let scratch = frames(false, 1);
+    let smooth = frames(true, 2);
+    for ((a, b), c) in kept.iter().zip(&scratch).zip(&smooth) {
+        assert_eq!(a.rgb, b.rgb);
+        assert_eq!(a.instance, b.instance);
+        assert!(a
+            .depth_m
+            .iter()
+            .zip(&b.depth_m)
+            .all(|(x, y)| x.to_bits() == y.to_bits()));
+        // Antialiasing changes colour only: depth and masks still come from the pixel centres.
+        assert_eq!(a.instance, c.instance);
+        assert_eq!(a.part, c.part);
+        assert!(a.instance.iter().any(|&i| i == 1));
+        assert_ne!(a.rgb, c.rgb);
+    }
+}
+
+#[test]
+fn rolling_shutter_rows_have_their_own_time() {
+    // The D415 colour imager reads its rows out over 20 ms.
+    let cam = camera("realsense_d415_color", false);
+    let start = cam.frame_start(4);
+    assert_eq!(start, 4 * 1_000_000_000 / 30);
+    assert_eq!(cam.row_time(4, 0.0), start);
+    assert_eq!(cam.row_time(4, 719.0), start + 20_000_000);
+    assert_eq!(cam.row_time(4, 359.5), start + 10_000_000);
+    // A person crossing the view fast is labelled at the time of the rows that show them, and the labels
+    // still project where the person's pixels are.
+    let t = track(Vec3::new(0.0, 0.0, 1.3), 0.0);
+    let path =
+        PlanarPath::new(vec![Vec2::new(3.0, 2.0), Vec2::new(3.0, -2.0)], 3.0, false).unwrap();
+    let w = world(&[], vec![person(1, Motion::Walking(path))]);
+    let mut r = CameraRenderer::new(&cam, &t, &w);
+    let frame = r.render(15);
+    let p = &r.annotate(&frame)[0];
+    assert!(p.t_nanos > frame.t_nanos && p.t_nanos < frame.t_nanos + 20_000_000);
+    let b = p.bbox.unwrap();
+    let hip = p.keypoints[11].pixel;
+    assert!(
+        hip.x >= b.u_min as f64 && hip.x <= b.u_max as f64,
+        "{hip} {b:?}"
+    );
+}
