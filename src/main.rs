@@ -195,6 +195,33 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     p.range_noise_sigma_m * 1000.0,
                 );
             }
+            println!();
+            println!(
+                "{:<22} {:<36} {:>11} {:>14} {:>12} {:>8} {:>9}",
+                "camera", "model", "pixels", "fx, fy px", "FoV °", "rates Hz", "depth"
+            );
+            for name in bodyscan_sensors::CameraProfile::built_in_names() {
+                let p = bodyscan_sensors::CameraProfile::built_in(name)?;
+                let (h, v) = p.intrinsics().field_of_view_deg();
+                println!(
+                    "{:<22} {:<36} {:>11} {:>14} {:>12} {:>8} {:>9}",
+                    p.name,
+                    p.model,
+                    format!("{}x{}", p.width_px, p.height_px),
+                    format!("{:.1}, {:.1}", p.fx_px, p.fy_px),
+                    format!("{h:.0} x {v:.0}"),
+                    p.rates_hz
+                        .iter()
+                        .map(|r| r.to_string())
+                        .collect::<Vec<_>>()
+                        .join("/"),
+                    match p.depth_kind() {
+                        bodyscan_sensors::camera::DepthKind::Exact => "exact",
+                        bodyscan_sensors::camera::DepthKind::Tof(_) => "ToF",
+                        bodyscan_sensors::camera::DepthKind::Stereo(_) => "stereo",
+                    },
+                );
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Inspect { file } => {

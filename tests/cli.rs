@@ -426,6 +426,9 @@ fn shipped_scenarios_load() {
         "scenes/seed004_lab_os0_imu.toml",
         "scenes/seed000_rehab_4m.toml",
         "scenes/postures_room.toml",
+        "scenes/seed003_wheelchair.toml",
+        "scenes/seed000_rehab_camera.toml",
+        "scenes/bench_camera.toml",
     ] {
         let out =
             std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));
@@ -433,5 +436,203 @@ fn shipped_scenarios_load() {
         let o = run_scenario(&path, &out, &["--set", "duration_s=0.1"], None);
         assert!(o.status.success(), "{scene}: {}", stderr(&o));
         std::fs::remove_file(&out).ok();
+    }
+}
+
+// Cameras.
+
+/// Every message of `topic`, as (log time, bytes).
+fn messages(path: &Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
+    let bytes = std::fs::read(path).unwrap();
+    mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == topic)
+        .map(|m| (m.log_time, m.data.to_vec()))
+        .collect()
+}
+
+#[test]
+fn seed003_wheelchair_writes_images_calibration_labels_and_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s3.mcap");
+    let scene = repo().join("scenes/seed003_wheelchair.toml");
+    let extra = [
+        "--set",
+        "duration_s=0.2",
+        "--set",
+        "output.camera_files=true",
+    ];
+    let o = run_scenario(&scene, &out, &extra, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let counts = topic_counts(&out);
+    // 15 Hz over 0 ..= 0.2 s: 4 frames; the L515 at 30 Hz: 7.
+    for stream in [
+        "image",
+        "depth",
+        "instance",
+        "part",
+        "calibration",
+        "annotations",
+        "labels",
+    ] {
+        assert_eq!(counts[&format!("/sensors/mono/{stream}")], 4, "{stream}");
+    }
+    assert_eq!(counts["/sensors/l515/depth"], 7);
+    assert_eq!(counts["/sensors/l515/instance"], 7);
+    assert!(!counts.contains_key("/sensors/l515/part"));
+    assert!(
+        !counts.contains_key("/sensors/d455/image"),
+        "a depth camera has no colour"
+    );
+    assert_eq!(counts["/sensors/d455/depth"], 4);
+    assert_eq!(counts["/tf"], 15);
+    let tf = messages(&out, "/tf");
+    assert!(tf[0].1.windows(12).any(|w| w == b"mono_optical"));
+
+    // Labels: the caregiver 0.6 – 1.5 m ahead, their feet within a stride of that, and each foot's class.
+    for (_, data) in messages(&out, "/sensors/mono/labels") {
+        let v: serde_json::Value = serde_json::from_slice(&data).unwrap();
+        assert!((v["camera_height_m"].as_f64().unwrap() - 0.6).abs() < 1e-4);
+        let people = v["people"].as_array().unwrap();
+        assert_eq!(people.len(), 1);
+        let person = people[0]["ground_distance_m"].as_f64().unwrap();
+        assert!((0.59..1.51).contains(&person), "{person}");
+        let feet = people[0]["feet"].as_array().unwrap();
+        assert_eq!(feet.len(), 2);
+        for f in feet {
+            let d = f["ground_distance_m"].as_f64().unwrap();
+            assert!((d - person).abs() < 0.45, "{d} vs {person}");
+            let class = f["class"].as_str().unwrap();
+            assert_eq!(class == "on_ground", f["lift_m"].as_f64().unwrap() <= 0.02);
+        }
+        assert!(feet.iter().any(|f| f["bbox_xywh"].is_array()));
+    }
+
+    // The COCO file and the image files beside the MCAP.
+    let coco: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("s3.coco.json")).unwrap()).unwrap();
+    assert_eq!(coco["images"].as_array().unwrap().len(), 15);
+    let names: Vec<&str> = coco["categories"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["person", "foot_on_ground", "foot_in_air"]);
+    let first = coco["images"][0]["file_name"].as_str().unwrap();
+    assert_eq!(first, "s3_frames/mono/000000_rgb.png");
+    let png = std::fs::read(dir.path().join(first)).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    // IHDR: width and height, big-endian, at bytes 16..24.
+    assert_eq!(&png[16..24], &[0, 0, 5, 0, 0, 0, 2, 208]);
+    for file in [
+        "s3_frames/mono/000003_depth.exr",
+        "s3_frames/mono/000003_instance.png",
+        "s3_frames/d455/000003_part.png",
+        "s3_frames/l515/000006_depth.exr",
+    ] {
+        assert!(dir.path().join(file).is_file(), "{file}");
+    }
+}
+
+#[test]
+fn seed000_rehab_camera_sees_every_subject_with_keypoints() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s0.mcap");
+    let scene = repo().join("scenes/seed000_rehab_camera.toml");
+    let o = run_scenario(&scene, &out, &["--set", "duration_s=0.4"], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let counts = topic_counts(&out);
+    assert_eq!(counts["/sensors/d415/image"], 3, "6 Hz over 0 ..= 0.4 s");
+    assert_eq!(counts["/sensors/rs16/points"], 4);
+    for (_, data) in messages(&out, "/sensors/d415/labels") {
+        let v: serde_json::Value = serde_json::from_slice(&data).unwrap();
+        let people = v["people"].as_array().unwrap();
+        assert_eq!(people.len(), 6);
+        for p in people {
+            let keypoints = p["keypoints"].as_array().unwrap();
+            let visible = keypoints.iter().filter(|k| k[2] == 2.0).count();
+            assert!(visible >= 8, "person {}: {visible} visible", p["id"]);
+            // Keypoints lie inside the person's box (give or take a limb's half-width).
+            let b: Vec<f64> = p["bbox_xywh"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            for k in keypoints.iter().filter(|k| k[2] == 2.0) {
+                let (x, y) = (k[0].as_f64().unwrap(), k[1].as_f64().unwrap());
+                assert!(x > b[0] - 15.0 && x < b[0] + b[2] + 15.0, "{x} vs {b:?}");
+                assert!(y > b[1] - 15.0 && y < b[1] + b[3] + 15.0, "{y} vs {b:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn camera_runs_are_identical_at_any_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo().join("scenes/seed003_wheelchair.toml");
+    let files: Vec<Vec<u8>> = [1, 2]
+        .iter()
+        .map(|&n| {
+            let out = dir.path().join(format!("t{n}.mcap"));
+            let o = run_scenario(&scene, &out, &["--set", "duration_s=0.1"], Some(n));
+            assert!(o.status.success(), "{}", stderr(&o));
+            std::fs::read(&out).unwrap()
+        })
+        .collect();
+    assert!(files[0] == files[1]);
+}
+
+const CAMERA_ONLY: &str = r#"
+duration_s = 0.1
+
+[[cameras]]
+name = "cam"
+profile = "realsense_d415_color"
+position_m = [0.0, 0.0, 1.2]
+"#;
+
+#[test]
+fn bad_cameras_are_rejected_with_file_place_and_fix() {
+    rejects(
+        &CAMERA_ONLY.replace("position_m", "positon_m"),
+        &[],
+        &["cameras[0].positon_m", "unknown field"],
+    );
+    rejects(
+        &CAMERA_ONLY.replace("profile = \"realsense_d415_color\"", "profile = \"d999\""),
+        &[],
+        &["cameras[0].profile", "seed003_camera"],
+    );
+    rejects(
+        &format!("{CAMERA_ONLY}rate_hz = 25.0\n"),
+        &[],
+        &["cameras[0].rate_hz", "6.0, 15.0, 30.0"],
+    );
+    // A profile file with an impossible focal length, and one whose distortion folds inside the image.
+    let dir = tempfile::tempdir().unwrap();
+    let good =
+        std::fs::read_to_string(repo().join("assets/sensors/realsense_d415_color.toml")).unwrap();
+    for (name, text, needles) in [
+        (
+            "zero_f.toml",
+            good.replace("fx_px = 931.9", "fx_px = 0.0"),
+            ["zero_f.toml", "fx_px = 0"],
+        ),
+        (
+            "folded.toml",
+            good.replace("distortion = [0.0, 0.0", "distortion = [0.0, -1.5"),
+            ["folded.toml", "not monotonic"],
+        ),
+    ] {
+        write(dir.path(), name, &text);
+        let scenario = CAMERA_ONLY.replace(
+            "profile = \"realsense_d415_color\"",
+            &format!("profile = \"{}\"", dir.path().join(name).display()),
+        );
+        rejects(&scenario, &[], &needles);
     }
 }
