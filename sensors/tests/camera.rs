@@ -401,7 +401,7 @@ fn kept_work_and_supersampling_change_no_label() {
         // Antialiasing changes colour only: depth and masks still come from the pixel centres.
         assert_eq!(a.instance, c.instance);
         assert_eq!(a.part, c.part);
-        assert!(a.instance.iter().any(|&i| i == 1));
+        assert!(a.instance.contains(&1));
         assert_ne!(a.rgb, c.rgb);
     }
 }
