@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Reads a bodyscan MCAP file with the public Python readers (`mcap` + `mcap-protobuf-support`) and checks
-that every channel decodes and that labels and points agree.
+that every channel decodes, that labels and points agree, and that camera labels agree with their
+instance images.
 
 Set-up once:  python3 -m pip install mcap mcap-protobuf-support numpy
 Run:          python3 tests/python/check_mcap.py FILE.mcap
@@ -42,10 +43,47 @@ def fail(msg):
     sys.exit(1)
 
 
+IMAGE_DTYPES = {"rgb8": (np.uint8, 3), "32FC1": (np.dtype("<f4"), 1), "16UC1": (np.dtype("<u2"), 1)}
+
+
+def check_image(topic, decoded, log_time, images):
+    """A camera image: its size, step and encoding agree; instance and part images are kept."""
+    dtype, channels = IMAGE_DTYPES.get(decoded.encoding, (None, 0))
+    if dtype is None:
+        fail(f"{topic}: encoding {decoded.encoding}")
+    itemsize = np.dtype(dtype).itemsize
+    if decoded.step != decoded.width * channels * itemsize or len(decoded.data) != decoded.step * decoded.height:
+        fail(f"{topic}: {decoded.width} x {decoded.height}, step {decoded.step}, {len(decoded.data)} bytes")
+    _, _, camera, stream = topic.split("/")
+    if stream in ("instance", "part"):
+        images[(camera, stream, log_time)] = np.frombuffer(decoded.data, dtype=dtype).reshape(
+            decoded.height, decoded.width)
+
+
+def check_camera_labels(camera_labels, images):
+    """Each person's box and pixel count equal what the instance image of the same frame shows."""
+    for (camera, t), v in camera_labels.items():
+        instance = images.get((camera, "instance", t))
+        if instance is None:
+            continue
+        for p in v["people"]:
+            rows, cols = np.nonzero(instance == p["id"])
+            if len(rows) != p["visible_pixels"]:
+                fail(f"{camera} at {t}: person {p['id']} has {len(rows)} pixels, labelled {p['visible_pixels']}")
+            if len(rows):
+                box = [cols.min(), rows.min(), cols.max() - cols.min() + 1, rows.max() - rows.min() + 1]
+                if [float(b) for b in box] != p["bbox_xywh"]:
+                    fail(f"{camera} at {t}: person {p['id']} box {box} vs label {p['bbox_xywh']}")
+            if len(p["keypoints"]) != 17 or any(k[2] not in (0, 1, 2) for k in p["keypoints"]):
+                fail(f"{camera} at {t}: person {p['id']} keypoints {p['keypoints']}")
+
+
 def main(path):
     counts = Counter()
     people_points = {}  # (sensor, sweep) -> Counter(instance -> points)
     labels = {}
+    images = {}  # (camera, stream, log time) -> numpy image
+    camera_labels = {}  # (camera, log time) -> labels
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
         summary = reader.get_summary()
@@ -85,7 +123,15 @@ def main(path):
                 if missing:
                     fail(f"labels lack {missing}")
                 labels[(v["sensor"], v["sweep"])] = {p["id"]: p for p in v["people"]}
-            elif schema.name in ("foxglove.FrameTransforms", "foxglove.SceneUpdate"):
+            elif schema.name == "foxglove.RawImage":
+                check_image(channel.topic, decoded, message.log_time, images)
+            elif schema.name == "foxglove.CameraCalibration":
+                if (decoded.distortion_model != "plumb_bob" or len(decoded.D) != 5 or len(decoded.K) != 9
+                        or len(decoded.P) != 12 or not decoded.frame_id.endswith("_optical")):
+                    fail(f"{channel.topic}: calibration {decoded}")
+            elif schema.name == "bodyscan.CameraLabels":
+                camera_labels[(decoded["camera"], message.log_time)] = decoded
+            elif schema.name in ("foxglove.FrameTransforms", "foxglove.SceneUpdate", "foxglove.ImageAnnotations"):
                 pass  # decoding without an exception is the check
     if not counts:
         fail("no messages")
@@ -99,8 +145,11 @@ def main(path):
         extra = set(per) - set(lab)
         if extra:
             fail(f"{key}: points on unlabelled instances {extra}")
+    check_camera_labels(camera_labels, images)
     print(f"ok: {path}: " + ", ".join(f"{t} {n}" for t, n in sorted(counts.items())))
     print(f"ok: {len(people_points)} clouds decoded, labels agree with points for every person and sweep")
+    if camera_labels:
+        print(f"ok: {len(camera_labels)} camera frames: boxes and pixel counts agree with the instance images")
 
 
 if __name__ == "__main__":
