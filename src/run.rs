@@ -13,7 +13,7 @@ use bodyscan_export::{
     CocoDataset, FootLabel, FrameTransformRecord, ImuMessage, PeopleLabels, PersonGeometry,
     PersonLabel, Recorder, RecorderOptions, WORLD_FRAME,
 };
-use bodyscan_sensors::camera::{body_from_optical, Visibility};
+use bodyscan_sensors::camera::{body_from_optical, DepthKind, Visibility};
 use bodyscan_sensors::{
     observe_people, CameraFrame, CameraRenderer, LidarCaster, PersonAnnotation, PersonObservation,
     ScanSettings, Sweep,
@@ -576,9 +576,28 @@ fn write_camera_frame(
         },
     )?;
     let size = (frame.width, frame.height);
+    // A depth camera publishes what its driver does: 16-bit millimetres, 0 = invalid (ROS `16UC1`); a
+    // colour camera's depth is exact ground truth, float metres.
+    let depth_mm: Vec<u16> = match cam.camera.profile().depth_kind() {
+        DepthKind::Exact => Vec::new(),
+        DepthKind::Tof(_) | DepthKind::Stereo(_) => frame
+            .depth_m
+            .iter()
+            .map(|&d| {
+                if d.is_finite() {
+                    (d * 1000.0).round().clamp(0.0, 65535.0) as u16
+                } else {
+                    0
+                }
+            })
+            .collect(),
+    };
     for stream in &cam.streams {
         let (name, image) = match stream {
             CameraStream::Image => ("image", CameraImage::Rgb8(&frame.rgb)),
+            CameraStream::Depth if !depth_mm.is_empty() => {
+                ("depth", CameraImage::Mono16(&depth_mm))
+            }
             CameraStream::Depth => ("depth", CameraImage::Depth32F(&frame.depth_m)),
             CameraStream::Instance => ("instance", CameraImage::Mono16(&frame.instance)),
             CameraStream::Part => ("part", CameraImage::Mono16(&frame.part)),

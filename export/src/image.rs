@@ -95,7 +95,8 @@ pub fn write_exr_depth(
     let channels = SpecificChannels::build()
         .with_channel("Z")
         .with_pixel_fn(|p: Vec2<usize>| (depth_m[p.y() * w + p.x()],));
-    Image::from_channels((w, height as usize), channels)
+    // Lossless ZIP: depth of a smooth scene compresses several-fold.
+    Image::from_encoded_channels((w, height as usize), Encoding::SMALL_LOSSLESS, channels)
         .write()
         .to_file(path)
         .map_err(|e| ExportError::invalid(path, format!("EXR writing failed: {e}")))
