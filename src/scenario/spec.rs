@@ -913,7 +913,7 @@ pub struct CameraSpec {
     /// Mount orientation: roll, pitch, yaw in degrees (ROS rpy; positive pitch tilts it down).
     #[serde(default)]
     pub rpy_deg: [f32; 3],
-    /// Antialiasing: n × n colour rays per pixel (1 – 8).
+    /// Antialiasing: n × n colour rays per pixel (1 – 4).
     #[serde(default = "one_u32")]
     pub supersampling: u32,
     /// What is written; default colour, depth, instance and part for a colour camera, and depth,
@@ -981,7 +981,7 @@ impl Scenario {
             }
             c.finite(path.key("position_m"), &cam.position_m);
             c.finite(path.key("rpy_deg"), &cam.rpy_deg);
-            c.range(path.key("supersampling"), cam.supersampling, 1.0, 8.0, "");
+            c.range(path.key("supersampling"), cam.supersampling, 1.0, 4.0, "");
             if cam.streams.as_ref().is_some_and(|s| s.is_empty()) {
                 c.problems.push(Problem::new(
                     path.key("streams"),

@@ -33,6 +33,6 @@ pub enum CameraError {
         allowed: Vec<f64>,
     },
     /// Supersampling out of range.
-    #[error("supersampling = {0}: use 1 (one ray per pixel) to 8 (8 × 8 rays)")]
+    #[error("supersampling = {0}: use 1 (one ray per pixel) to 4 (4 × 4 rays; the ray table of an HD frame grows with n²)")]
     Supersampling(u32),
 }

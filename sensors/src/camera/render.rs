@@ -112,7 +112,7 @@ impl PinholeCamera {
                 allowed: profile.rates_hz.clone(),
             });
         }
-        if !(1..=8).contains(&settings.supersampling) {
+        if !(1..=4).contains(&settings.supersampling) {
             return Err(CameraError::Supersampling(settings.supersampling));
         }
         let intrinsics = profile.intrinsics();
