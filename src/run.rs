@@ -91,15 +91,22 @@ pub fn run(
     recorder.write_metadata("bodyscan.scenario", meta)?;
 
     let events = schedule(setup);
+    let camera_frames: u64 = setup
+        .cameras
+        .iter()
+        .map(|c| c.camera.frames_in(setup.duration))
+        .sum();
     let bar = if progress {
-        indicatif::ProgressBar::new(events.len() as u64)
+        indicatif::ProgressBar::new(events.len() as u64 + camera_frames)
     } else {
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sweeps {msg}",
-        )
+        indicatif::ProgressStyle::with_template(if camera_frames > 0 {
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sweeps and camera frames {msg}"
+        } else {
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sweeps {msg}"
+        })
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
 
@@ -125,7 +132,7 @@ pub fn run(
             break;
         }
         write_imu_samples(&mut recorder, &setup.world, &mut imus, t_sweep, &mut report)?;
-        cameras.write_until(&mut recorder, setup, t_sweep, stop, &mut report)?;
+        cameras.write_until(&mut recorder, setup, t_sweep, stop, &mut report, &bar)?;
         let sensor = &setup.sensors[si];
         let sweep = casters[si].sweep(k);
         let seen = observe_people(&sensor.lidar, &sensor.track, &setup.world, &sweep);
@@ -153,7 +160,14 @@ pub fn run(
             setup.duration + 1,
             &mut report,
         )?;
-        cameras.write_until(&mut recorder, setup, setup.duration + 1, stop, &mut report)?;
+        cameras.write_until(
+            &mut recorder,
+            setup,
+            setup.duration + 1,
+            stop,
+            &mut report,
+            &bar,
+        )?;
         report.interrupted = stop.load(Ordering::Relaxed) && cameras.unfinished(setup);
     }
     cameras.finish()?;
@@ -424,6 +438,7 @@ impl<'a> CameraRuns<'a> {
         until: Nanos,
         stop: &AtomicBool,
         report: &mut RunReport,
+        bar: &indicatif::ProgressBar,
     ) -> anyhow::Result<()> {
         loop {
             if stop.load(Ordering::Relaxed) {
@@ -456,6 +471,7 @@ impl<'a> CameraRuns<'a> {
             self.coco
                 .add_frame(&rgb_name, frame.width, frame.height, &labels);
             report.camera_frames += 1;
+            bar.inc(1);
         }
     }
 

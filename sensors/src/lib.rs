@@ -1,5 +1,6 @@
-//! bodyscan-sensors: sensor models — ray patterns, timing, mounts, noise and per-point labels. Pure
-//! functions of time over a [`bodyscan_sim::world::World`]; this crate does no I/O.
+//! bodyscan-sensors: sensor models — ray patterns, timing, mounts, noise and per-point labels, and
+//! cameras with exact 2D ground truth ([`camera`]). Pure functions of time over a
+//! [`bodyscan_sim::world::World`]; this crate does no I/O.
 
 pub mod camera;
 pub mod imu;
