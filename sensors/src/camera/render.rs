@@ -256,7 +256,7 @@ pub struct CameraFrame {
     pub world_from_optical: Affine3A,
 }
 
-/// Rows posed together: the people as they are at `t_pose`.
+/// Rows posed together: the people in view as they are at the middle row's time.
 pub(crate) struct Band {
     pub(crate) rows: std::ops::Range<usize>,
     pub(crate) people: Vec<Arc<PosedPerson>>,
@@ -271,9 +271,8 @@ pub struct CameraRenderer<'w> {
     cache: Vec<Option<Arc<PosedPerson>>>,
     /// A static camera's hit on the static world for each pixel's centre ray, from its first frame on.
     background: Option<Vec<Option<Hit>>>,
-    /// The bands of the frame rendered last (for its annotations).
+    /// The bands of the frame rendered last (its annotations cast against them).
     pub(crate) bands: Vec<Band>,
-    pub(crate) frame: u64,
 }
 
 /// Surface colours of one person: linear RGB.
@@ -425,7 +424,6 @@ impl<'w> CameraRenderer<'w> {
             cache: vec![None; world.people.len()],
             background: None,
             bands: Vec::new(),
-            frame: 0,
         }
     }
 
@@ -434,7 +432,7 @@ impl<'w> CameraRenderer<'w> {
         self.track.world_from_sensor(t_nanos) * Affine3A::from_quat(body_from_optical())
     }
 
-    /// The people as posed for the rows of frame `k` around `row`: the band holding it.
+    /// The people as posed for `row` of the frame rendered last: the band holding it.
     pub(crate) fn band_of_row(&self, row: usize) -> Option<&Band> {
         self.bands.iter().find(|b| b.rows.contains(&row))
     }
@@ -492,7 +490,6 @@ impl<'w> CameraRenderer<'w> {
 
     /// Renders frame `k`.
     pub fn render(&mut self, k: u64) -> CameraFrame {
-        self.frame = k;
         self.plan_bands(k);
         let camera = self.camera;
         let settings = &camera.settings;
@@ -547,16 +544,18 @@ impl<'w> CameraRenderer<'w> {
                     .map(|b| b.people.as_slice())
                     .unwrap_or(&[]);
                 let slopes = camera.row_slopes[row];
-                let scene = CastScene::new(
-                    statics,
-                    band.iter()
-                        .filter(|p| {
-                            let b = p.bounds();
-                            let c = optical_from_world.transform_point3(b.center());
-                            sphere_meets_slab(c, 0.5 * b.size().length() + 1e-3, slopes)
-                        })
-                        .map(|p| &**p),
-                );
+                // Nearest first: a ray that meets a near person then skips the boxes of those behind.
+                let mut near: Vec<(f32, &PosedPerson)> = band
+                    .iter()
+                    .filter_map(|p| {
+                        let b = p.bounds();
+                        let c = optical_from_world.transform_point3(b.center());
+                        sphere_meets_slab(c, 0.5 * b.size().length() + 1e-3, slopes)
+                            .then_some((c.length_squared(), &**p))
+                    })
+                    .collect();
+                near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.person.cmp(&b.1.person)));
+                let scene = CastScene::new(statics, near.into_iter().map(|(_, p)| p));
                 let origin: Vec3 = world_from_optical.translation.into();
                 let rotation = Mat3::from(world_from_optical.matrix3);
                 let mut out = RowOut::new(w, settings.normals);
