@@ -979,6 +979,15 @@ impl Scenario {
                     format!("`{}` is used by an earlier sensor or camera", cam.name),
                 ));
             }
+            let optical = format!("{}_optical", cam.name);
+            if self.sensors.iter().any(|s| s.name == optical)
+                || self.cameras.iter().any(|o| o.name == optical)
+            {
+                c.problems.push(Problem::new(
+                    path.key("name"),
+                    format!("`{optical}` (this camera's optical frame) is another sensor's name"),
+                ));
+            }
             c.finite(path.key("position_m"), &cam.position_m);
             c.finite(path.key("rpy_deg"), &cam.rpy_deg);
             c.range(path.key("supersampling"), cam.supersampling, 1.0, 4.0, "");
