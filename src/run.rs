@@ -617,8 +617,30 @@ fn write_camera_frame(
             CameraStream::Depth => ("depth", CameraImage::Depth32F(&frame.depth_m)),
             CameraStream::Instance => ("instance", CameraImage::Mono16(&frame.instance)),
             CameraStream::Part => ("part", CameraImage::Mono16(&frame.part)),
+            CameraStream::Normals => continue,
         };
         recorder.log_camera_image(&cam.name, name, &optical, t, size, image)?;
+    }
+    if let Some(normals) = frame.normals.as_ref() {
+        // As a viewer shows a normal map: (n + 1) / 2 per axis as 8-bit RGB, black where nothing is.
+        let rgb: Vec<u8> = normals
+            .iter()
+            .map(|&n| {
+                if n.is_finite() {
+                    ((n + 1.0) * 127.5).round() as u8
+                } else {
+                    0
+                }
+            })
+            .collect();
+        recorder.log_camera_image(
+            &cam.name,
+            "normals",
+            &optical,
+            t,
+            size,
+            CameraImage::Rgb8(&rgb),
+        )?;
     }
     recorder.log_image_annotations(t, labels)?;
     recorder.log_camera_labels(t, labels)?;
@@ -639,6 +661,11 @@ fn write_frame_files(dir: &Path, cam: &CameraSetup, frame: &CameraFrame) -> anyh
                 image::write_png_gray16(&file("instance.png"), w, h, &frame.instance)?
             }
             CameraStream::Part => image::write_png_gray16(&file("part.png"), w, h, &frame.part)?,
+            CameraStream::Normals => {
+                if let Some(n) = frame.normals.as_ref() {
+                    image::write_exr_normals(&file("normals.exr"), w, h, n)?
+                }
+            }
         }
     }
     Ok(())

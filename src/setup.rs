@@ -404,7 +404,7 @@ fn build_cameras(
             rate_hz,
             noise: spec.noise,
             supersampling: spec.supersampling,
-            normals: false,
+            normals: streams.contains(&CameraStream::Normals),
             seed: s.seed,
             camera_index: i as u64,
             max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),

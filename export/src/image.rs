@@ -1,6 +1,6 @@
 //! Camera images as files for training pipelines: colour as 8-bit RGB PNG, instance and part masks as
 //! 16-bit greyscale PNG, metric depth as a one-channel 32-bit float OpenEXR (`Z`, metres along the optical
-//! axis; NaN where the camera has no valid depth).
+//! axis; NaN where the camera has no valid depth), normals as a three-channel float OpenEXR.
 
 use std::io::Cursor;
 use std::path::Path;
@@ -96,6 +96,31 @@ pub fn write_exr_depth(
         .with_channel("Z")
         .with_pixel_fn(|p: Vec2<usize>| (depth_m[p.y() * w + p.x()],));
     // Lossless ZIP: depth of a smooth scene compresses several-fold.
+    Image::from_encoded_channels((w, height as usize), Encoding::SMALL_LOSSLESS, channels)
+        .write()
+        .to_file(path)
+        .map_err(|e| ExportError::invalid(path, format!("EXR writing failed: {e}")))
+}
+
+/// Writes unit normals (3 floats per pixel, row-major; NaN where nothing) as an OpenEXR file with channels
+/// `X`, `Y`, `Z`.
+pub fn write_exr_normals(
+    path: &Path,
+    width: u32,
+    height: u32,
+    normals: &[f32],
+) -> Result<(), ExportError> {
+    use exr::prelude::*;
+    check_len(path, "normal image", normals.len(), width, height, 3)?;
+    let w = width as usize;
+    let channels = SpecificChannels::build()
+        .with_channel("X")
+        .with_channel("Y")
+        .with_channel("Z")
+        .with_pixel_fn(|p: Vec2<usize>| {
+            let i = 3 * (p.y() * w + p.x());
+            (normals[i], normals[i + 1], normals[i + 2])
+        });
     Image::from_encoded_channels((w, height as usize), Encoding::SMALL_LOSSLESS, channels)
         .write()
         .to_file(path)

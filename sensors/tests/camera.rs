@@ -432,3 +432,32 @@ fn rolling_shutter_rows_have_their_own_time() {
         "{hip} {b:?}"
     );
 }
+
+#[test]
+fn normals_face_the_camera_in_the_optical_frame() {
+    let cam = PinholeCamera::new(
+        CameraProfile::built_in("realsense_d415_color").unwrap(),
+        CameraSettings {
+            normals: true,
+            noise: false,
+            ..CameraSettings::new(30.0)
+        },
+    )
+    .unwrap();
+    let t = track(Vec3::new(0.0, 0.0, 10.0), 0.0);
+    let w = world(
+        &[(Vec3::new(0.2, 60.0, 60.0), Vec3::new(2.6, 0.0, 0.0))],
+        vec![],
+    );
+    let mut r = CameraRenderer::new(&cam, &t, &w);
+    let frame = r.render(0);
+    let normals = frame.normals.unwrap();
+    assert_eq!(normals.len(), 3 * 1280 * 720);
+    // The wall faces −x in the world: towards the camera, −z in the optical frame.
+    for n in normals.chunks(3) {
+        assert!(
+            (Vec3::from_slice(n) - Vec3::new(0.0, 0.0, -1.0)).length() < 1e-5,
+            "{n:?}"
+        );
+    }
+}

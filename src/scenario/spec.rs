@@ -891,6 +891,8 @@ pub enum CameraStream {
     Instance,
     /// Body part ids (`/sensors/<name>/part`).
     Part,
+    /// Surface normals in the optical frame (`/sensors/<name>/normals`); not written by default.
+    Normals,
 }
 
 /// One camera on the platform.
@@ -994,7 +996,7 @@ impl Scenario {
             if cam.streams.as_ref().is_some_and(|s| s.is_empty()) {
                 c.problems.push(Problem::new(
                     path.key("streams"),
-                    "list at least one of image, depth, instance, part",
+                    "list at least one of image, depth, instance, part, normals",
                 ));
             }
             match self.camera_profile(cam, base_dir) {
