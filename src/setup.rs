@@ -393,9 +393,12 @@ fn build_cameras(
     let s = &loaded.scenario;
     let mut cameras = Vec::new();
     for (i, spec) in s.cameras.iter().enumerate() {
-        let profile = s
+        let mut profile = s
             .camera_profile(spec, &loaded.base_dir)
             .map_err(anyhow::Error::msg)?;
+        if let Some(readout) = spec.readout_ms {
+            profile.readout_ms = readout;
+        }
         let rate_hz = spec
             .rate_hz
             .unwrap_or_else(|| profile.rates_hz.iter().cloned().fold(0.0, f64::max));

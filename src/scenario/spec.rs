@@ -918,6 +918,9 @@ pub struct CameraSpec {
     /// Antialiasing: n × n colour rays per pixel (1 – 4).
     #[serde(default = "one_u32")]
     pub supersampling: u32,
+    /// Rolling shutter: first to last row's exposure, ms (0 = global shutter); default the profile's.
+    #[serde(default)]
+    pub readout_ms: Option<f64>,
     /// What is written; default colour, depth, instance and part for a colour camera, and depth,
     /// instance and part for a depth camera.
     #[serde(default)]
@@ -1002,6 +1005,18 @@ impl Scenario {
             match self.camera_profile(cam, base_dir) {
                 Err(message) => c.problems.push(Problem::new(path.key("profile"), message)),
                 Ok(profile) => {
+                    if let Some(readout) = cam.readout_ms {
+                        let rate = cam.rate_hz.unwrap_or_else(|| {
+                            profile.rates_hz.iter().cloned().fold(0.0, f64::max)
+                        });
+                        c.range(
+                            path.key("readout_ms"),
+                            readout,
+                            0.0,
+                            0.999e3 / rate,
+                            " ms (shorter than a frame)",
+                        );
+                    }
                     if let Some(rate) = cam.rate_hz {
                         if !profile.rates_hz.iter().any(|&r| (r - rate).abs() < 1e-9) {
                             c.problems.push(Problem::new(
