@@ -473,10 +473,11 @@ impl<'w> CameraRenderer<'w> {
                 })
                 .collect();
             let cache = &self.cache;
+            let keep = camera.settings.keep_work;
             let people: Vec<Arc<PosedPerson>> = states
                 .into_par_iter()
                 .map(|(i, state)| match &cache[i] {
-                    Some(kept) if kept.state == state => Arc::clone(kept),
+                    Some(kept) if keep && kept.state == state => Arc::clone(kept),
                     _ => Arc::new(PosedPerson::from_state(i, &world.people[i], t_pose, state)),
                 })
                 .collect();
