@@ -50,8 +50,9 @@ pub struct CameraSettings {
     pub camera_index: u64,
     /// Largest allowed |pose time − row time| for people, nanoseconds (rolling shutter).
     pub max_pose_error_nanos: Nanos,
-    /// Keep what stays true between frames: a static camera's pixel rays repeat exactly, so what they
-    /// meet of the static world is cast once. Off casts everything anew; the frames are the same.
+    /// Keep what stays true between frames: a person whose state has not changed keeps their posed mesh,
+    /// and a static camera's pixel rays repeat exactly, so what they meet of the static world is cast once.
+    /// Off poses and casts everything anew; the frames are the same.
     pub keep_work: bool,
 }
 
