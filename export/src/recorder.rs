@@ -8,6 +8,10 @@
 //! | `/sensors/<sensor>/points` | `foxglove.PointCloud`      | the sensor's frame      |
 //! | `/labels/people`           | `bodyscan.PeopleLabels` (JSON schema) | see [`crate::labels`] |
 //! | `/scene`                   | `foxglove.SceneUpdate`     | `world`                 |
+//! | `/sensors/<camera>/image`, `depth`, `instance`, `part`, `normals` | `foxglove.RawImage` | `<camera>_optical` |
+//! | `/sensors/<camera>/calibration` | `foxglove.CameraCalibration` | `<camera>_optical` |
+//! | `/sensors/<camera>/annotations` | `foxglove.ImageAnnotations` | image pixels, top-left corner origin |
+//! | `/sensors/<camera>/labels` | `bodyscan.CameraLabels` (JSON schema) | see [`crate::camera`] |
 //!
 //! Times: every `t_nanos` is nanoseconds since the scenario start. It is used as the message's
 //! log time *and* publish time *and* the timestamp inside the message, so a viewer shows the
