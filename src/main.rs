@@ -58,9 +58,13 @@ enum Command {
         /// Folder for world.glb, rays.bin, hits.bin, time.txt.
         #[arg(long)]
         dump: Option<PathBuf>,
-        /// Benchmark scenario.
-        #[arg(long, default_value = "scenes/bench_hall.toml")]
-        scenario: PathBuf,
+        /// Benchmark scenario (default scenes/bench_hall.toml; with --camera
+        /// scenes/bench_camera.toml).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Times camera 0 instead: one 1280 x 720 frame with depth and segmentation.
+        #[arg(long)]
+        camera: bool,
     },
 }
 
@@ -126,9 +130,10 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             let report = run::run(&loaded, &setup, &output, &stop, !quiet)?;
             println!(
-                "{}: {} sweeps, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
+                "{}: {} sweeps, {} camera frames, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
                 output.display(),
                 report.sweeps,
+                report.camera_frames,
                 setup.world.people.len(),
                 report.rays,
                 report.returns,
@@ -234,6 +239,33 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     p.pan_max_rate_deg_s
                 );
             }
+            println!();
+            println!(
+                "{:<22} {:<36} {:>11} {:>14} {:>12} {:>8} {:>9}",
+                "camera", "model", "pixels", "fx, fy px", "FoV °", "rates Hz", "depth"
+            );
+            for name in bodyscan_sensors::CameraProfile::built_in_names() {
+                let p = bodyscan_sensors::CameraProfile::built_in(name)?;
+                let (h, v) = p.intrinsics().field_of_view_deg();
+                println!(
+                    "{:<22} {:<36} {:>11} {:>14} {:>12} {:>8} {:>9}",
+                    p.name,
+                    p.model,
+                    format!("{}x{}", p.width_px, p.height_px),
+                    format!("{:.1}, {:.1}", p.fx_px, p.fy_px),
+                    format!("{h:.0} x {v:.0}"),
+                    p.rates_hz
+                        .iter()
+                        .map(|r| r.to_string())
+                        .collect::<Vec<_>>()
+                        .join("/"),
+                    match p.depth_kind() {
+                        bodyscan_sensors::camera::DepthKind::Exact => "exact",
+                        bodyscan_sensors::camera::DepthKind::Tof(_) => "ToF",
+                        bodyscan_sensors::camera::DepthKind::Stereo(_) => "stereo",
+                    },
+                );
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Inspect { file } => {
@@ -263,10 +295,25 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { dump, scenario } => {
+        Command::Bench {
+            dump,
+            scenario,
+            camera,
+        } => {
+            let scenario = scenario.unwrap_or_else(|| {
+                PathBuf::from(if camera {
+                    "scenes/bench_camera.toml"
+                } else {
+                    "scenes/bench_hall.toml"
+                })
+            });
             let loaded = scenario::load(&scenario, &[], None)?;
             let setup = setup::build(&loaded)?;
-            bench::bench(&setup, dump.as_deref())?;
+            if camera {
+                bench::bench_camera(&setup)?;
+            } else {
+                bench::bench(&setup, dump.as_deref())?;
+            }
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -1,6 +1,8 @@
-//! bodyscan-sensors: sensor models — ray patterns, timing, mounts, noise and per-point labels. Pure
-//! functions of time over a [`bodyscan_sim::world::World`]; this crate does no I/O.
+//! bodyscan-sensors: sensor models — ray patterns, timing, mounts, noise and per-point labels, and
+//! cameras with exact 2D ground truth ([`camera`]). Pure functions of time over a
+//! [`bodyscan_sim::world::World`]; this crate does no I/O.
 
+pub mod camera;
 pub mod imu;
 pub mod mirror;
 pub mod mount;
@@ -11,6 +13,10 @@ pub mod profile;
 pub mod rotating;
 pub mod sweep;
 
+pub use camera::{
+    CameraError, CameraFrame, CameraProfile, CameraRenderer, CameraSettings, PersonAnnotation,
+    PinholeCamera,
+};
 pub use imu::{segment_motion, ImuProfile, ImuSample, SegmentImu, GRAVITY_MPS2};
 pub use mirror::{trace_beam, BeamExit, DevicePart, Mirror};
 pub use mount::{Mount, PlatformMotion, SensorTrack};
