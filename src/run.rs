@@ -879,39 +879,18 @@ fn write_camera_frame(
     frame: &CameraFrame,
     labels: &CameraLabels,
 ) -> anyhow::Result<()> {
-    let (_, q_wp, p_wp) = cam
-        .track
-        .platform
-        .world_from_platform(t)
-        .to_scale_rotation_translation();
-    let (_, q_pc, p_pc) = cam
-        .track
-        .mount
-        .platform_from_sensor
-        .to_scale_rotation_translation();
     let optical = format!("{}_optical", cam.name);
-    recorder.log_transforms(
+    log_mount(
+        recorder,
+        &cam.track,
+        &cam.name,
         t,
-        &[
-            FrameTransformRecord {
-                parent: WORLD_FRAME,
-                child: PLATFORM_FRAME,
-                translation: p_wp,
-                rotation: q_wp,
-            },
-            FrameTransformRecord {
-                parent: PLATFORM_FRAME,
-                child: &cam.name,
-                translation: p_pc,
-                rotation: q_pc,
-            },
-            FrameTransformRecord {
-                parent: &cam.name,
-                child: &optical,
-                translation: Vec3::ZERO,
-                rotation: body_from_optical(),
-            },
-        ],
+        Some(FrameTransformRecord {
+            parent: &cam.name,
+            child: &optical,
+            translation: Vec3::ZERO,
+            rotation: body_from_optical(),
+        }),
     )?;
     let k = cam.camera.intrinsics();
     recorder.log_camera_calibration(

@@ -22,26 +22,8 @@ pub const COCO_FOOT_ON_GROUND: u32 = 2;
 /// A foot in the air (seed 003's class 1).
 pub const COCO_FOOT_IN_AIR: u32 = 3;
 
-/// COCO-17 keypoint names in order.
-pub const COCO17_KEYPOINT_NAMES: [&str; 17] = [
-    "nose",
-    "left_eye",
-    "right_eye",
-    "left_ear",
-    "right_ear",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-    "left_hip",
-    "right_hip",
-    "left_knee",
-    "right_knee",
-    "left_ankle",
-    "right_ankle",
-];
+/// COCO-17 keypoint names in order (the simulator's own list, so labels and keypoints cannot disagree).
+pub const COCO17_KEYPOINT_NAMES: [&str; 17] = bodyscan_sim::human::COCO17_NAMES;
 
 /// COCO's person skeleton: 1-based keypoint index pairs.
 pub const COCO17_SKELETON: [[u32; 2]; 19] = [

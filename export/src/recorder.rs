@@ -220,8 +220,6 @@ pub struct Recorder {
     people: Arc<RawChannel>,
     /// Point-cloud channels by sensor name, made on a sensor's first cloud.
     points: BTreeMap<String, Channel<PointCloud>>,
-    /// IMU channels by IMU name, made on its first sample.
-    imus: BTreeMap<String, Arc<RawChannel>>,
     /// Laser-scan channels by sensor name, made on a sensor's first scan.
     scans: BTreeMap<String, Channel<LaserScan>>,
     /// Clouds of other layouts and JSON channels, by topic, made on first use.
@@ -231,7 +229,6 @@ pub struct Recorder {
     camera_images: BTreeMap<String, Channel<RawImage>>,
     calibrations: BTreeMap<String, Channel<CameraCalibration>>,
     image_annotations: BTreeMap<String, Channel<ImageAnnotations>>,
-    camera_labels: BTreeMap<String, Arc<RawChannel>>,
     counts: BTreeMap<String, u64>,
     context: Arc<Context>,
 }
@@ -446,14 +443,12 @@ impl Recorder {
             scene,
             people,
             points: BTreeMap::new(),
-            imus: BTreeMap::new(),
             scans: BTreeMap::new(),
             topic_clouds: BTreeMap::new(),
             topic_json: BTreeMap::new(),
             camera_images: BTreeMap::new(),
             calibrations: BTreeMap::new(),
             image_annotations: BTreeMap::new(),
-            camera_labels: BTreeMap::new(),
             counts: BTreeMap::new(),
             context,
         })
@@ -675,29 +670,12 @@ impl Recorder {
             ));
         }
         let topic = format!("/sensors/{}/imu", sample.frame_id);
-        if !self.imus.contains_key(&sample.frame_id) {
-            let schema = serde_json::to_vec(&crate::imu_json_schema()).map_err(|source| {
-                ExportError::Json {
-                    path: self.path.clone(),
-                    source,
-                }
-            })?;
-            let channel = self
-                .context
-                .channel_builder(topic.clone())
-                .message_encoding("json")
-                .schema(Schema::new(crate::IMU_SCHEMA_NAME, "jsonschema", schema))
-                .build_raw()
-                .map_err(|source| Self::write_error(&self.path, &self.io_error, source))?;
-            self.imus.insert(sample.frame_id.clone(), channel);
-        }
-        let json = serde_json::to_vec(sample).map_err(|source| ExportError::Json {
-            path: self.path.clone(),
-            source,
-        })?;
-        self.imus[&sample.frame_id]
-            .log_with_meta(&json, PartialMetadata::with_log_time(sample.t_ns));
-        self.check_io(&topic)
+        self.log_json(
+            &topic,
+            (crate::IMU_SCHEMA_NAME, &crate::imu_json_schema()),
+            sample.t_ns,
+            sample,
+        )
     }
 
     /// Publishes one [`PeopleLabels`] on `/labels/people`: JSON, schema
@@ -1179,28 +1157,12 @@ impl Recorder {
             ));
         }
         let topic = camera_topic(&labels.camera, "labels");
-        if !self.camera_labels.contains_key(&topic) {
-            let schema = serde_json::to_vec(&camera_labels_json_schema()).map_err(|source| {
-                ExportError::Json {
-                    path: self.path.clone(),
-                    source,
-                }
-            })?;
-            let channel = self
-                .context
-                .channel_builder(topic.clone())
-                .message_encoding("json")
-                .schema(Schema::new(CAMERA_LABELS_SCHEMA_NAME, "jsonschema", schema))
-                .build_raw()
-                .map_err(|source| Self::write_error(&self.path, &self.io_error, source))?;
-            self.camera_labels.insert(topic.clone(), channel);
-        }
-        let json = serde_json::to_vec(labels).map_err(|source| ExportError::Json {
-            path: self.path.clone(),
-            source,
-        })?;
-        self.camera_labels[&topic].log_with_meta(&json, PartialMetadata::with_log_time(t_nanos));
-        self.check_io(&topic)
+        self.log_json(
+            &topic,
+            (CAMERA_LABELS_SCHEMA_NAME, &camera_labels_json_schema()),
+            t_nanos,
+            labels,
+        )
     }
 }
 

@@ -1204,15 +1204,13 @@ impl Scenario {
         s: &CameraSpec,
         base_dir: &Path,
     ) -> Result<bodyscan_sensors::CameraProfile, String> {
-        if s.profile.ends_with(".toml") {
-            let file = base_dir.join(&s.profile);
-            let text = std::fs::read_to_string(&file)
-                .map_err(|e| format!("cannot read camera profile file {}: {e}", file.display()))?;
-            bodyscan_sensors::CameraProfile::from_toml(&text, &file.display().to_string())
-                .map_err(|e| e.to_string())
-        } else {
-            bodyscan_sensors::CameraProfile::built_in(&s.profile).map_err(|e| e.to_string())
-        }
+        use bodyscan_sensors::CameraProfile;
+        named_profile(
+            &s.profile,
+            base_dir,
+            CameraProfile::from_toml,
+            CameraProfile::built_in,
+        )
     }
 
     fn check_cameras(&self, c: &mut Checker, base_dir: &Path) {
@@ -1220,6 +1218,7 @@ impl Scenario {
             let path = root("cameras").index(i);
             c.frame_name(path.key("name"), &cam.name);
             if self.sensors.iter().any(|s| s.name == cam.name)
+                || self.pan_scanners.iter().any(|s| s.name == cam.name)
                 || self.cameras[..i].iter().any(|o| o.name == cam.name)
             {
                 c.problems.push(Problem::new(
