@@ -13,6 +13,7 @@ mod body;
 mod gait;
 mod landmarks;
 mod loft;
+pub mod makehuman;
 mod measure;
 mod phenotype;
 mod pose;
@@ -29,7 +30,7 @@ pub use landmarks::{
     foot_contact, joint_angles_deg, segment_yaw_rad, FaceLandmarks, COCO17_NAMES,
     FOOT_CONTACT_TOLERANCE_M, JOINT_ANGLES,
 };
-pub use measure::{measure, BodyMeasurements};
+pub use measure::{bideltoid_breadth_m, measure, BodyMeasurements};
 pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
 pub use pose::{Pose, PosedSkeleton};
 pub use postures::{

@@ -573,7 +573,7 @@ fn leg(p: &Proportions, side: &Side) -> [Piece; 3] {
 }
 
 /// Unit vertex normals: the area-weighted mean of the adjacent face normals.
-fn vertex_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
+pub(crate) fn vertex_normals(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Vec3> {
     let mut normals = vec![Vec3::ZERO; positions.len()];
     for t in triangles {
         let [a, b, c] = t.map(|i| positions[i as usize]);

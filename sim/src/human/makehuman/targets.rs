@@ -1,0 +1,411 @@
+//! MakeHuman's macro sliders and the targets they blend (`apps/humanmodifier.py`, `core/algos3d.py`).
+//!
+//! A target is a sparse list of vertex offsets. Its weight is the product of the factor values named by
+//! the tokens of its file name (`universal-female-young-averagemuscle-maxweight`, `asian-male-old`,
+//! `height/female-young-averagemuscle-averageweight-maxheight`, …), and each vertex is the base vertex
+//! plus the sum of weight × offset over every target.
+
+use std::io::Read;
+
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::wheel::{body_frame, Wheel};
+use super::MakeHumanError;
+
+/// MakeHuman's macro sliders, each in [0, 1] on MakeHuman's own scale.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MacroParameters {
+    /// 0 = female, 1 = male.
+    pub gender: f32,
+    /// 0 = 1 year, 0.1875 = 10, 0.5 = 25, 1 = 90 years ([`MacroParameters::age_from_years`]).
+    pub age: f32,
+    /// Muscularity, 0.5 = average, 1 = MakeHuman's most muscular; up to [`MacroParameters::BULK_MAX`]
+    /// the average → max morph is extrapolated linearly.
+    pub muscle: f32,
+    /// Weight (fat), 0.5 = average, 1 = MakeHuman's heaviest; up to [`MacroParameters::BULK_MAX`] the
+    /// average → max morph is extrapolated linearly (MakeHuman's heaviest woman has a body mass index of
+    /// about 23, well below many real people).
+    pub weight: f32,
+    /// Height, 0.5 = average for the age and gender.
+    pub height: f32,
+    /// Body proportions: 1 = ideal, 0 = uncommon, 0.5 = neither.
+    pub proportions: f32,
+    /// Share of African appearance; the three shares are renormalised to sum 1.
+    pub african: f32,
+    /// Share of Asian appearance.
+    pub asian: f32,
+    /// Share of Caucasian appearance.
+    pub caucasian: f32,
+    /// Breast size (cup), 0.5 = average; only female bodies have breast targets.
+    pub breast_size: f32,
+    /// Breast firmness, 0.5 = average.
+    pub breast_firmness: f32,
+}
+
+impl Default for MacroParameters {
+    /// MakeHuman's default human: every slider at its middle, a 25-year-old of mixed appearance.
+    fn default() -> MacroParameters {
+        MacroParameters {
+            gender: 0.5,
+            age: 0.5,
+            muscle: 0.5,
+            weight: 0.5,
+            height: 0.5,
+            proportions: 0.5,
+            african: 1.0 / 3.0,
+            asian: 1.0 / 3.0,
+            caucasian: 1.0 / 3.0,
+            breast_size: 0.5,
+            breast_firmness: 0.5,
+        }
+    }
+}
+
+impl MacroParameters {
+    /// Largest muscle and weight value: three times MakeHuman's own average → max step.
+    pub const BULK_MAX: f32 = 2.0;
+
+    /// The age slider for an age in years (1 – 90; clamped): 1 + 48a years below 25, else
+    /// 25 + 130(a − 0.5).
+    pub fn age_from_years(years: f32) -> f32 {
+        let years = years.clamp(1.0, 90.0);
+        if years < 25.0 {
+            (years - 1.0) / 48.0
+        } else {
+            0.5 + (years - 25.0) / 130.0
+        }
+    }
+
+    /// The age in years of the age slider.
+    pub fn age_years(&self) -> f32 {
+        if self.age < 0.5 {
+            1.0 + 48.0 * self.age
+        } else {
+            25.0 + 130.0 * (self.age - 0.5)
+        }
+    }
+
+    /// The value of every [`Factor`], indexed by `Factor as usize`.
+    fn factors(&self) -> [f32; Factor::COUNT] {
+        let clamp = |x: f32| x.clamp(0.0, 1.0);
+        let (g, a) = (clamp(self.gender), clamp(self.age));
+        let mut f = [0.0; Factor::COUNT];
+        f[Factor::Universal as usize] = 1.0;
+        f[Factor::Female as usize] = 1.0 - g;
+        f[Factor::Male as usize] = g;
+        if a < 0.5 {
+            let young = ((a - 0.1875) * 3.2).max(0.0);
+            f[Factor::Baby as usize] = (1.0 - 5.333 * a).max(0.0);
+            f[Factor::Young as usize] = young;
+            f[Factor::Child as usize] = ((5.333 * a).min(1.0) - young).max(0.0);
+        } else {
+            f[Factor::Old as usize] = 2.0 * a - 1.0;
+            f[Factor::Young as usize] = 2.0 - 2.0 * a;
+        }
+        // min / average / max of a slider centred on 0.5; past 1 the average weight goes negative, which
+        // continues the average → max line.
+        let three = |x: f32, min: Factor, average: Factor, max: Factor, f: &mut [f32]| {
+            let x = x.clamp(0.0, MacroParameters::BULK_MAX);
+            let lo = (1.0 - 2.0 * x).max(0.0);
+            let hi = (2.0 * x - 1.0).max(0.0);
+            f[min as usize] = lo;
+            f[max as usize] = hi;
+            f[average as usize] = 1.0 - lo - hi;
+        };
+        use Factor::*;
+        three(self.muscle, MinMuscle, AverageMuscle, MaxMuscle, &mut f);
+        three(self.weight, MinWeight, AverageWeight, MaxWeight, &mut f);
+        // Height and proportions have no "average" file; the middle factor is unused.
+        three(clamp(self.height), MinHeight, Unused, MaxHeight, &mut f);
+        three(
+            clamp(self.proportions),
+            UncommonProportions,
+            Unused,
+            IdealProportions,
+            &mut f,
+        );
+        three(clamp(self.breast_size), MinCup, AverageCup, MaxCup, &mut f);
+        three(
+            clamp(self.breast_firmness),
+            MinFirmness,
+            AverageFirmness,
+            MaxFirmness,
+            &mut f,
+        );
+        let shares = [self.african, self.asian, self.caucasian].map(|s| s.max(0.0));
+        let total: f32 = shares.iter().sum();
+        let shares = if total > 0.0 {
+            shares.map(|s| s / total)
+        } else {
+            [1.0 / 3.0; 3]
+        };
+        f[African as usize] = shares[0];
+        f[Asian as usize] = shares[1];
+        f[Caucasian as usize] = shares[2];
+        f[Unused as usize] = 0.0;
+        f
+    }
+}
+
+/// A token of a target's file name; its value comes from [`MacroParameters`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Factor {
+    Universal,
+    Female,
+    Male,
+    Baby,
+    Child,
+    Young,
+    Old,
+    MinMuscle,
+    AverageMuscle,
+    MaxMuscle,
+    MinWeight,
+    AverageWeight,
+    MaxWeight,
+    MinHeight,
+    MaxHeight,
+    IdealProportions,
+    UncommonProportions,
+    African,
+    Asian,
+    Caucasian,
+    MinCup,
+    AverageCup,
+    MaxCup,
+    MinFirmness,
+    AverageFirmness,
+    MaxFirmness,
+    Unused,
+}
+
+impl Factor {
+    const COUNT: usize = Factor::Unused as usize + 1;
+
+    fn from_token(token: &str) -> Option<Factor> {
+        use Factor::*;
+        Some(match token {
+            "universal" => Universal,
+            "female" => Female,
+            "male" => Male,
+            "baby" => Baby,
+            "child" => Child,
+            "young" => Young,
+            "old" => Old,
+            "minmuscle" => MinMuscle,
+            "averagemuscle" => AverageMuscle,
+            "maxmuscle" => MaxMuscle,
+            "minweight" => MinWeight,
+            "averageweight" => AverageWeight,
+            "maxweight" => MaxWeight,
+            "minheight" => MinHeight,
+            "maxheight" => MaxHeight,
+            "idealproportions" => IdealProportions,
+            "uncommonproportions" => UncommonProportions,
+            "african" => African,
+            "asian" => Asian,
+            "caucasian" => Caucasian,
+            "mincup" => MinCup,
+            "averagecup" => AverageCup,
+            "maxcup" => MaxCup,
+            "minfirmness" => MinFirmness,
+            "averagefirmness" => AverageFirmness,
+            "maxfirmness" => MaxFirmness,
+            _ => return None,
+        })
+    }
+}
+
+/// Offsets are kept as integers of this many metres: MakeHuman writes them with three decimals of a
+/// decimetre, so 0.1 mm loses nothing and takes a third of the memory of `f32` triples.
+const OFFSET_UNIT_M: f32 = 1e-4;
+
+/// One target: the factors its weight is the product of, and its offsets.
+struct Target {
+    factors: Vec<Factor>,
+    /// Vertex indices, increasing.
+    vertices: Vec<u32>,
+    /// Offsets in [`OFFSET_UNIT_M`], body frame.
+    offsets: Vec<[i16; 3]>,
+}
+
+/// Every macro target: `targets/macrodetails/**` and the breast targets `targets/breast/{gender}-*`.
+pub struct MacroTargets {
+    targets: Vec<Target>,
+}
+
+impl MacroTargets {
+    /// Reads and parses every macro target of the wheel (decompressed and parsed in parallel).
+    pub(crate) fn load(wheel: &mut Wheel) -> Result<MacroTargets, MakeHumanError> {
+        let mut names = wheel.files_under("targets/macrodetails/", ".target.gz");
+        names.extend(
+            wheel
+                .files_under("targets/breast/", ".target.gz")
+                .into_iter()
+                .filter(|n| {
+                    let stem = &n["targets/breast/".len()..];
+                    stem.starts_with("female-") || stem.starts_with("male-")
+                }),
+        );
+        if names.is_empty() {
+            return Err(wheel.error("targets/macrodetails/", "no macro targets in the wheel"));
+        }
+        let mut packed = Vec::with_capacity(names.len());
+        for name in names {
+            let bytes = wheel.read(&name)?;
+            packed.push((name, bytes));
+        }
+        let targets = packed
+            .into_par_iter()
+            .map(|(name, bytes)| parse_target(&name, &bytes).map_err(|e| (name, e)))
+            .collect::<Result<Vec<Target>, (String, String)>>()
+            .map_err(|(name, e)| wheel.error(&name, e))?;
+        Ok(MacroTargets { targets })
+    }
+
+    /// Number of targets.
+    pub fn len(&self) -> usize {
+        self.targets.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.targets.is_empty()
+    }
+
+    /// The targets restricted to `vertices` (increasing), renumbered `0..vertices.len()`.
+    pub(crate) fn restricted(&self, vertices: &[u32]) -> MacroTargets {
+        debug_assert!(vertices.windows(2).all(|w| w[0] < w[1]));
+        let targets = self
+            .targets
+            .iter()
+            .map(|t| {
+                let mut out = Target {
+                    factors: t.factors.clone(),
+                    vertices: Vec::new(),
+                    offsets: Vec::new(),
+                };
+                for (&v, &o) in t.vertices.iter().zip(&t.offsets) {
+                    if let Ok(k) = vertices.binary_search(&v) {
+                        out.vertices.push(k as u32);
+                        out.offsets.push(o);
+                    }
+                }
+                out
+            })
+            .collect();
+        MacroTargets { targets }
+    }
+
+    /// `base` morphed by `params`, for the vertices below `vertex_limit` (the rest are copied): clears
+    /// `out` and fills it, one position per base vertex, body frame, metres.
+    pub fn blend_into(
+        &self,
+        params: &MacroParameters,
+        base: &[Vec3],
+        vertex_limit: usize,
+        out: &mut Vec<Vec3>,
+    ) {
+        let factors = params.factors();
+        out.clear();
+        out.extend_from_slice(base);
+        for target in &self.targets {
+            let weight: f32 = target
+                .factors
+                .iter()
+                .map(|&f| factors[f as usize])
+                .product();
+            if weight.abs() < 1e-6 {
+                continue;
+            }
+            let scale = weight * OFFSET_UNIT_M;
+            let end = target
+                .vertices
+                .partition_point(|&v| (v as usize) < vertex_limit);
+            for (&v, o) in target.vertices[..end].iter().zip(&target.offsets) {
+                if let Some(p) = out.get_mut(v as usize) {
+                    *p += Vec3::new(f32::from(o[0]), f32::from(o[1]), f32::from(o[2])) * scale;
+                }
+            }
+        }
+    }
+}
+
+/// Parses one gzipped target file `name` (its tokens give the factors).
+fn parse_target(name: &str, gz: &[u8]) -> Result<Target, String> {
+    let stem = name
+        .rsplit('/')
+        .next()
+        .and_then(|f| f.strip_suffix(".target.gz"))
+        .unwrap_or(name);
+    let factors = stem
+        .split('-')
+        .map(|t| Factor::from_token(t).ok_or_else(|| format!("unknown macro token `{t}`")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut text = String::new();
+    flate2::read::GzDecoder::new(gz)
+        .read_to_string(&mut text)
+        .map_err(|e| format!("cannot decompress: {e}"))?;
+    let mut entries: Vec<(u32, [i16; 3])> = Vec::new();
+    for (line_no, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let bad = || format!("line {}: cannot read `{line}`", line_no + 1);
+        let mut words = line.split_ascii_whitespace();
+        let vertex: u32 = words.next().and_then(|w| w.parse().ok()).ok_or_else(bad)?;
+        let mut d = [0f32; 3];
+        for c in &mut d {
+            *c = words.next().and_then(|w| w.parse().ok()).ok_or_else(bad)?;
+        }
+        let offset = body_frame(d[0], d[1], d[2]) / OFFSET_UNIT_M;
+        if !offset.is_finite() || offset.abs().max_element() > f32::from(i16::MAX) {
+            return Err(bad());
+        }
+        entries.push((vertex, offset.round().to_array().map(|c| c as i16)));
+    }
+    entries.sort_by_key(|e| e.0);
+    Ok(Target {
+        factors,
+        vertices: entries.iter().map(|e| e.0).collect(),
+        offsets: entries.iter().map(|e| e.1).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn factors_follow_makehumans_formulas() {
+        let mut p = MacroParameters {
+            gender: 0.25,
+            age: 0.5,
+            weight: 0.75,
+            ..MacroParameters::default()
+        };
+        let f = p.factors();
+        assert_eq!(f[Factor::Female as usize], 0.75);
+        assert_eq!(f[Factor::Young as usize], 1.0);
+        assert_eq!(f[Factor::Old as usize], 0.0);
+        assert_eq!(f[Factor::MaxWeight as usize], 0.5);
+        assert_eq!(f[Factor::AverageWeight as usize], 0.5);
+        assert_eq!(f[Factor::MinWeight as usize], 0.0);
+        assert!((f[Factor::Asian as usize] - 1.0 / 3.0).abs() < 1e-6);
+        // Ten years old is pure child; five is mostly child with some baby.
+        p.age = MacroParameters::age_from_years(10.0);
+        let f = p.factors();
+        assert!((f[Factor::Child as usize] - 1.0).abs() < 1e-3);
+        p.age = MacroParameters::age_from_years(5.0);
+        let f = p.factors();
+        assert!(f[Factor::Baby as usize] > 0.0 && f[Factor::Child as usize] > 0.4);
+        for years in [2.0, 10.0, 25.0, 40.0, 90.0] {
+            let a = MacroParameters::age_from_years(years);
+            let back = MacroParameters { age: a, ..p }.age_years();
+            assert!((back - years).abs() < 1e-3, "{years} → {a} → {back}");
+        }
+    }
+}

@@ -1,0 +1,237 @@
+//! Tests on real MakeHuman bodies: they read the pinned wheel, fetched once into the user's cache (the
+//! same path `bodyscan` uses) and shared by every test of this binary.
+
+use std::sync::OnceLock;
+
+use glam::{Affine3A, Quat, Vec3};
+
+use super::*;
+use crate::human::{measure, BodyModel, BodyPart, Joint, Pose, Sex};
+
+/// The assets, loaded once per test binary.
+pub(crate) fn assets() -> &'static MakeHumanAssets {
+    static ASSETS: OnceLock<MakeHumanAssets> = OnceLock::new();
+    ASSETS.get_or_init(|| {
+        let cache = AssetCache::from_env().expect("a cache folder");
+        MakeHumanAssets::open(&cache, |path| {
+            eprintln!("fetching the MakeHuman assets into {}", path.display())
+        })
+        .unwrap_or_else(|e| panic!("{e}"))
+    })
+}
+
+fn fitted(sex: Sex, age_years: f32, stature_m: f32, mass_kg: Option<f32>) -> FittedBody {
+    MakeHumanBody::fit(
+        assets(),
+        &MacroParameters::default(),
+        sex,
+        age_years,
+        stature_m,
+        mass_kg,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_rig_has_163_bones_each_on_a_canonical_joint() {
+    let rig = assets().rig();
+    assert_eq!(rig.bones.len(), 163);
+    assert_eq!(rig.canonical_joint("lowerarm02.L"), Some(Joint::LeftElbow));
+    assert_eq!(rig.canonical_joint("finger2-3.R"), Some(Joint::RightHand));
+    assert_eq!(rig.canonical_joint("jaw"), Some(Joint::Head));
+    assert_eq!(rig.canonical_joint("toe1-2.L"), Some(Joint::LeftToe));
+    assert_eq!(assets().skin_size(), (13_380, 26_756));
+}
+
+#[test]
+fn measured_stature_is_the_requested_one_across_sex_and_age() {
+    for (sex, age, stature, mass) in [
+        (Sex::Female, 30.0, 1.55, Some(55.0)),
+        (Sex::Male, 30.0, 1.90, Some(95.0)),
+        (Sex::Female, 75.0, 1.60, Some(70.0)),
+        (Sex::Male, 16.0, 1.74, None),
+        (Sex::Male, 10.0, 1.38, Some(32.0)),
+        (Sex::Female, 4.0, 1.03, Some(16.5)),
+    ] {
+        let f = fitted(sex, age, stature, mass);
+        let m = measure(&f.body);
+        assert!(
+            (m.stature_m - stature).abs() < 0.01,
+            "{sex:?} {age} y: asked {stature} m, measured {} m",
+            m.stature_m
+        );
+        assert_eq!(f.body.phenotype.sex, sex);
+        assert!((f.body.phenotype.age_years - age).abs() < 0.01);
+        assert!((f.body.phenotype.stature_m - m.stature_m).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn men_have_broader_shoulders_and_women_relatively_broader_hips() {
+    let woman = measure(&fitted(Sex::Female, 30.0, 1.70, None).body);
+    let man = measure(&fitted(Sex::Male, 30.0, 1.70, None).body);
+    let ratio = man.biacromial_breadth_m / woman.biacromial_breadth_m;
+    // ANSUR II: 416 / 365 mm = 1.14.
+    assert!((1.06..1.22).contains(&ratio), "biacromial ratio {ratio}");
+    let hip_to_shoulder =
+        |m: &crate::human::BodyMeasurements| m.hip_breadth_m / m.biacromial_breadth_m;
+    assert!(
+        hip_to_shoulder(&woman) > hip_to_shoulder(&man) + 0.05,
+        "women {} men {}",
+        hip_to_shoulder(&woman),
+        hip_to_shoulder(&man)
+    );
+}
+
+#[test]
+fn a_90_degree_elbow_turn_moves_the_wrist_along_its_arc() {
+    let body = fitted(Sex::Male, 30.0, 1.80, Some(80.0)).body;
+    let elbow = body.rest_joints[Joint::LeftElbow.index()];
+    let wrist = body.rest_joints[Joint::LeftWrist.index()];
+    let forearm = wrist.distance(elbow);
+    assert!((0.2..0.32).contains(&forearm), "forearm {forearm} m");
+    for deg in [0.0f32, 30.0, 60.0, 90.0] {
+        let mut pose = Pose::rest();
+        // Flexion turns the forearm forward about the elbow's lateral axis.
+        pose.set(Joint::LeftElbow, Quat::from_rotation_y(-deg.to_radians()));
+        let s = body.pose_skeleton(&pose);
+        let w = s.joints[Joint::LeftWrist.index()];
+        let e = s.joints[Joint::LeftElbow.index()];
+        assert!(e.distance(elbow) < 1e-5);
+        let a = deg.to_radians();
+        // Hanging straight down at rest, the wrist swings forward and up on a circle of the forearm's length.
+        let expected = elbow + forearm * Vec3::new(a.sin(), 0.0, -a.cos());
+        assert!(w.distance(expected) < 2e-3, "{deg}°: {w} vs {expected}");
+        // The skinned forearm follows: its vertices keep their distance from the elbow.
+        let mut skin = Vec::new();
+        body.skin_into(&s, &Affine3A::IDENTITY, &mut skin);
+        let hand: Vec<Vec3> = skin
+            .iter()
+            .zip(&body.vertex_parts)
+            .filter(|(_, &p)| p == BodyPart::LeftHand)
+            .map(|(&v, _)| v)
+            .collect();
+        let centre = hand.iter().sum::<Vec3>() / hand.len() as f32;
+        assert!(
+            centre.x > elbow.x + 0.9 * (forearm * a.sin()) - 0.03,
+            "{deg}°: hand at {centre}"
+        );
+    }
+}
+
+fn assert_sound(body: &BodyModel) {
+    let n = body.vertex_count();
+    assert_eq!(body.normals.len(), n);
+    assert_eq!(body.skin_joints.len(), n);
+    assert_eq!(body.vertex_parts.len(), n);
+    assert_eq!(body.triangle_parts.len(), body.triangle_count());
+    assert!(body
+        .positions
+        .iter()
+        .chain(&body.normals)
+        .all(|v| v.is_finite()));
+    assert!(body.rest_joints.iter().all(|v| v.is_finite()));
+    for (w, j) in body.skin_weights.iter().zip(&body.skin_joints) {
+        let sum: f32 = w.iter().sum();
+        assert!((sum - 1.0).abs() < 1e-5, "weights {w:?} sum to {sum}");
+        assert!(w.iter().all(|&x| x.is_finite() && x >= 0.0));
+        assert!(w.windows(2).all(|p| p[0] >= p[1]), "{w:?}");
+        assert!(j.iter().all(|&j| usize::from(j) < Joint::COUNT));
+    }
+    for part in BodyPart::ALL {
+        assert!(body.vertex_parts.contains(&part), "no {part:?}");
+    }
+    // Closed and wound outwards: a positive volume near the mass estimate.
+    let volume = build::volume_m3(&body.positions, &body.triangles);
+    assert!(volume > 0.0 && (volume * WATER_DENSITY_KG_M3 - body.phenotype.mass_kg).abs() < 0.1);
+    // Facing +x with the feet on the floor, the left hand at +y.
+    let (lo, _) = body.bounds_rest();
+    assert!(lo.z.abs() < 1e-4);
+    assert!(
+        body.rest_joints[Joint::LeftToe.index()].x > body.rest_joints[Joint::LeftAnkle.index()].x
+    );
+    assert!(body.rest_joints[Joint::LeftHand.index()].y > 0.1);
+}
+
+#[test]
+fn bodies_are_sound_and_parts_sit_where_they_belong() {
+    for (sex, age) in [(Sex::Female, 30.0), (Sex::Male, 60.0), (Sex::Female, 6.0)] {
+        let body = fitted(sex, age, if age < 10.0 { 1.15 } else { 1.7 }, None).body;
+        assert_sound(&body);
+        let mean_z = |part: BodyPart| {
+            let zs: Vec<f32> = body
+                .positions
+                .iter()
+                .zip(&body.vertex_parts)
+                .filter(|(_, &p)| p == part)
+                .map(|(v, _)| v.z)
+                .collect();
+            zs.iter().sum::<f32>() / zs.len() as f32
+        };
+        let order = [
+            BodyPart::Head,
+            BodyPart::Neck,
+            BodyPart::Torso,
+            BodyPart::Pelvis,
+            BodyPart::LeftUpperLeg,
+            BodyPart::LeftLowerLeg,
+            BodyPart::LeftFoot,
+        ];
+        for w in order.windows(2) {
+            assert!(mean_z(w[0]) > mean_z(w[1]), "{:?} below {:?}", w[0], w[1]);
+        }
+        assert!(mean_z(BodyPart::RightUpperArm) > mean_z(BodyPart::RightLowerArm));
+        assert!(mean_z(BodyPart::RightLowerArm) > mean_z(BodyPart::RightHand));
+    }
+}
+
+#[test]
+fn the_same_parameters_give_the_same_body() {
+    let a = fitted(Sex::Female, 40.0, 1.65, Some(70.0));
+    let b = fitted(Sex::Female, 40.0, 1.65, Some(70.0));
+    assert_eq!(a.params, b.params);
+    assert_eq!(a.body, b.body);
+}
+
+#[test]
+fn mass_follows_the_request_within_the_sliders_reach() {
+    for (sex, stature, mass) in [(Sex::Female, 1.63, 67.8), (Sex::Male, 1.76, 85.5)] {
+        let f = fitted(sex, 30.0, stature, Some(mass));
+        assert!(
+            (f.body.phenotype.mass_kg - mass).abs() < 1.0,
+            "{sex:?}: asked {mass} kg, got {} kg",
+            f.body.phenotype.mass_kg
+        );
+    }
+}
+
+#[test]
+fn impossible_requests_are_errors() {
+    let a = assets();
+    let p = MacroParameters::default();
+    assert!(MakeHumanBody::fit(a, &p, Sex::Male, 30.0, 3.0, None).is_err());
+    assert!(MakeHumanBody::fit(a, &p, Sex::Male, 30.0, 1.8, Some(1000.0)).is_err());
+    assert!(MakeHumanBody::fit(a, &p, Sex::Male, f32::NAN, 1.8, None).is_err());
+}
+
+#[test]
+fn a_corrupted_wheel_is_rejected() {
+    let cache = AssetCache::from_env().unwrap();
+    let _ = assets();
+    let mut bytes = std::fs::read(cache.wheel_path()).unwrap();
+    let middle = bytes.len() / 2;
+    bytes[middle] ^= 0xff;
+    let dir = std::env::temp_dir().join(format!("bodyscan-corrupt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(assets::WHEEL_FILE);
+    std::fs::write(&path, &bytes).unwrap();
+    let err = MakeHumanAssets::load(&path)
+        .err()
+        .expect("a corrupt wheel is rejected");
+    assert!(
+        matches!(err, MakeHumanError::Asset(AssetError::Hash { .. })),
+        "{err}"
+    );
+    assert!(err.to_string().contains(&path.display().to_string()));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
