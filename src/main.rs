@@ -1,6 +1,7 @@
 //! `bodyscan`: scenario file → posed people → ray-cast sensors → labelled MCAP.
 
 mod bench;
+mod bodies;
 mod run;
 mod scenario;
 mod setup;
@@ -45,6 +46,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Folder of the MakeHuman asset cache (default: BODYSCAN_CACHE_DIR, else ~/.cache/bodyscan).
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
     },
     /// Lists the built-in sensor profiles and their key numbers.
     Profiles,
@@ -87,6 +91,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             set,
             dump_world,
             quiet,
+            cache_dir,
         } => {
             let overrides = set
                 .iter()
@@ -108,7 +113,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 _ => anyhow::bail!("--dump-world takes a time in seconds and a .glb path"),
             };
             let loaded = scenario::load(&scenario, &overrides, seed)?;
-            let setup = setup::build(&loaded)?;
+            let setup = setup::build(&loaded, &bodies::BodyFactory::new(cache_dir.as_deref()))?;
             if let Some((t, path)) = &dump_world {
                 let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
                 bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
@@ -256,7 +261,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Bench { dump, scenario } => {
             let loaded = scenario::load(&scenario, &[], None)?;
-            let setup = setup::build(&loaded)?;
+            let setup = setup::build(&loaded, &bodies::BodyFactory::new(None))?;
             bench::bench(&setup, dump.as_deref())?;
             Ok(ExitCode::SUCCESS)
         }

@@ -14,14 +14,14 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{
-    Arms, Exercise, Joint, Phenotype, PostureKind, PostureSchedule, PostureStyle, ProceduralBody,
-    ScheduleStep, Sex,
+    Arms, Exercise, Joint, Phenotype, PostureKind, PostureSchedule, PostureStyle, ScheduleStep, Sex,
 };
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
+use crate::bodies::BodyFactory;
 use crate::scenario::{
     ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PanControlName, PersonSpec, PostureName,
     PostureStepSpec, WalkSpec,
@@ -109,7 +109,7 @@ fn path_of(w: &WalkSpec) -> PlanarPath {
 }
 
 /// Builds the world and sensors of a checked scenario.
-pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
+pub fn build(loaded: &LoadedScenario, bodies: &BodyFactory) -> anyhow::Result<Setup> {
     let s = &loaded.scenario;
     let statics = build_statics(loaded)?;
 
@@ -126,8 +126,10 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
 
     let mut people = Vec::new();
     for (i, p) in s.people.iter().enumerate() {
-        people
-            .push(listed_person(p, i as u32 + 1, s.seed).with_context(|| format!("people[{i}]"))?);
+        people.push(
+            listed_person(p, i as u32 + 1, s.seed, bodies)
+                .with_context(|| format!("people[{i}]"))?,
+        );
     }
     if let Some(crowd) = &s.crowd {
         let placed: Vec<Vec2> = people
@@ -140,6 +142,7 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
             people.len() as u32 + 1,
             placed,
             platform_start,
+            bodies,
         )?);
     }
 
@@ -323,7 +326,12 @@ fn posture_kind(step: &PostureStepSpec) -> PostureKind {
     }
 }
 
-fn listed_person(p: &PersonSpec, id: u32, seed: u64) -> anyhow::Result<Person> {
+fn listed_person(
+    p: &PersonSpec,
+    id: u32,
+    seed: u64,
+    bodies: &BodyFactory,
+) -> anyhow::Result<Person> {
     let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
     let stature_m = p.stature_m.unwrap_or(mean_stature);
     let phenotype = Phenotype {
@@ -365,7 +373,7 @@ fn listed_person(p: &PersonSpec, id: u32, seed: u64) -> anyhow::Result<Person> {
     };
     Ok(Person::new(
         id,
-        Arc::new(ProceduralBody::build(&phenotype)?),
+        Arc::new(bodies.build(p.source, &phenotype)?),
         motion,
         p.skin_reflectance,
         p.clothing_reflectance,
@@ -380,6 +388,7 @@ fn crowd_people(
     first_id: u32,
     mut placed: Vec<Vec2>,
     platform_start: Vec2,
+    bodies: &BodyFactory,
 ) -> anyhow::Result<Vec<Person>> {
     let mut rng = stream(seed, StreamPurpose::Crowd, [0, 0, 0]);
     let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
@@ -398,12 +407,19 @@ fn crowd_people(
         let z_bmi: f32 = Normal::new(0.0, 1.0)?.sample(&mut rng);
         let stature_m = mean_h + sd_h * z_h.clamp(-2.5, 2.5);
         let bmi = (mean_bmi + sd_bmi * z_bmi).clamp(17.0, 40.0);
-        let phenotype = Phenotype {
+        let mut phenotype = Phenotype {
             sex,
             age_years: rng.random_range(18.0..70.0),
             stature_m,
             mass_kg: bmi * stature_m * stature_m,
         };
+        if let Some(population) = crowd.population {
+            // Its own stream per person, so the crowd's placement draws stay as they are.
+            phenotype = population.sample(
+                sex,
+                &mut stream(seed, StreamPurpose::Population, [u64::from(k), 0, 0]),
+            );
+        }
         let start = (0..10_000)
             .map(|_| point(&mut rng))
             .find(|p| {
@@ -434,7 +450,11 @@ fn crowd_people(
         let clothing = rng.random_range(0.1..0.8);
         people.push(Person::new(
             first_id + k,
-            Arc::new(ProceduralBody::build(&phenotype)?),
+            Arc::new(
+                bodies
+                    .build(crowd.source, &phenotype)
+                    .with_context(|| format!("crowd person {}", k + 1))?,
+            ),
             motion,
             skin,
             clothing,

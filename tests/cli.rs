@@ -428,6 +428,7 @@ fn shipped_scenarios_load() {
         "scenes/postures_room.toml",
         "scenes/seed002_static_postures.toml",
         "scenes/seed002_room.toml",
+        "scenes/makehuman_room.toml",
     ] {
         let out =
             std::env::temp_dir().join(format!("bodyscan-shipped-{}.mcap", std::process::id()));
@@ -436,6 +437,51 @@ fn shipped_scenarios_load() {
         assert!(o.status.success(), "{scene}: {}", stderr(&o));
         std::fs::remove_file(&out).ok();
     }
+}
+
+#[test]
+fn makehuman_people_run_with_their_measured_statures_and_full_labels() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = SMALL.replace(
+        "sex = \"male\"\nposition_m = [3.0, 0.0]",
+        "sex = \"male\"\nsource = \"makehuman\"\nstature_m = 1.83\nmass_kg = 88.0\nposition_m = [3.0, 0.0]",
+    );
+    assert_ne!(text, SMALL);
+    let scenario = write(dir.path(), "mh.toml", &text);
+    let out = dir.path().join("mh.mcap");
+    let o = run_scenario(&scenario, &out, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&out).unwrap();
+    let mut sweeps = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != "/labels/people" {
+            continue;
+        }
+        sweeps += 1;
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let first = &v["people"][0];
+        let stature = first["stature_m"].as_f64().unwrap();
+        assert!((stature - 1.83).abs() < 0.01, "stature {stature}");
+        let mass = first["mass_kg"].as_f64().unwrap();
+        assert!((mass - 88.0).abs() < 1.5, "mass {mass}");
+        assert!(first["num_points"].as_u64().unwrap() > 300);
+        assert_eq!(first["joints"].as_object().unwrap().len(), 21);
+        let elbow = first["joint_angles_deg"]["left_elbow"].as_f64().unwrap();
+        assert!((150.0..=180.0).contains(&elbow), "left elbow {elbow}°");
+        assert_eq!(first["foot_contact"]["left"], true);
+    }
+    assert_eq!(sweeps, 3);
+    // A misspelt source names the key and the choices.
+    let bad = write(
+        dir.path(),
+        "bad.toml",
+        &text.replace("\"makehuman\"", "\"makehumen\""),
+    );
+    let o = run_scenario(&bad, &dir.path().join("bad.mcap"), &[], None);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("source") && err.contains("makehuman"), "{err}");
 }
 
 /// `(posture, direct points, all points)` from the per-posture lines a run prints for its pan scanners.

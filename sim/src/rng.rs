@@ -20,6 +20,8 @@ pub enum StreamPurpose {
     Appearance = 3,
     /// White noise and bias random walk of one IMU.
     Imu = 4,
+    /// Drawing bodies from a population (`bodyscan body sample`, crowds with a `population`).
+    Population = 5,
 }
 
 /// A generator for `purpose` keyed by `seed` and up to three indices (e.g. sensor, sweep, column).

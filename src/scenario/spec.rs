@@ -6,7 +6,9 @@ use std::path::Path;
 use serde::Deserialize;
 
 use bodyscan_sensors::RotatingLidarProfile;
-use bodyscan_sim::human::Sex;
+use bodyscan_sim::human::{Population, Sex};
+
+use crate::bodies::BodySource;
 
 use super::{KeyPath, Problem};
 
@@ -184,6 +186,10 @@ pub struct WalkSpec {
 pub struct PersonSpec {
     /// `female` or `male`.
     pub sex: Sex,
+    /// Where the body comes from: `procedural` (built in code) or `makehuman` (the MakeHuman body, its
+    /// sliders searched to the stature and mass).
+    #[serde(default)]
+    pub source: BodySource,
     /// Standing height, metres; default the ANSUR II mean for the sex.
     #[serde(default)]
     pub stature_m: Option<f32>,
@@ -300,6 +306,13 @@ fn default_skin() -> f32 {
 pub struct CrowdSpec {
     /// How many.
     pub count: u32,
+    /// Body source of every crowd member.
+    #[serde(default)]
+    pub source: BodySource,
+    /// Population sex, age, stature and mass are drawn from (`ansur2`, `civilian`, `children`); without
+    /// it, ANSUR II statures and BMIs at ages 18 – 70.
+    #[serde(default)]
+    pub population: Option<Population>,
     /// Corner of the area with the smallest x and y (world), metres.
     pub area_min_m: [f32; 2],
     /// Opposite corner, metres.

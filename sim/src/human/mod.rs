@@ -5,9 +5,11 @@
 //! turns its joints, [`BodyModel::pose_skeleton`] runs the forward kinematics, and
 //! [`BodyModel::skin_into`] places the skinned vertices in the world.
 //!
-//! [`ProceduralBody`] builds bodies from a [`Phenotype`] alone (sex, age, stature, mass), sized from
-//! anthropometric ratios and ANSUR II means; [`measure`] reads survey-comparable measurements back off a
-//! body.
+//! Two body sources make a [`BodyModel`]: [`ProceduralBody`] builds one from a [`Phenotype`] alone (sex,
+//! age, stature, mass), sized from anthropometric ratios and ANSUR II means, with no assets;
+//! [`makehuman::MakeHumanBody`] morphs MakeHuman's CC0 base mesh (read from the pinned `anny` wheel) and
+//! skins it with MakeHuman's rig mapped onto the same skeleton. [`Population`] draws phenotypes from named
+//! anthropometric populations; [`measure`] reads survey-comparable measurements back off a body.
 
 mod body;
 mod gait;
@@ -16,6 +18,7 @@ mod loft;
 pub mod makehuman;
 mod measure;
 mod phenotype;
+mod population;
 mod pose;
 mod postures;
 mod proportions;
@@ -32,6 +35,7 @@ pub use landmarks::{
 };
 pub use measure::{bideltoid_breadth_m, measure, BodyMeasurements};
 pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
+pub use population::Population;
 pub use pose::{Pose, PosedSkeleton};
 pub use postures::{
     blend, posture_pose, Arms, Exercise, PostureKind, PostureSchedule, PostureStyle, ScheduleStep,

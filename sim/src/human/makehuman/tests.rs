@@ -235,3 +235,51 @@ fn a_corrupted_wheel_is_rejected() {
     assert!(err.to_string().contains(&path.display().to_string()));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn rays_at_a_makehuman_person_hit_every_part_and_nothing_inside() {
+    use crate::world::{CastScene, Motion, Person, PosedPerson, StaticSceneBuilder};
+    use std::collections::BTreeSet;
+    use std::sync::Arc;
+
+    let body = fitted(Sex::Female, 35.0, 1.66, Some(64.0)).body;
+    let person = Person::new(
+        1,
+        Arc::new(body),
+        Motion::Standing {
+            position: glam::Vec2::ZERO,
+            yaw_rad: 0.0,
+        },
+        0.5,
+        0.4,
+    );
+    let posed = PosedPerson::new(0, &person, 0);
+    let statics = StaticSceneBuilder::default().build();
+    let scene = CastScene::new(&statics, [&posed]);
+    // A dense grid of rays from 3 m in front and from each side.
+    let mut parts = BTreeSet::new();
+    for (origin_x, origin_y, dir) in [
+        (3.0, 0.0, Vec3::NEG_X),
+        (0.0, 3.0, Vec3::NEG_Y),
+        (0.0, -3.0, Vec3::Y),
+    ] {
+        for i in 0..200 {
+            for k in 0..90 {
+                let z = 0.005 + i as f32 * 0.0085;
+                let lateral = -0.45 + k as f32 * 0.01;
+                let origin = if dir.x != 0.0 {
+                    Vec3::new(origin_x, lateral, z)
+                } else {
+                    Vec3::new(lateral, origin_y, z)
+                };
+                if let Some(hit) = scene.cast(&crate::Ray::new(origin, dir, 10.0)) {
+                    assert!(hit.t.is_finite() && hit.t > 2.0, "hit at {} m", hit.t);
+                    assert_eq!(hit.instance, 1);
+                    parts.insert(hit.part);
+                }
+            }
+        }
+    }
+    let all: BTreeSet<u16> = BodyPart::ALL.iter().map(|p| p.id()).collect();
+    assert_eq!(parts, all);
+}

@@ -1,0 +1,226 @@
+//! Named populations people are drawn from: sex, age, stature and mass from anthropometric
+//! distributions.
+//!
+//! - `ansur2`: ANSUR II (US Army 2012) as published — stature and mass bivariate normal per sex with the
+//!   survey's means, standard deviations and stature–mass correlation; ages of a young, fit force.
+//! - `civilian` (the default): adults of every age with ANSUR II's spreads widened (stature × 1.15, mass
+//!   × 1.3, a little heavier), shorter with age past 40, plus 15 % children.
+//! - `children`: 4 – 17 years, statures and body mass indices of the CDC 2000 growth charts (medians by
+//!   year of age, a spread of 4.3 % of stature and 13 % of BMI).
+//!
+//! A draw is a [`Phenotype`]; a body source turns it into a body (MakeHuman searches its sliders until
+//! the body's measured stature is the drawn one).
+
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+use super::phenotype::{AnsurMeans, Phenotype, Sex};
+
+/// A named population.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Population {
+    /// ANSUR II as published.
+    Ansur2,
+    /// ANSUR II widened for people in public spaces, with children.
+    #[default]
+    Civilian,
+    /// Children of 4 – 17 years.
+    Children,
+}
+
+/// ANSUR II spreads and correlations per sex (Gordon et al. 2014): stature sd (m), mass sd (kg),
+/// stature–mass correlation.
+fn ansur_spread(sex: Sex) -> (f32, f32, f32) {
+    match sex {
+        Sex::Female => (0.064, 11.0, 0.53),
+        Sex::Male => (0.069, 14.2, 0.47),
+    }
+}
+
+/// CDC 2000 growth charts, medians at whole years of age 4 – 18: stature (m) of girls and boys, body
+/// mass index (kg/m²) of both.
+const CHILD_STATURE_M: [[f32; 15]; 2] = [
+    [
+        1.016, 1.084, 1.146, 1.206, 1.264, 1.322, 1.383, 1.448, 1.515, 1.567, 1.598, 1.617, 1.625,
+        1.630, 1.633,
+    ],
+    [
+        1.029, 1.099, 1.161, 1.217, 1.273, 1.326, 1.378, 1.431, 1.491, 1.560, 1.632, 1.690, 1.730,
+        1.752, 1.761,
+    ],
+];
+const CHILD_BMI: [f32; 15] = [
+    15.8, 15.5, 15.4, 15.5, 15.8, 16.2, 16.6, 17.2, 17.8, 18.4, 19.0, 19.6, 20.2, 20.7, 21.3,
+];
+
+impl Population {
+    /// Every population.
+    pub const ALL: [Population; 3] = [
+        Population::Ansur2,
+        Population::Civilian,
+        Population::Children,
+    ];
+
+    /// Its name in scenarios and on the command line.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Population::Ansur2 => "ansur2",
+            Population::Civilian => "civilian",
+            Population::Children => "children",
+        }
+    }
+
+    /// The population called `name`.
+    pub fn from_name(name: &str) -> Option<Population> {
+        Population::ALL.into_iter().find(|p| p.name() == name)
+    }
+
+    /// Draws one person of `sex`.
+    pub fn sample(self, sex: Sex, rng: &mut impl Rng) -> Phenotype {
+        let mut z = || -> f32 {
+            let v: f32 = StandardNormal.sample(rng);
+            v.clamp(-3.0, 3.0)
+        };
+        let (z1, z2, z3) = (z(), z(), z());
+        let u: f32 = rng.random();
+        let phenotype = match self {
+            Population::Ansur2 => {
+                let means = AnsurMeans::of(sex);
+                let (sd_h, sd_m, r) = ansur_spread(sex);
+                Phenotype {
+                    sex,
+                    // Mean age about 30, most between 18 and 45.
+                    age_years: (30.0 + 7.0 * z3).clamp(17.0, 60.0),
+                    stature_m: means.stature_m + sd_h * z1,
+                    mass_kg: means.mass_kg + sd_m * (r * z1 + (1.0 - r * r).sqrt() * z2),
+                }
+            }
+            Population::Civilian if u < 0.15 => Population::Children.sample(sex, rng),
+            Population::Civilian => {
+                let means = AnsurMeans::of(sex);
+                let (sd_h, sd_m, r) = ansur_spread(sex);
+                let age_years = 18.0 + 70.0 * ((u - 0.15) / 0.85);
+                // Stature shrinks about 1.5 cm per decade past 40 (disc compression, posture).
+                let shrink = 0.0015 * (age_years - 40.0).max(0.0);
+                let stature_m = means.stature_m - shrink + 1.15 * sd_h * z1;
+                let mass_kg =
+                    means.mass_kg + 1.0 + 1.3 * sd_m * (r * z1 + (1.0 - r * r).sqrt() * z2);
+                Phenotype {
+                    sex,
+                    age_years,
+                    stature_m,
+                    mass_kg,
+                }
+            }
+            Population::Children => {
+                let age_years = 4.0 + 14.0 * u;
+                let row = match sex {
+                    Sex::Female => &CHILD_STATURE_M[0],
+                    Sex::Male => &CHILD_STATURE_M[1],
+                };
+                let median = |table: &[f32; 15]| {
+                    let x = (age_years - 4.0).clamp(0.0, 13.999);
+                    let (i, f) = (x.floor() as usize, x.fract());
+                    table[i] + (table[i + 1] - table[i]) * f
+                };
+                let stature_m = median(row) * (1.0 + 0.043 * z1);
+                // BMI is right-skewed: log-normal about the median.
+                let bmi = median(&CHILD_BMI) * (0.13 * z2).exp();
+                Phenotype {
+                    sex,
+                    age_years,
+                    stature_m,
+                    mass_kg: bmi * stature_m * stature_m,
+                }
+            }
+        };
+        clamp_to_valid(phenotype)
+    }
+}
+
+/// Keeps a draw inside [`Phenotype::validate`]'s ranges (the tails of a normal reach past them).
+fn clamp_to_valid(p: Phenotype) -> Phenotype {
+    let clamp = |x: f32, r: &std::ops::RangeInclusive<f32>| x.clamp(*r.start(), *r.end());
+    let stature_m = clamp(p.stature_m, &Phenotype::STATURE_RANGE_M);
+    let bmi = clamp(p.mass_kg / (stature_m * stature_m), &(13.0..=55.0));
+    Phenotype {
+        sex: p.sex,
+        age_years: clamp(p.age_years, &Phenotype::AGE_RANGE_YEARS),
+        stature_m,
+        mass_kg: clamp(bmi * stature_m * stature_m, &Phenotype::MASS_RANGE_KG),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stream, StreamPurpose};
+
+    fn stats(values: &[f32]) -> (f32, f32) {
+        let n = values.len() as f32;
+        let mean = values.iter().sum::<f32>() / n;
+        let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / (n - 1.0);
+        (mean, var.sqrt())
+    }
+
+    #[test]
+    fn ansur2_reproduces_the_survey_and_draws_are_seeded() {
+        for sex in Sex::ALL {
+            let mut rng = stream(3, StreamPurpose::Population, [0, 0, 0]);
+            let draws: Vec<Phenotype> = (0..4000)
+                .map(|_| Population::Ansur2.sample(sex, &mut rng))
+                .collect();
+            let (mh, sh) = stats(&draws.iter().map(|p| p.stature_m).collect::<Vec<_>>());
+            let (mm, sm) = stats(&draws.iter().map(|p| p.mass_kg).collect::<Vec<_>>());
+            let means = AnsurMeans::of(sex);
+            let (sd_h, sd_m, _) = ansur_spread(sex);
+            assert!((mh - means.stature_m).abs() < 0.005, "{sex:?} {mh}");
+            assert!((sh / sd_h - 1.0).abs() < 0.08, "{sex:?} {sh}");
+            assert!((mm - means.mass_kg).abs() < 1.0, "{sex:?} {mm}");
+            assert!((sm / sd_m - 1.0).abs() < 0.1, "{sex:?} {sm}");
+            assert!(draws.iter().all(|p| p.validate().is_ok()));
+        }
+        let a = Population::Civilian.sample(
+            Sex::Male,
+            &mut stream(9, StreamPurpose::Population, [1, 0, 0]),
+        );
+        let b = Population::Civilian.sample(
+            Sex::Male,
+            &mut stream(9, StreamPurpose::Population, [1, 0, 0]),
+        );
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn children_grow_and_civilians_spread_wider() {
+        let mut rng = stream(4, StreamPurpose::Population, [0, 0, 0]);
+        let kids: Vec<Phenotype> = (0..2000)
+            .map(|_| Population::Children.sample(Sex::Female, &mut rng))
+            .collect();
+        assert!(kids
+            .iter()
+            .all(|p| (4.0..18.0).contains(&p.age_years) && p.validate().is_ok()));
+        let young: Vec<f32> = kids
+            .iter()
+            .filter(|p| p.age_years < 5.0)
+            .map(|p| p.stature_m)
+            .collect();
+        let teens: Vec<f32> = kids
+            .iter()
+            .filter(|p| p.age_years > 16.0)
+            .map(|p| p.stature_m)
+            .collect();
+        assert!((stats(&young).0 - 1.05).abs() < 0.04, "{}", stats(&young).0);
+        assert!(stats(&teens).0 > 1.58);
+        let civ: Vec<f32> = (0..4000)
+            .map(|_| Population::Civilian.sample(Sex::Male, &mut rng))
+            .filter(|p| p.age_years >= 18.0)
+            .map(|p| p.mass_kg)
+            .collect();
+        assert!(stats(&civ).1 > 14.2 * 1.15);
+        assert_eq!(Population::from_name("ansur2"), Some(Population::Ansur2));
+        assert_eq!(Population::from_name("nope"), None);
+    }
+}

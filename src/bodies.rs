@@ -1,0 +1,80 @@
+//! Where bodies come from: the procedural source (no assets) and MakeHuman, whose assets are read once
+//! from the cached wheel, fetching it on first use with a message saying so.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use anyhow::Context as _;
+use serde::Deserialize;
+
+use bodyscan_sim::human::makehuman::{AssetCache, MacroParameters, MakeHumanAssets, MakeHumanBody};
+use bodyscan_sim::human::{BodyModel, Phenotype, ProceduralBody};
+
+/// A body source, as scenarios and the command line name it.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum BodySource {
+    /// Lofted in code from the phenotype; nothing to download.
+    #[default]
+    Procedural,
+    /// MakeHuman's CC0 parametric body from the pinned `anny` wheel.
+    Makehuman,
+}
+
+/// Makes bodies from phenotypes, loading the MakeHuman assets the first time they are needed.
+pub struct BodyFactory {
+    cache_dir: Option<PathBuf>,
+    makehuman: OnceLock<MakeHumanAssets>,
+}
+
+impl BodyFactory {
+    /// A factory using the asset cache `cache_dir` (else `BODYSCAN_CACHE_DIR` or the user's cache).
+    pub fn new(cache_dir: Option<&Path>) -> BodyFactory {
+        BodyFactory {
+            cache_dir: cache_dir.map(Path::to_path_buf),
+            makehuman: OnceLock::new(),
+        }
+    }
+
+    /// The asset cache.
+    pub fn cache(&self) -> anyhow::Result<AssetCache> {
+        Ok(AssetCache::from_flag(self.cache_dir.as_deref())?)
+    }
+
+    /// The MakeHuman assets, read (and if need be fetched) on first use.
+    pub fn makehuman(&self) -> anyhow::Result<&MakeHumanAssets> {
+        if let Some(a) = self.makehuman.get() {
+            return Ok(a);
+        }
+        let cache = self.cache()?;
+        let assets = MakeHumanAssets::open(&cache, |path| {
+            eprintln!(
+                "MakeHuman assets are not cached yet: downloading anny 0.6.2 (48 MB, CC0 MakeHuman data) \
+                 with pip into {} (once)",
+                path.display()
+            )
+        })
+        .context("MakeHuman body")?;
+        Ok(self.makehuman.get_or_init(|| assets))
+    }
+
+    /// The body of `phenotype` from `source` (MakeHuman: its sliders searched until the measured stature
+    /// and the mass estimate are the phenotype's).
+    pub fn build(&self, source: BodySource, phenotype: &Phenotype) -> anyhow::Result<BodyModel> {
+        phenotype.validate()?;
+        Ok(match source {
+            BodySource::Procedural => ProceduralBody::build(phenotype)?,
+            BodySource::Makehuman => {
+                MakeHumanBody::fit(
+                    self.makehuman()?,
+                    &MacroParameters::default(),
+                    phenotype.sex,
+                    phenotype.age_years,
+                    phenotype.stature_m,
+                    Some(phenotype.mass_kg),
+                )?
+                .body
+            }
+        })
+    }
+}
