@@ -10,6 +10,7 @@ use anyhow::Context as _;
 use bodyscan_sensors::{LidarCaster, ScanSettings, Sweep};
 use bodyscan_sim::time::seconds_from_nanos;
 
+use crate::bodies::BodyFactory;
 use crate::setup::Setup;
 
 /// Sweeps timed for the rays/s figure.
@@ -204,4 +205,97 @@ fn write_file(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     f.write_all(bytes)
         .with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
+}
+
+/// `bodyscan bench --body`: the cost of MakeHuman bodies on one core — building one from macro
+/// parameters, fitting one to a stature and mass, and posing it with a BVH refit — next to the
+/// procedural body's.
+pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
+    use bodyscan_sim::human::makehuman::{MacroParameters, MakeHumanBody};
+    use bodyscan_sim::human::{walking_pose, Phenotype, ProceduralBody, Sex};
+    use bodyscan_sim::world::{Motion, Person, PosedPerson};
+    use rand::Rng as _;
+
+    let started = Instant::now();
+    let assets = factory.makehuman()?;
+    println!(
+        "MakeHuman assets: {} macro targets, {} bones, skin {} vertices / {} triangles, loaded in {:.2} s",
+        assets.targets().len(),
+        assets.rig().bones.len(),
+        assets.skin_size().0,
+        assets.skin_size().1,
+        started.elapsed().as_secs_f64()
+    );
+    let one_core = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    one_core.install(|| -> anyhow::Result<()> {
+        let mut rng = bodyscan_sim::rng::stream(0, bodyscan_sim::rng::StreamPurpose::Population, [7, 0, 0]);
+        let params: Vec<MacroParameters> = (0..40)
+            .map(|_| MacroParameters {
+                gender: rng.random(),
+                age: rng.random_range(0.06..1.0),
+                muscle: rng.random(),
+                weight: rng.random(),
+                height: rng.random(),
+                proportions: rng.random(),
+                african: rng.random(),
+                asian: rng.random(),
+                caucasian: rng.random(),
+                breast_size: rng.random(),
+                breast_firmness: rng.random(),
+            })
+            .collect();
+        let _ = MakeHumanBody::build(assets, &params[0]);
+        let t = Instant::now();
+        for p in &params {
+            std::hint::black_box(MakeHumanBody::build(assets, p));
+        }
+        let build_ms = t.elapsed().as_secs_f64() * 1e3 / params.len() as f64;
+        println!("building a MakeHuman body from parameters, one core: {build_ms:.2} ms");
+
+        let requests: Vec<(Sex, f32, f32, f32)> = (0..20)
+            .map(|i| {
+                let sex = if i % 2 == 0 { Sex::Female } else { Sex::Male };
+                (sex, rng.random_range(20.0..70.0), rng.random_range(1.55..1.90), rng.random_range(55.0..95.0))
+            })
+            .collect();
+        let t = Instant::now();
+        let mut bodies = Vec::new();
+        for &(sex, age, stature, mass) in &requests {
+            let fit = MakeHumanBody::fit(assets, &MacroParameters::default(), sex, age, stature, Some(mass))?;
+            bodies.push(fit.body);
+        }
+        println!(
+            "fitting a MakeHuman body to a stature and mass (search + build), one core: {:.2} ms",
+            t.elapsed().as_secs_f64() * 1e3 / requests.len() as f64
+        );
+
+        let procedural = ProceduralBody::build(&Phenotype::average(Sex::Male))?;
+        for (label, body) in [("MakeHuman", bodies.swap_remove(0)), ("procedural", procedural)] {
+            let triangles = body.triangle_count();
+            let t = Instant::now();
+            let person = Person::new(
+                1,
+                std::sync::Arc::new(body),
+                Motion::Standing { position: glam::Vec2::ZERO, yaw_rad: 0.0 },
+                0.5,
+                0.4,
+            );
+            let bvh_ms = t.elapsed().as_secs_f64() * 1e3;
+            let stature = person.body.phenotype.stature_m;
+            let mut spare = None;
+            let n = 200;
+            let t = Instant::now();
+            for k in 0..n {
+                let mut state = person.state_at(0);
+                state.pose = walking_pose(k as f32 / n as f32, 1.4, stature);
+                let posed = PosedPerson::from_state_reusing(0, &person, 0, state, spare.take());
+                spare = Some(std::hint::black_box(posed));
+            }
+            println!(
+                "{label} body ({triangles} triangles): first BVH build {bvh_ms:.2} ms; posing it and refitting its BVH, one core: {:.3} ms",
+                t.elapsed().as_secs_f64() * 1e3 / n as f64
+            );
+        }
+        Ok(())
+    })
 }

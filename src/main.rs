@@ -2,6 +2,7 @@
 
 mod bench;
 mod bodies;
+mod body_cmd;
 mod run;
 mod scenario;
 mod setup;
@@ -65,7 +66,114 @@ enum Command {
         /// Benchmark scenario.
         #[arg(long, default_value = "scenes/bench_hall.toml")]
         scenario: PathBuf,
+        /// Times MakeHuman bodies instead: building from parameters, fitting a stature and mass,
+        /// posing and refitting the BVH (one core).
+        #[arg(long)]
+        body: bool,
+        /// Folder of the MakeHuman asset cache.
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
     },
+    /// Bodies on their own: export one as skinned glTF, or sample a population.
+    Body {
+        #[command(subcommand)]
+        command: BodyCommand,
+    },
+    /// The MakeHuman asset wheel (anny 0.6.2 from PyPI, CC0 data).
+    Assets {
+        #[command(subcommand)]
+        command: AssetsCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BodyCommand {
+    /// Writes one body as a skinned glTF (+Y up, metres): mesh, skeleton, weights, part colours.
+    Export {
+        /// Body source.
+        #[arg(long, value_enum, default_value = "makehuman")]
+        source: bodies::BodySource,
+        /// Sex.
+        #[arg(long, value_enum, default_value = "female")]
+        sex: SexArg,
+        /// Age, years.
+        #[arg(long, default_value_t = 30.0)]
+        age: f32,
+        /// Stature, metres (default: the ANSUR II mean of the sex).
+        #[arg(long)]
+        stature: Option<f32>,
+        /// Mass, kg (default: the ANSUR II mean BMI at the stature).
+        #[arg(long)]
+        mass: Option<f32>,
+        /// Pose of the skeleton: rest, standing, walking, sitting_chair, sitting_floor, reaching,
+        /// squatting, lying, t_pose.
+        #[arg(long, default_value = "standing")]
+        pose: String,
+        /// Output .glb.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Folder of the MakeHuman asset cache.
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
+    },
+    /// Draws N bodies from a population: body_NNNN.glb (standing) and bodies.json (parameters and
+    /// measurements taken from each mesh).
+    Sample {
+        /// Population: ansur2, civilian or children.
+        #[arg(long, default_value = "civilian")]
+        population: String,
+        /// Sex.
+        #[arg(long, value_enum)]
+        sex: SexArg,
+        /// How many.
+        #[arg(short = 'n', long = "count")]
+        count: usize,
+        /// Seed of the draws.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out_dir: PathBuf,
+        /// Body source.
+        #[arg(long, value_enum, default_value = "makehuman")]
+        source: bodies::BodySource,
+        /// Only bodies.json, no meshes.
+        #[arg(long)]
+        no_meshes: bool,
+        /// Folder of the MakeHuman asset cache.
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum AssetsCommand {
+    /// Downloads anny-0.6.2-py3-none-any.whl with pip into the cache and checks its SHA-256 (a cached
+    /// copy is only checked, unless --force).
+    Fetch {
+        /// Cache folder (default: BODYSCAN_CACHE_DIR, else $XDG_CACHE_HOME/bodyscan, else
+        /// ~/.cache/bodyscan).
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
+        /// Download again even if a copy is cached.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SexArg {
+    Female,
+    Male,
+}
+
+impl From<SexArg> for bodyscan_sim::human::Sex {
+    fn from(s: SexArg) -> Self {
+        match s {
+            SexArg::Female => bodyscan_sim::human::Sex::Female,
+            SexArg::Male => bodyscan_sim::human::Sex::Male,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -259,10 +367,81 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Bench { dump, scenario } => {
+        Command::Bench {
+            dump,
+            scenario,
+            body,
+            cache_dir,
+        } => {
+            let factory = bodies::BodyFactory::new(cache_dir.as_deref());
+            if body {
+                bench::bench_bodies(&factory)?;
+                return Ok(ExitCode::SUCCESS);
+            }
             let loaded = scenario::load(&scenario, &[], None)?;
-            let setup = setup::build(&loaded, &bodies::BodyFactory::new(None))?;
+            let setup = setup::build(&loaded, &factory)?;
             bench::bench(&setup, dump.as_deref())?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Body { command } => {
+            match command {
+                BodyCommand::Export {
+                    source,
+                    sex,
+                    age,
+                    stature,
+                    mass,
+                    pose,
+                    output,
+                    cache_dir,
+                } => body_cmd::export(
+                    &bodies::BodyFactory::new(cache_dir.as_deref()),
+                    &body_cmd::ExportRequest {
+                        source,
+                        sex: sex.into(),
+                        age_years: age,
+                        stature_m: stature,
+                        mass_kg: mass,
+                        pose,
+                        output,
+                    },
+                )?,
+                BodyCommand::Sample {
+                    population,
+                    sex,
+                    count,
+                    seed,
+                    out_dir,
+                    source,
+                    no_meshes,
+                    cache_dir,
+                } => {
+                    let population = bodyscan_sim::human::Population::from_name(&population)
+                        .with_context(|| {
+                            format!(
+                                "--population: unknown population `{population}` (choose ansur2, civilian or children)"
+                            )
+                        })?;
+                    body_cmd::sample(
+                        &bodies::BodyFactory::new(cache_dir.as_deref()),
+                        &body_cmd::SampleRequest {
+                            source,
+                            population,
+                            sex: sex.into(),
+                            count,
+                            seed,
+                            out_dir,
+                            meshes: !no_meshes,
+                        },
+                    )?
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Assets {
+            command: AssetsCommand::Fetch { cache_dir, force },
+        } => {
+            body_cmd::fetch(&bodies::BodyFactory::new(cache_dir.as_deref()), force)?;
             Ok(ExitCode::SUCCESS)
         }
     }

@@ -571,3 +571,149 @@ fn bad_pan_scanners_are_rejected_with_the_key_and_the_fix() {
         &["`pan_utm` is used"],
     );
 }
+
+#[test]
+fn body_export_writes_a_skinned_gltf_that_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    for (source, pose) in [("makehuman", "walking"), ("procedural", "t_pose")] {
+        let out = dir.path().join(format!("{source}.glb"));
+        let o = run(
+            &[
+                "body",
+                "export",
+                "--source",
+                source,
+                "--sex",
+                "male",
+                "--stature",
+                "1.84",
+                "--mass",
+                "84",
+                "--pose",
+                pose,
+                "-o",
+                out.to_str().unwrap(),
+            ],
+            None,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let (doc, buffers, _) = gltf::import(&out).unwrap();
+        let skin = doc.skins().next().unwrap();
+        assert_eq!(skin.joints().count(), 21);
+        assert_eq!(skin.joints().nth(6).unwrap().name(), Some("left_elbow"));
+        let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+        let reader = prim.reader(|b| Some(&buffers[b.index()]));
+        let weights: Vec<[f32; 4]> = reader.read_weights(0).unwrap().into_f32().collect();
+        assert!(weights
+            .iter()
+            .all(|w| (w.iter().sum::<f32>() - 1.0).abs() < 1e-5));
+        // glTF axes: +Y up, so the highest point is the stature.
+        let top = reader
+            .read_positions()
+            .unwrap()
+            .map(|p| p[1])
+            .fold(f32::MIN, f32::max);
+        assert!((top - 1.84).abs() < 0.01, "{source}: top at {top}");
+        assert!(reader.read_colors(0).is_some());
+        assert!(prim.attributes().any(|(s, _)| s.to_string() == "_PART"));
+    }
+    let o = run(
+        &[
+            "body",
+            "export",
+            "--stature",
+            "3.1",
+            "-o",
+            dir.path().join("x.glb").to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("stature"), "{}", stderr(&o));
+    let o = run(
+        &[
+            "body",
+            "export",
+            "--pose",
+            "dancing",
+            "-o",
+            dir.path().join("x.glb").to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("unknown pose"), "{}", stderr(&o));
+}
+
+#[test]
+fn body_sample_reproduces_ansur_and_is_deterministic() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = |sex: &str, name: &str, threads: usize| -> serde_json::Value {
+        let out = dir.path().join(name);
+        let o = run(
+            &[
+                "body",
+                "sample",
+                "--population",
+                "ansur2",
+                "--sex",
+                sex,
+                "-n",
+                "40",
+                "--seed",
+                "11",
+                "--out-dir",
+                out.to_str().unwrap(),
+                "--no-meshes",
+            ],
+            Some(threads),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        serde_json::from_str(&std::fs::read_to_string(out.join("bodies.json")).unwrap()).unwrap()
+    };
+    // ANSUR II: stature, bideltoid breadth (m).
+    for (sex, stature, bideltoid) in [("female", 1.629, 0.450), ("male", 1.756, 0.510)] {
+        let v = json(sex, sex, 2);
+        let s = &v["summary"];
+        let mean = |k: &str| s[k]["mean"].as_f64().unwrap();
+        assert!(
+            (mean("stature_m") - stature).abs() < 0.02,
+            "{sex}: {}",
+            mean("stature_m")
+        );
+        assert!(
+            (mean("bideltoid_breadth_m") - bideltoid).abs() < 0.03,
+            "{sex}: {}",
+            mean("bideltoid_breadth_m")
+        );
+        for b in v["bodies"].as_array().unwrap() {
+            let measured = b["measured"]["stature_m"].as_f64().unwrap();
+            let drawn = b["drawn"]["stature_m"].as_f64().unwrap();
+            assert!((measured - drawn).abs() < 0.01);
+        }
+        if sex == "female" {
+            assert_eq!(v["bodies"], json(sex, "again", 1)["bodies"]);
+        }
+    }
+    let o = run(
+        &[
+            "body",
+            "sample",
+            "--population",
+            "martians",
+            "--sex",
+            "male",
+            "-n",
+            "1",
+            "--out-dir",
+            dir.path().join("m").to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("ansur2, civilian or children"),
+        "{}",
+        stderr(&o)
+    );
+}

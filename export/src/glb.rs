@@ -86,8 +86,12 @@ pub fn write_glb(
     let positions_len = n * 12;
     let indices_len = triangles.len() * 12;
     let bin_len = positions_len + indices_len; // both multiples of 4
-    let too_big = || ExportError::invalid(path, "mesh too large for one GLB (4 GiB)");
-    let bin_len_u32 = u32::try_from(bin_len).map_err(|_| too_big())?;
+    if u32::try_from(bin_len).is_err() {
+        return Err(ExportError::invalid(
+            path,
+            "mesh too large for one GLB (4 GiB)",
+        ));
+    }
 
     // f32 → f64 is exact, so min/max match the stored floats bit for bit, as glTF requires.
     let to_f64 = |v: glam::Vec3| [f64::from(v.x), f64::from(v.y), f64::from(v.z)];
@@ -118,16 +122,40 @@ pub fn write_glb(
         ],
         "buffers": [{ "byteLength": bin_len }]
     });
-    let mut json_bytes = serde_json::to_vec(&document).map_err(|source| ExportError::Json {
+    let mut bin = Vec::with_capacity(bin_len);
+    for p in &converted {
+        for c in p.to_array() {
+            bin.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    for t in triangles {
+        for v in t {
+            bin.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    debug_assert_eq!(bin.len(), bin_len);
+    write_glb_bytes(path, &document, bin)
+}
+
+/// Writes a GLB of `document` (JSON chunk) and `bin` (binary chunk, already 4-byte padded where its
+/// views need it) to `<path>.partial`, then renames it to `path`.
+pub(crate) fn write_glb_bytes(
+    path: &Path,
+    document: &serde_json::Value,
+    mut bin: Vec<u8>,
+) -> Result<(), ExportError> {
+    let mut json_bytes = serde_json::to_vec(document).map_err(|source| ExportError::Json {
         path: path.to_path_buf(),
         source,
     })?;
     // The JSON chunk is padded with spaces, the binary chunk with zeros (glTF 2.0 §4.4.3).
     json_bytes.resize(padded(json_bytes.len()), b' ');
-
-    let total = 12 + 8 + json_bytes.len() + 8 + bin_len;
+    bin.resize(padded(bin.len()), 0);
+    let too_big = || ExportError::invalid(path, "mesh too large for one GLB (4 GiB)");
+    let total = 12 + 8 + json_bytes.len() + 8 + bin.len();
     let total_u32 = u32::try_from(total).map_err(|_| too_big())?;
     let json_len_u32 = u32::try_from(json_bytes.len()).map_err(|_| too_big())?;
+    let bin_len_u32 = u32::try_from(bin.len()).map_err(|_| too_big())?;
 
     let mut out = Vec::with_capacity(total);
     out.extend_from_slice(GLB_MAGIC);
@@ -138,16 +166,7 @@ pub fn write_glb(
     out.extend_from_slice(&json_bytes);
     out.extend_from_slice(&bin_len_u32.to_le_bytes());
     out.extend_from_slice(&CHUNK_BIN.to_le_bytes());
-    for p in &converted {
-        for c in p.to_array() {
-            out.extend_from_slice(&c.to_le_bytes());
-        }
-    }
-    for t in triangles {
-        for v in t {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-    }
+    out.extend_from_slice(&bin);
     debug_assert_eq!(out.len(), total);
 
     let mut partial = path.as_os_str().to_os_string();

@@ -30,6 +30,7 @@ mod inspect;
 pub mod labels;
 mod pan;
 mod recorder;
+mod skinned;
 
 pub use cloud::{CloudPoint, POINT_FIELDS, POINT_STRIDE_BYTES};
 pub use error::ExportError;
@@ -45,3 +46,4 @@ pub use recorder::{
     points_topic, ChunkCompression, FrameTransformRecord, PersonGeometry, Recorder,
     RecorderOptions, RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
+pub use skinned::{write_skinned_glb, SkinJoint, SkinnedMesh};

@@ -94,6 +94,13 @@ impl BodyModel {
         self.triangles.len()
     }
 
+    /// Volume enclosed by the rest-pose skin, m³ (divergence theorem over the outward-wound triangles):
+    /// exact for one closed skin such as MakeHuman's; the procedural body's overlapping pieces count
+    /// their overlaps twice.
+    pub fn volume_m3(&self) -> f32 {
+        volume_m3(&self.positions, &self.triangles)
+    }
+
     /// Smallest and largest corner of the rest-pose skin's bounding box, body frame.
     pub fn bounds_rest(&self) -> (Vec3, Vec3) {
         self.positions.iter().fold(
@@ -101,4 +108,16 @@ impl BodyModel {
             |(lo, hi), &p| (lo.min(p), hi.max(p)),
         )
     }
+}
+
+/// Volume enclosed by a closed, outward-wound triangle mesh, m³.
+pub(crate) fn volume_m3(positions: &[Vec3], triangles: &[[u32; 3]]) -> f32 {
+    let sum: f64 = triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            f64::from(a.dot(b.cross(c)))
+        })
+        .sum();
+    (sum / 6.0) as f32
 }

@@ -5,7 +5,7 @@ use glam::{Affine3A, Quat, Vec3};
 
 use super::targets::MacroParameters;
 use super::{MakeHumanAssets, MakeHumanError};
-use crate::human::body::BodyModel;
+use crate::human::body::{volume_m3, BodyModel};
 use crate::human::phenotype::{Phenotype, Sex};
 use crate::human::pose::{forward_kinematics, Pose};
 use crate::human::shape::vertex_normals;
@@ -272,18 +272,6 @@ fn fit_mass(
     };
     bulk(t, &mut p);
     *params = p;
-}
-
-/// Volume enclosed by a closed, outward-wound triangle mesh, m³ (divergence theorem).
-pub(crate) fn volume_m3(positions: &[Vec3], triangles: &[[u32; 3]]) -> f32 {
-    let sum: f64 = triangles
-        .iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|i| positions[i as usize]);
-            f64::from(a.dot(b.cross(c)))
-        })
-        .sum();
-    (sum / 6.0) as f32
 }
 
 /// The pose that turns each arm, from the joints of MakeHuman's A-pose, so that the upper arm, the

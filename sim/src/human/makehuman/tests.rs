@@ -142,7 +142,7 @@ fn assert_sound(body: &BodyModel) {
         assert!(body.vertex_parts.contains(&part), "no {part:?}");
     }
     // Closed and wound outwards: a positive volume near the mass estimate.
-    let volume = build::volume_m3(&body.positions, &body.triangles);
+    let volume = body.volume_m3();
     assert!(volume > 0.0 && (volume * WATER_DENSITY_KG_M3 - body.phenotype.mass_kg).abs() < 0.1);
     // Facing +x with the feet on the floor, the left hand at +y.
     let (lo, _) = body.bounds_rest();

@@ -1,0 +1,314 @@
+//! `bodyscan body export | sample` and `bodyscan assets fetch`: single bodies as skinned glTF, samples
+//! of a population with their measurements, and the asset download.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+use rayon::prelude::*;
+use serde_json::json;
+
+use bodyscan_export::{write_skinned_glb, SkinJoint, SkinnedMesh};
+use bodyscan_sim::human::makehuman::{assets, MacroParameters, MakeHumanBody, WATER_DENSITY_KG_M3};
+use bodyscan_sim::human::{
+    bideltoid_breadth_m, measure, posture_pose, standing_pose, walking_pose, AnsurMeans, BodyModel,
+    BodyPart, Joint, Phenotype, Population, Pose, PostureKind, Sex,
+};
+use bodyscan_sim::rng::{stream, StreamPurpose};
+
+use crate::bodies::{BodyFactory, BodySource};
+
+/// Poses `body export` knows.
+pub const POSE_NAMES: [&str; 9] = [
+    "rest",
+    "standing",
+    "walking",
+    "sitting_chair",
+    "sitting_floor",
+    "reaching",
+    "squatting",
+    "lying",
+    "t_pose",
+];
+
+/// The pose called `name` for `body`.
+pub fn named_pose(body: &BodyModel, name: &str) -> anyhow::Result<Pose> {
+    let posture = |kind| posture_pose(body, kind, 0.0);
+    Ok(match name {
+        "rest" => Pose::rest(),
+        "standing" => standing_pose(),
+        "walking" => walking_pose(0.25, 1.4, body.phenotype.stature_m),
+        "sitting_chair" => posture(PostureKind::SittingChair),
+        "sitting_floor" => posture(PostureKind::SittingFloor),
+        "reaching" => posture(PostureKind::Reaching),
+        "squatting" => posture(PostureKind::Squatting),
+        "lying" => posture(PostureKind::Lying),
+        "t_pose" => {
+            let mut pose = Pose::rest();
+            // Arms hang along −z at rest; a quarter turn about ±x raises each to its side.
+            let quarter = std::f32::consts::FRAC_PI_2;
+            pose.set(Joint::LeftShoulder, glam::Quat::from_rotation_x(quarter));
+            pose.set(Joint::RightShoulder, glam::Quat::from_rotation_x(-quarter));
+            pose
+        }
+        other => anyhow::bail!(
+            "--pose: unknown pose `{other}` (choose one of {})",
+            POSE_NAMES.join(", ")
+        ),
+    })
+}
+
+/// A colour per part id (0 = none), linear RGB, distinct for neighbouring parts and left/right.
+const PART_COLORS: [[f32; 3]; BodyPart::COUNT + 1] = [
+    [0.5, 0.5, 0.5],
+    [0.9, 0.75, 0.6],
+    [0.8, 0.6, 0.45],
+    [0.2, 0.4, 0.8],
+    [0.15, 0.15, 0.5],
+    [0.9, 0.3, 0.3],
+    [0.9, 0.6, 0.2],
+    [0.9, 0.9, 0.3],
+    [0.3, 0.8, 0.3],
+    [0.2, 0.7, 0.7],
+    [0.5, 0.9, 0.9],
+    [0.7, 0.2, 0.6],
+    [0.9, 0.4, 0.8],
+    [0.6, 0.3, 0.1],
+    [0.3, 0.6, 0.1],
+    [0.1, 0.5, 0.3],
+    [0.4, 0.2, 0.1],
+];
+
+/// Writes `body` in `pose` as a skinned glTF (mesh in the rest pose, skeleton posed).
+pub fn write_body_glb(path: &Path, body: &BodyModel, pose: &Pose) -> anyhow::Result<()> {
+    let joints: Vec<SkinJoint> = Joint::ALL
+        .iter()
+        .map(|&j| SkinJoint {
+            name: j.name().to_string(),
+            parent: j.parent().map(Joint::index),
+            rest_position: body.rest_joints[j.index()],
+            rotation: pose.rotation(j),
+            offset: if j.parent().is_none() {
+                pose.root_offset
+            } else {
+                glam::Vec3::ZERO
+            },
+        })
+        .collect();
+    let parts: Vec<u16> = body.vertex_parts.iter().map(|p| p.id()).collect();
+    write_skinned_glb(
+        path,
+        &SkinnedMesh {
+            positions: &body.positions,
+            normals: &body.normals,
+            triangles: &body.triangles,
+            joints: &joints,
+            skin_joints: &body.skin_joints,
+            skin_weights: &body.skin_weights,
+            parts: &parts,
+            part_colors: &PART_COLORS,
+        },
+    )?;
+    Ok(())
+}
+
+/// What `body export` was asked for.
+pub struct ExportRequest {
+    pub source: BodySource,
+    pub sex: Sex,
+    pub age_years: f32,
+    pub stature_m: Option<f32>,
+    pub mass_kg: Option<f32>,
+    pub pose: String,
+    pub output: PathBuf,
+}
+
+/// `bodyscan body export`.
+pub fn export(factory: &BodyFactory, r: &ExportRequest) -> anyhow::Result<()> {
+    let means = AnsurMeans::of(r.sex);
+    let stature_m = r.stature_m.unwrap_or(means.stature_m);
+    let phenotype = Phenotype {
+        sex: r.sex,
+        age_years: r.age_years,
+        stature_m,
+        mass_kg: r.mass_kg.unwrap_or(means.bmi() * stature_m * stature_m),
+    };
+    let body = factory.build(r.source, &phenotype)?;
+    let pose = named_pose(&body, &r.pose)?;
+    write_body_glb(&r.output, &body, &pose)?;
+    let m = measure(&body);
+    println!(
+        "{}: {} {} body, {} vertices, {} triangles, stature {:.3} m, mass estimate {:.1} kg, pose {}",
+        r.output.display(),
+        r.sex.name(),
+        match r.source {
+            BodySource::Procedural => "procedural",
+            BodySource::Makehuman => "MakeHuman",
+        },
+        body.vertex_count(),
+        body.triangle_count(),
+        m.stature_m,
+        body.volume_m3() * WATER_DENSITY_KG_M3,
+        r.pose
+    );
+    Ok(())
+}
+
+/// What `body sample` was asked for.
+pub struct SampleRequest {
+    pub source: BodySource,
+    pub population: Population,
+    pub sex: Sex,
+    pub count: usize,
+    pub seed: u64,
+    pub out_dir: PathBuf,
+    pub meshes: bool,
+}
+
+/// Mean and (sample) standard deviation.
+fn mean_sd(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    (mean, var.sqrt())
+}
+
+/// `bodyscan body sample`: `count` bodies drawn from the population (each from its own seeded stream,
+/// so body `i` is the same whatever the count or thread count), as `body_NNNN.glb` plus `bodies.json`.
+pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
+    std::fs::create_dir_all(&r.out_dir)
+        .with_context(|| format!("cannot create {}", r.out_dir.display()))?;
+    if r.source == BodySource::Makehuman {
+        factory.makehuman()?;
+    }
+    let sex_key = match r.sex {
+        Sex::Female => 0,
+        Sex::Male => 1,
+    };
+    let entries = (0..r.count)
+        .into_par_iter()
+        .map(|i| -> anyhow::Result<serde_json::Value> {
+            let mut rng = stream(
+                r.seed,
+                StreamPurpose::Population,
+                [i as u64, sex_key, r.population as u64],
+            );
+            let drawn = r.population.sample(r.sex, &mut rng);
+            let (body, makehuman) = match r.source {
+                BodySource::Procedural => {
+                    (factory.build(r.source, &drawn)?, serde_json::Value::Null)
+                }
+                BodySource::Makehuman => {
+                    let fit = MakeHumanBody::fit(
+                        factory.makehuman()?,
+                        &MacroParameters::default(),
+                        drawn.sex,
+                        drawn.age_years,
+                        drawn.stature_m,
+                        Some(drawn.mass_kg),
+                    )?;
+                    let extra = json!({ "parameters": fit.params, "scale": fit.scale });
+                    (fit.body, extra)
+                }
+            };
+            let file = format!("body_{i:04}.glb");
+            if r.meshes {
+                write_body_glb(&r.out_dir.join(&file), &body, &standing_pose())?;
+            }
+            let m = measure(&body);
+            Ok(json!({
+                "index": i,
+                "file": if r.meshes { json!(file) } else { serde_json::Value::Null },
+                "sex": r.sex.name(),
+                "age_years": drawn.age_years,
+                "drawn": { "stature_m": drawn.stature_m, "mass_kg": drawn.mass_kg },
+                "makehuman": makehuman,
+                "measured": {
+                    "stature_m": m.stature_m,
+                    "biacromial_breadth_m": m.biacromial_breadth_m,
+                    "bideltoid_breadth_m": bideltoid_breadth_m(&body, &standing_pose()),
+                    "hip_breadth_m": m.hip_breadth_m,
+                    "chest_breadth_m": m.chest_breadth_m,
+                    "chest_depth_m": m.chest_depth_m,
+                    "mass_estimate_kg": body.volume_m3() * WATER_DENSITY_KG_M3,
+                },
+            }))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let column = |key: &str| -> Vec<f64> {
+        entries
+            .iter()
+            .filter_map(|e| e["measured"][key].as_f64())
+            .collect()
+    };
+    let mut summary = serde_json::Map::new();
+    for key in [
+        "stature_m",
+        "bideltoid_breadth_m",
+        "biacromial_breadth_m",
+        "hip_breadth_m",
+        "chest_depth_m",
+        "mass_estimate_kg",
+    ] {
+        let (mean, sd) = mean_sd(&column(key));
+        summary.insert(key.to_string(), json!({ "mean": mean, "sd": sd }));
+    }
+    let document = json!({
+        "population": r.population.name(),
+        "sex": r.sex.name(),
+        "seed": r.seed,
+        "count": r.count,
+        "source": match r.source { BodySource::Procedural => "procedural", BodySource::Makehuman => "makehuman" },
+        "units": "metres and kilograms; measured on each body's mesh (bideltoid in the standing pose), \
+                  mass estimate = volume × 985 kg/m³",
+        "summary": summary,
+        "bodies": entries,
+    });
+    let path = r.out_dir.join("bodies.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&document)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let s = |k: &str| {
+        let v = &document["summary"][k];
+        (
+            v["mean"].as_f64().unwrap_or(f64::NAN),
+            v["sd"].as_f64().unwrap_or(f64::NAN),
+        )
+    };
+    let (h, hs) = s("stature_m");
+    let (d, ds) = s("bideltoid_breadth_m");
+    let (mass, mass_sd) = s("mass_estimate_kg");
+    println!(
+        "{}: {} {} bodies from `{}`: stature {:.4} ± {:.4} m, bideltoid {:.4} ± {:.4} m, mass estimate {:.1} ± {:.1} kg",
+        path.display(),
+        r.count,
+        r.sex.name(),
+        r.population.name(),
+        h,
+        hs,
+        d,
+        ds,
+        mass,
+        mass_sd
+    );
+    Ok(())
+}
+
+/// `bodyscan assets fetch`: downloads (or re-checks) the wheel.
+pub fn fetch(factory: &BodyFactory, force: bool) -> anyhow::Result<()> {
+    let cache = factory.cache()?;
+    let path = if force || !cache.has_wheel() {
+        eprintln!(
+            "downloading {} with pip into {}",
+            assets::WHEEL_REQUIREMENT,
+            cache.dir().display()
+        );
+        cache.fetch()?
+    } else {
+        cache.wheel(|_| {})?
+    };
+    println!(
+        "{}: SHA-256 {} (checked)",
+        path.display(),
+        assets::WHEEL_SHA256
+    );
+    Ok(())
+}
