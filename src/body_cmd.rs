@@ -11,7 +11,7 @@ use bodyscan_export::{write_skinned_glb, SkinJoint, SkinnedMesh};
 use bodyscan_sim::human::makehuman::{assets, MacroParameters, MakeHumanBody, WATER_DENSITY_KG_M3};
 use bodyscan_sim::human::{
     bideltoid_breadth_m, measure, posture_pose, standing_pose, walking_pose, AnsurMeans, BodyModel,
-    BodyPart, Joint, Phenotype, Population, Pose, PostureKind, Sex,
+    BodyPart, Joint, Looks, Phenotype, Population, Pose, PostureKind, Sex,
 };
 use bodyscan_sim::rng::{stream, StreamPurpose};
 
@@ -58,7 +58,7 @@ pub fn named_pose(body: &BodyModel, name: &str) -> anyhow::Result<Pose> {
 }
 
 /// A colour per part id (0 = none), linear RGB, distinct for neighbouring parts and left/right.
-const PART_COLORS: [[f32; 3]; BodyPart::COUNT + 1] = [
+const PART_COLORS: [[f32; 3]; BodyPart::MAX_ID as usize + 1] = [
     [0.5, 0.5, 0.5],
     [0.9, 0.75, 0.6],
     [0.8, 0.6, 0.45],
@@ -76,6 +76,12 @@ const PART_COLORS: [[f32; 3]; BodyPart::COUNT + 1] = [
     [0.3, 0.6, 0.1],
     [0.1, 0.5, 0.3],
     [0.4, 0.2, 0.1],
+    // Worn: hair, skirt, coat, backpack, bag.
+    [0.25, 0.15, 0.05],
+    [0.6, 0.1, 0.4],
+    [0.35, 0.35, 0.4],
+    [0.1, 0.3, 0.1],
+    [0.5, 0.35, 0.2],
 ];
 
 /// Writes `body` in `pose` as a skinned glTF (mesh in the rest pose, skeleton posed).
@@ -119,6 +125,7 @@ pub struct ExportRequest {
     pub stature_m: Option<f32>,
     pub mass_kg: Option<f32>,
     pub pose: String,
+    pub looks: Looks,
     pub output: PathBuf,
 }
 
@@ -132,10 +139,11 @@ pub fn export(factory: &BodyFactory, r: &ExportRequest) -> anyhow::Result<()> {
         stature_m,
         mass_kg: r.mass_kg.unwrap_or(means.bmi() * stature_m * stature_m),
     };
-    let body = factory.build(r.source, &phenotype)?;
+    let undressed = factory.build(r.source, &phenotype)?;
+    let body = r.looks.dress(&undressed);
     let pose = named_pose(&body, &r.pose)?;
     write_body_glb(&r.output, &body, &pose)?;
-    let m = measure(&body);
+    let m = measure(&undressed);
     println!(
         "{}: {} {} body, {} vertices, {} triangles, stature {:.3} m, mass estimate {:.1} kg, pose {}",
         r.output.display(),
@@ -147,7 +155,7 @@ pub fn export(factory: &BodyFactory, r: &ExportRequest) -> anyhow::Result<()> {
         body.vertex_count(),
         body.triangle_count(),
         m.stature_m,
-        body.volume_m3() * WATER_DENSITY_KG_M3,
+        undressed.volume_m3() * WATER_DENSITY_KG_M3,
         r.pose
     );
     Ok(())
@@ -210,9 +218,22 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
                     (fit.body, extra)
                 }
             };
+            // Looks change the mesh written, not the measurements (those are of the body).
+            let looks = Looks::sample(
+                &drawn,
+                &mut stream(
+                    r.seed,
+                    StreamPurpose::Appearance,
+                    [i as u64, sex_key, r.population as u64],
+                ),
+            );
             let file = format!("body_{i:04}.glb");
             if r.meshes {
-                write_body_glb(&r.out_dir.join(&file), &body, &standing_pose())?;
+                write_body_glb(
+                    &r.out_dir.join(&file),
+                    &looks.dress(&body),
+                    &standing_pose(),
+                )?;
             }
             let m = measure(&body);
             Ok(json!({
@@ -222,6 +243,7 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
                 "age_years": drawn.age_years,
                 "drawn": { "stature_m": drawn.stature_m, "mass_kg": drawn.mass_kg },
                 "makehuman": makehuman,
+                "looks": looks,
                 "measured": {
                     "stature_m": m.stature_m,
                     "biacromial_breadth_m": m.biacromial_breadth_m,

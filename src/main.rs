@@ -109,6 +109,21 @@ enum BodyCommand {
         /// squatting, lying, t_pose.
         #[arg(long, default_value = "standing")]
         pose: String,
+        /// Hair volume: none, short, long.
+        #[arg(long, value_enum, default_value = "none")]
+        hair: HairArg,
+        /// Wears a skirt.
+        #[arg(long)]
+        skirt: bool,
+        /// Wears a loose coat.
+        #[arg(long)]
+        coat: bool,
+        /// Carries a backpack.
+        #[arg(long)]
+        backpack: bool,
+        /// Carries a shoulder bag.
+        #[arg(long)]
+        shoulder_bag: bool,
         /// Output .glb.
         #[arg(short, long)]
         output: PathBuf,
@@ -159,6 +174,13 @@ enum AssetsCommand {
         #[arg(long)]
         force: bool,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum HairArg {
+    None,
+    Short,
+    Long,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -392,6 +414,11 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     stature,
                     mass,
                     pose,
+                    hair,
+                    skirt,
+                    coat,
+                    backpack,
+                    shoulder_bag,
                     output,
                     cache_dir,
                 } => body_cmd::export(
@@ -403,6 +430,18 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                         stature_m: stature,
                         mass_kg: mass,
                         pose,
+                        looks: bodyscan_sim::human::Looks {
+                            hair: match hair {
+                                HairArg::None => bodyscan_sim::human::Hair::None,
+                                HairArg::Short => bodyscan_sim::human::Hair::Short,
+                                HairArg::Long => bodyscan_sim::human::Hair::Long,
+                            },
+                            skirt,
+                            coat,
+                            backpack,
+                            shoulder_bag,
+                            ..Default::default()
+                        },
                         output,
                     },
                 )?,

@@ -14,7 +14,8 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{
-    Arms, Exercise, Joint, Phenotype, PostureKind, PostureSchedule, PostureStyle, ScheduleStep, Sex,
+    Arms, Exercise, Joint, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle,
+    ScheduleStep, Sex,
 };
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
@@ -371,13 +372,15 @@ fn listed_person(
         },
         (None, None) => anyhow::bail!("a person needs position_m or walk"),
     };
+    let body = p.looks.dress(&bodies.build(p.source, &phenotype)?);
     Ok(Person::new(
         id,
-        Arc::new(bodies.build(p.source, &phenotype)?),
+        Arc::new(body),
         motion,
         p.skin_reflectance,
         p.clothing_reflectance,
-    ))
+    )
+    .with_looks(p.looks))
 }
 
 /// Draws `crowd.count` people from the seed. Positions are rejection-sampled; a crowd that does not fit
@@ -448,17 +451,27 @@ fn crowd_people(
         };
         let skin = rng.random_range(0.35..0.65);
         let clothing = rng.random_range(0.1..0.8);
-        people.push(Person::new(
-            first_id + k,
-            Arc::new(
-                bodies
-                    .build(crowd.source, &phenotype)
-                    .with_context(|| format!("crowd person {}", k + 1))?,
-            ),
-            motion,
-            skin,
-            clothing,
-        ));
+        let looks = if crowd.looks {
+            Looks::sample(
+                &phenotype,
+                &mut stream(seed, StreamPurpose::Appearance, [u64::from(k), 1, 0]),
+            )
+        } else {
+            Looks::default()
+        };
+        let body = bodies
+            .build(crowd.source, &phenotype)
+            .with_context(|| format!("crowd person {}", k + 1))?;
+        people.push(
+            Person::new(
+                first_id + k,
+                Arc::new(looks.dress(&body)),
+                motion,
+                skin,
+                clothing,
+            )
+            .with_looks(looks),
+        );
     }
     Ok(people)
 }

@@ -15,7 +15,7 @@
 //! | `time`      | 16     | FLOAT32 | seconds since the sweep's start                  |
 //! | `instance`  | 20     | UINT32  | 0 = background, else person id                   |
 //! | `ring`      | 24     | UINT16  | beam (laser) index                               |
-//! | `part`      | 26     | UINT16  | body part, 0 = none                              |
+//! | `part`      | 26     | UINT16  | body part 1–16, worn part 17–21, 0 = none         |
 
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::PackedElementField;

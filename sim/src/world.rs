@@ -8,8 +8,8 @@ use glam::{Affine3A, Vec2, Vec3};
 use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
 use crate::human::{
-    gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, FaceLandmarks, Joint, Pose,
-    PosedSkeleton, PostureKind, PostureSchedule,
+    gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, FaceLandmarks, Joint, Looks,
+    Pose, PosedSkeleton, PostureKind, PostureSchedule,
 };
 use crate::motion::PlanarPath;
 use crate::time::{seconds_from_nanos, Nanos};
@@ -121,6 +121,8 @@ pub struct Person {
     triangle_reflectance: Arc<[f32]>,
     /// Where the face keypoints sit on this body's head.
     pub face: FaceLandmarks,
+    /// What the person wears and carries (its reflectances; the geometry is in `body`).
+    pub looks: Looks,
 }
 
 /// A person's state at one instant.
@@ -166,14 +168,27 @@ impl Person {
             bvh,
             triangle_reflectance: Arc::from(Vec::new()),
             face,
+            looks: Looks::default(),
         };
-        person.triangle_reflectance = person
+        person.update_reflectance();
+        person
+    }
+
+    /// The same person wearing `looks` (a body already dressed with [`Looks::dress`]): sets the worn
+    /// parts' reflectances.
+    pub fn with_looks(mut self, looks: Looks) -> Person {
+        self.looks = looks;
+        self.update_reflectance();
+        self
+    }
+
+    fn update_reflectance(&mut self) {
+        self.triangle_reflectance = self
             .body
             .triangle_parts
             .iter()
-            .map(|&p| person.reflectance(p))
+            .map(|&p| self.reflectance(p))
             .collect();
-        person
     }
 
     /// State at `t_nanos`.
@@ -264,6 +279,9 @@ impl Person {
 
     /// Reflectance of a body part of this person.
     pub fn reflectance(&self, part: BodyPart) -> f32 {
+        if let Some(r) = self.looks.reflectance(part) {
+            return r;
+        }
         match part {
             BodyPart::Head | BodyPart::Neck | BodyPart::LeftHand | BodyPart::RightHand => {
                 self.skin_reflectance

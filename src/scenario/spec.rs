@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use bodyscan_sensors::RotatingLidarProfile;
-use bodyscan_sim::human::{Population, Sex};
+use bodyscan_sim::human::{Looks, Population, Sex};
 
 use crate::bodies::BodySource;
 
@@ -190,6 +190,10 @@ pub struct PersonSpec {
     /// sliders searched to the stature and mass).
     #[serde(default)]
     pub source: BodySource,
+    /// What the person wears and carries: `{ hair = "none" | "short" | "long", skirt, coat, backpack,
+    /// shoulder_bag, hair_reflectance, garment_reflectance, bag_reflectance }`; default nothing.
+    #[serde(default)]
+    pub looks: Looks,
     /// Standing height, metres; default the ANSUR II mean for the sex.
     #[serde(default)]
     pub stature_m: Option<f32>,
@@ -313,6 +317,9 @@ pub struct CrowdSpec {
     /// it, ANSUR II statures and BMIs at ages 18 – 70.
     #[serde(default)]
     pub population: Option<Population>,
+    /// Draw each member's looks (hair, skirt, coat, backpack, shoulder bag) from the seed.
+    #[serde(default)]
+    pub looks: bool,
     /// Corner of the area with the smallest x and y (world), metres.
     pub area_min_m: [f32; 2],
     /// Opposite corner, metres.
@@ -752,6 +759,14 @@ impl Scenario {
                 c.range(path.key("mass_kg"), m, 15.0, 250.0, " kg");
             }
             c.range(path.key("age_years"), p.age_years, 2.0, 100.0, " years");
+            let looks = path.key("looks");
+            for (key, value) in [
+                ("hair_reflectance", p.looks.hair_reflectance),
+                ("garment_reflectance", p.looks.garment_reflectance),
+                ("bag_reflectance", p.looks.bag_reflectance),
+            ] {
+                c.range(looks.key(key), value, 0.0, 1.0, "");
+            }
             c.range(
                 path.key("clothing_reflectance"),
                 p.clothing_reflectance,

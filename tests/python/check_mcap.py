@@ -111,7 +111,7 @@ def main(path):
                     fail(f"{channel.topic}: a miss carries an instance or a part")
                 on_people = ~miss & (points["instance"] != 0)
                 parts = points["part"][on_people]
-                if ((parts < 1) | (parts > 16)).any():
+                if ((parts < 1) | (parts > 21)).any():
                     fail(f"{channel.topic}: a person point without a body part")
                 ids, n = np.unique(points["instance"][on_people], return_counts=True)
                 per = Counter(dict(zip(ids.tolist(), n.tolist())))

@@ -15,6 +15,7 @@ mod body;
 mod gait;
 mod landmarks;
 mod loft;
+mod looks;
 pub mod makehuman;
 mod measure;
 mod phenotype;
@@ -33,6 +34,7 @@ pub use landmarks::{
     foot_contact, joint_angles_deg, segment_yaw_rad, FaceLandmarks, COCO17_NAMES,
     FOOT_CONTACT_TOLERANCE_M, JOINT_ANGLES,
 };
+pub use looks::{Hair, Looks};
 pub use measure::{bideltoid_breadth_m, measure, BodyMeasurements};
 pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
 pub use population::Population;

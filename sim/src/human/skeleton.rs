@@ -167,7 +167,8 @@ impl Joint {
     }
 }
 
-/// A labelled region of the skin. Ids run 1..=16; 0 is reserved for the background and is not a part.
+/// A labelled region of a person: ids 1..=16 are the skin's parts, 17..=21 what is worn or carried
+/// (`crate::human::Looks`); 0 is reserved for the background and is not a part.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[repr(u16)]
 pub enum BodyPart {
@@ -203,13 +204,35 @@ pub enum BodyPart {
     RightLowerLeg,
     /// Right foot.
     RightFoot,
+    /// Hair volume over the head.
+    Hair,
+    /// A skirt or dress.
+    Skirt,
+    /// A coat, sleeves included.
+    Coat,
+    /// A backpack.
+    Backpack,
+    /// A shoulder bag.
+    Bag,
 }
 
 impl BodyPart {
-    /// Number of parts.
+    /// Number of the skin's parts.
     pub const COUNT: usize = 16;
 
-    /// Every part in id order (`ALL[i].id() == i + 1`).
+    /// What is worn or carried, ids 17..=21.
+    pub const WORN: [BodyPart; 5] = [
+        BodyPart::Hair,
+        BodyPart::Skirt,
+        BodyPart::Coat,
+        BodyPart::Backpack,
+        BodyPart::Bag,
+    ];
+
+    /// Largest part id.
+    pub const MAX_ID: u16 = BodyPart::Bag as u16;
+
+    /// Every part of the skin in id order (`ALL[i].id() == i + 1`).
     pub const ALL: [BodyPart; BodyPart::COUNT] = [
         BodyPart::Head,
         BodyPart::Neck,
@@ -229,15 +252,19 @@ impl BodyPart {
         BodyPart::RightFoot,
     ];
 
-    /// Label id, 1..=16.
+    /// Label id, 1..=21.
     #[inline]
     pub const fn id(self) -> u16 {
         self as u16
     }
 
-    /// The part with label id `id`; `None` for 0 (background) and anything above 16.
+    /// The part with label id `id`; `None` for 0 (background) and anything above [`BodyPart::MAX_ID`].
     pub fn from_id(id: u16) -> Option<BodyPart> {
-        BodyPart::ALL.get(usize::from(id).wrapping_sub(1)).copied()
+        let index = usize::from(id).wrapping_sub(1);
+        BodyPart::ALL
+            .get(index)
+            .or_else(|| BodyPart::WORN.get(index.wrapping_sub(BodyPart::COUNT)))
+            .copied()
     }
 
     /// Label name, snake_case (e.g. `"left_lower_arm"`).
@@ -260,6 +287,11 @@ impl BodyPart {
             RightUpperLeg => "right_upper_leg",
             RightLowerLeg => "right_lower_leg",
             RightFoot => "right_foot",
+            Hair => "hair",
+            Skirt => "skirt",
+            Coat => "coat",
+            Backpack => "backpack",
+            Bag => "bag",
         }
     }
 }

@@ -89,9 +89,11 @@ fn joints_are_ordered_parents_first_and_named_uniquely() {
 #[test]
 fn body_part_ids_round_trip() {
     assert_eq!(BodyPart::from_id(0), None);
-    assert_eq!(BodyPart::from_id(17), None);
+    assert_eq!(BodyPart::from_id(22), None);
+    assert_eq!(BodyPart::from_id(17), Some(BodyPart::Hair));
+    assert_eq!(BodyPart::from_id(BodyPart::MAX_ID), Some(BodyPart::Bag));
     let mut names = BTreeSet::new();
-    for (i, part) in BodyPart::ALL.iter().enumerate() {
+    for (i, part) in BodyPart::ALL.iter().chain(&BodyPart::WORN).enumerate() {
         assert_eq!(usize::from(part.id()), i + 1);
         assert_eq!(BodyPart::from_id(part.id()), Some(*part));
         assert!(names.insert(part.name()));

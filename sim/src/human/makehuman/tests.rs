@@ -6,7 +6,9 @@ use std::sync::OnceLock;
 use glam::{Affine3A, Quat, Vec3};
 
 use super::*;
-use crate::human::{measure, BodyModel, BodyPart, Joint, Pose, Sex};
+use std::collections::BTreeSet;
+
+use crate::human::{measure, BodyModel, BodyPart, Hair, Joint, Looks, Pose, Sex};
 
 /// The assets, loaded once per test binary.
 pub(crate) fn assets() -> &'static MakeHumanAssets {
@@ -238,11 +240,30 @@ fn a_corrupted_wheel_is_rejected() {
 
 #[test]
 fn rays_at_a_makehuman_person_hit_every_part_and_nothing_inside() {
+    let all: BTreeSet<u16> = BodyPart::ALL.iter().map(|p| p.id()).collect();
+    let plain = fitted(Sex::Female, 35.0, 1.66, Some(64.0)).body;
+    assert_eq!(parts_hit(plain.clone(), Looks::default()), all);
+    // Dressed: the worn pieces are seen, with their own reflectance.
+    let looks = Looks {
+        hair: Hair::Long,
+        skirt: true,
+        coat: true,
+        backpack: true,
+        shoulder_bag: true,
+        bag_reflectance: 0.77,
+        ..Looks::default()
+    };
+    let seen = parts_hit(looks.dress(&plain), looks);
+    for part in BodyPart::WORN {
+        assert!(seen.contains(&part.id()), "{part:?} not seen");
+    }
+}
+
+/// Part ids hit by a dense grid of rays from the front and both sides of a standing person.
+fn parts_hit(body: BodyModel, looks: Looks) -> BTreeSet<u16> {
     use crate::world::{CastScene, Motion, Person, PosedPerson, StaticSceneBuilder};
-    use std::collections::BTreeSet;
     use std::sync::Arc;
 
-    let body = fitted(Sex::Female, 35.0, 1.66, Some(64.0)).body;
     let person = Person::new(
         1,
         Arc::new(body),
@@ -252,14 +273,16 @@ fn rays_at_a_makehuman_person_hit_every_part_and_nothing_inside() {
         },
         0.5,
         0.4,
-    );
+    )
+    .with_looks(looks);
     let posed = PosedPerson::new(0, &person, 0);
     let statics = StaticSceneBuilder::default().build();
     let scene = CastScene::new(&statics, [&posed]);
-    // A dense grid of rays from 3 m in front and from each side.
+    // A dense grid of rays from 3 m in front, behind and from each side.
     let mut parts = BTreeSet::new();
     for (origin_x, origin_y, dir) in [
         (3.0, 0.0, Vec3::NEG_X),
+        (-3.0, 0.0, Vec3::X),
         (0.0, 3.0, Vec3::NEG_Y),
         (0.0, -3.0, Vec3::Y),
     ] {
@@ -275,11 +298,13 @@ fn rays_at_a_makehuman_person_hit_every_part_and_nothing_inside() {
                 if let Some(hit) = scene.cast(&crate::Ray::new(origin, dir, 10.0)) {
                     assert!(hit.t.is_finite() && hit.t > 2.0, "hit at {} m", hit.t);
                     assert_eq!(hit.instance, 1);
+                    if hit.part == BodyPart::Bag.id() {
+                        assert_eq!(hit.reflectance, looks.bag_reflectance);
+                    }
                     parts.insert(hit.part);
                 }
             }
         }
     }
-    let all: BTreeSet<u16> = BodyPart::ALL.iter().map(|p| p.id()).collect();
-    assert_eq!(parts, all);
+    parts
 }
