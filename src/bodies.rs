@@ -8,7 +8,7 @@ use anyhow::Context as _;
 use serde::Deserialize;
 
 use bodyscan_sim::human::makehuman::{AssetCache, MacroParameters, MakeHumanAssets, MakeHumanBody};
-use bodyscan_sim::human::{BodyModel, Phenotype, ProceduralBody};
+use bodyscan_sim::human::{import_gltf_body, BodyModel, Phenotype, ProceduralBody};
 
 /// A body source, as scenarios and the command line name it.
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq, clap::ValueEnum)]
@@ -19,6 +19,19 @@ pub enum BodySource {
     Procedural,
     /// MakeHuman's CC0 parametric body from the pinned `anny` wheel.
     Makehuman,
+    /// A user-supplied skinned human in a glTF file (`body_file`).
+    Gltf,
+}
+
+impl BodySource {
+    /// Its name in scenarios and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            BodySource::Procedural => "procedural",
+            BodySource::Makehuman => "makehuman",
+            BodySource::Gltf => "gltf",
+        }
+    }
 }
 
 /// Makes bodies from phenotypes, loading the MakeHuman assets the first time they are needed.
@@ -75,6 +88,15 @@ impl BodyFactory {
                 )?
                 .body
             }
+            BodySource::Gltf => {
+                anyhow::bail!("a glTF body needs its file (`body_file` in a scenario)")
+            }
         })
+    }
+
+    /// The skinned human in the glTF file `path`, as a body of the phenotype's sex and age (its stature
+    /// and mass come from the file).
+    pub fn import(&self, path: &Path, phenotype: &Phenotype) -> anyhow::Result<BodyModel> {
+        Ok(import_gltf_body(path, phenotype.sex, phenotype.age_years)?)
     }
 }

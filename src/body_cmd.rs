@@ -148,10 +148,7 @@ pub fn export(factory: &BodyFactory, r: &ExportRequest) -> anyhow::Result<()> {
         "{}: {} {} body, {} vertices, {} triangles, stature {:.3} m, mass estimate {:.1} kg, pose {}",
         r.output.display(),
         r.sex.name(),
-        match r.source {
-            BodySource::Procedural => "procedural",
-            BodySource::Makehuman => "MakeHuman",
-        },
+        r.source.name(),
         body.vertex_count(),
         body.triangle_count(),
         m.stature_m,
@@ -183,6 +180,10 @@ fn mean_sd(values: &[f64]) -> (f64, f64) {
 /// `bodyscan body sample`: `count` bodies drawn from the population (each from its own seeded stream,
 /// so body `i` is the same whatever the count or thread count), as `body_NNNN.glb` plus `bodies.json`.
 pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        r.source != BodySource::Gltf,
+        "--source gltf: a sample is drawn from parameters; use procedural or makehuman"
+    );
     std::fs::create_dir_all(&r.out_dir)
         .with_context(|| format!("cannot create {}", r.out_dir.display()))?;
     if r.source == BodySource::Makehuman {
@@ -202,7 +203,7 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
             );
             let drawn = r.population.sample(r.sex, &mut rng);
             let (body, makehuman) = match r.source {
-                BodySource::Procedural => {
+                BodySource::Procedural | BodySource::Gltf => {
                     (factory.build(r.source, &drawn)?, serde_json::Value::Null)
                 }
                 BodySource::Makehuman => {
@@ -279,7 +280,7 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
         "sex": r.sex.name(),
         "seed": r.seed,
         "count": r.count,
-        "source": match r.source { BodySource::Procedural => "procedural", BodySource::Makehuman => "makehuman" },
+        "source": r.source.name(),
         "units": "metres and kilograms; measured on each body's mesh (bideltoid in the standing pose), \
                   mass estimate = volume × 985 kg/m³",
         "summary": summary,

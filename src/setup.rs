@@ -22,7 +22,7 @@ use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
-use crate::bodies::BodyFactory;
+use crate::bodies::{BodyFactory, BodySource};
 use crate::scenario::{
     ArmsName, CrowdSpec, EnvironmentKind, LoadedScenario, PanControlName, PersonSpec, PostureName,
     PostureStepSpec, WalkSpec,
@@ -128,7 +128,7 @@ pub fn build(loaded: &LoadedScenario, bodies: &BodyFactory) -> anyhow::Result<Se
     let mut people = Vec::new();
     for (i, p) in s.people.iter().enumerate() {
         people.push(
-            listed_person(p, i as u32 + 1, s.seed, bodies)
+            listed_person(p, i as u32 + 1, s.seed, bodies, &loaded.base_dir)
                 .with_context(|| format!("people[{i}]"))?,
         );
     }
@@ -332,6 +332,7 @@ fn listed_person(
     id: u32,
     seed: u64,
     bodies: &BodyFactory,
+    base_dir: &std::path::Path,
 ) -> anyhow::Result<Person> {
     let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
     let stature_m = p.stature_m.unwrap_or(mean_stature);
@@ -372,7 +373,11 @@ fn listed_person(
         },
         (None, None) => anyhow::bail!("a person needs position_m or walk"),
     };
-    let body = p.looks.dress(&bodies.build(p.source, &phenotype)?);
+    let body = match (p.source, &p.body_file) {
+        (BodySource::Gltf, Some(file)) => bodies.import(&base_dir.join(file), &phenotype)?,
+        _ => bodies.build(p.source, &phenotype)?,
+    };
+    let body = p.looks.dress(&body);
     Ok(Person::new(
         id,
         Arc::new(body),

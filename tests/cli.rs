@@ -717,3 +717,80 @@ fn body_sample_reproduces_ansur_and_is_deterministic() {
         stderr(&o)
     );
 }
+
+#[test]
+fn a_skinned_gltf_human_is_a_body_and_an_unriggable_one_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("person.glb");
+    let o = run(
+        &[
+            "body",
+            "export",
+            "--source",
+            "procedural",
+            "--sex",
+            "female",
+            "--stature",
+            "1.70",
+            "--pose",
+            "walking",
+            "-o",
+            glb.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = SMALL.replace(
+        "sex = \"female\"\nposition_m = [-2.0, 1.5]",
+        "sex = \"female\"\nsource = \"gltf\"\nbody_file = \"person.glb\"\nposition_m = [-2.0, 1.5]",
+    );
+    assert_ne!(text, SMALL);
+    let scenario = write(dir.path(), "gltf.toml", &text);
+    let out = dir.path().join("gltf.mcap");
+    let o = run_scenario(
+        &scenario,
+        &out,
+        &[
+            "--dump-world",
+            "0",
+            dir.path().join("w.glb").to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&out).unwrap();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != "/labels/people" {
+            continue;
+        }
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        let second = &v["people"][1];
+        let stature = second["stature_m"].as_f64().unwrap();
+        assert!((stature - 1.70).abs() < 0.01, "stature {stature}");
+        assert!(second["num_points"].as_u64().unwrap() > 100);
+        assert_eq!(second["foot_contact"]["left"], true);
+    }
+    // A mesh without a skin (the world dump) cannot be rigged; the error says why and what to do.
+    let bad = write(
+        dir.path(),
+        "bad.toml",
+        &text.replace("body_file = \"person.glb\"", "body_file = \"w.glb\""),
+    );
+    let o = run_scenario(&bad, &dir.path().join("bad.mcap"), &[], None);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(
+        err.contains("w.glb") && err.contains("no skinned mesh"),
+        "{err}"
+    );
+    // A missing file or a missing body_file are scenario errors naming the key.
+    let missing = write(
+        dir.path(),
+        "missing.toml",
+        &text.replace("body_file = \"person.glb\"\n", ""),
+    );
+    let o = run_scenario(&missing, &dir.path().join("m.mcap"), &[], None);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("body_file"), "{}", stderr(&o));
+}

@@ -46,4 +46,4 @@ pub use recorder::{
     points_topic, ChunkCompression, FrameTransformRecord, PersonGeometry, Recorder,
     RecorderOptions, RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
-pub use skinned::{write_skinned_glb, SkinJoint, SkinnedMesh};
+pub use skinned::{body_to_gltf, write_skinned_glb, SkinJoint, SkinnedMesh};

@@ -1,8 +1,9 @@
 //! Skinned binary glTF (`.glb`): a body's mesh, skeleton, skinning weights and per-vertex part labels,
 //! for Blender and any glTF viewer.
 //!
-//! Axes: the input is bodyscan's body frame (+Z up, metres); the file uses glTF's (+Y up, metres):
-//! (x, y, z) → (x, z, −y), and rotations q → C q C⁻¹ with C that same rotation (−90° about +X).
+//! Axes: the input is bodyscan's body frame (+Z up, facing +X, left +Y, metres); the file uses glTF's
+//! (+Y up, a character facing +Z with its left at +X, metres): (x, y, z) → (y, z, x), and rotations
+//! q → C q C⁻¹ with C that same rotation. Blender's importer then shows the body facing its front view.
 //!
 //! Layout: node 0 holds the mesh and skin 0; nodes 1… are the joints, in the order given (parents
 //! first), each translated from its parent by the rest offset and turned by its pose rotation, so a
@@ -14,8 +15,13 @@
 use glam::{Quat, Vec3};
 use serde_json::{json, Value};
 
-use crate::glb::{world_to_gltf, write_glb_bytes};
+use crate::glb::write_glb_bytes;
 use crate::ExportError;
+
+/// bodyscan body frame (+Z up, facing +X) → glTF character frame (+Y up, facing +Z).
+pub fn body_to_gltf(p: Vec3) -> Vec3 {
+    Vec3::new(p.y, p.z, p.x)
+}
 
 const COMPONENT_FLOAT: u32 = 5126;
 const COMPONENT_UNSIGNED_BYTE: u32 = 5121;
@@ -130,7 +136,7 @@ pub fn write_skinned_glb(path: &std::path::Path, mesh: &SkinnedMesh) -> Result<(
         }
     }
 
-    let converted: Vec<Vec3> = mesh.positions.iter().copied().map(world_to_gltf).collect();
+    let converted: Vec<Vec3> = mesh.positions.iter().copied().map(body_to_gltf).collect();
     let (min, max) = converted.iter().fold(
         (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
         |(lo, hi), &p| (lo.min(p), hi.max(p)),
@@ -151,7 +157,7 @@ pub fn write_skinned_glb(path: &std::path::Path, mesh: &SkinnedMesh) -> Result<(
         floats(
             mesh.normals
                 .iter()
-                .flat_map(|&v| world_to_gltf(v.normalize_or(Vec3::Z)).to_array()),
+                .flat_map(|&v| body_to_gltf(v.normalize_or(Vec3::Z)).to_array()),
         ),
         TARGET_ARRAY_BUFFER,
         json!({ "componentType": COMPONENT_FLOAT, "count": n, "type": "VEC3" }),
@@ -196,7 +202,7 @@ pub fn write_skinned_glb(path: &std::path::Path, mesh: &SkinnedMesh) -> Result<(
     let ibm = {
         let offset = buffer.bin.len();
         for j in mesh.joints {
-            let m = glam::Mat4::from_translation(-world_to_gltf(j.rest_position));
+            let m = glam::Mat4::from_translation(-body_to_gltf(j.rest_position));
             buffer.bin.extend(floats(m.to_cols_array()));
         }
         buffer.views.push(json!({
@@ -209,14 +215,14 @@ pub fn write_skinned_glb(path: &std::path::Path, mesh: &SkinnedMesh) -> Result<(
         buffer.accessors.len() - 1
     };
 
-    // C q C⁻¹, C = −90° about +X.
-    let axes = Quat::from_rotation_x(-std::f32::consts::FRAC_PI_2);
+    // C q C⁻¹, C the axis map of `body_to_gltf`.
+    let axes = Quat::from_mat3(&glam::Mat3::from_cols(Vec3::Z, Vec3::X, Vec3::Y));
     let mut nodes = vec![json!({ "name": "body", "mesh": 0, "skin": 0 })];
     for (i, j) in mesh.joints.iter().enumerate() {
         let parent_rest = j
             .parent
             .map_or(Vec3::ZERO, |p| mesh.joints[p].rest_position);
-        let translation = world_to_gltf(j.rest_position - parent_rest + j.offset);
+        let translation = body_to_gltf(j.rest_position - parent_rest + j.offset);
         let q = (axes * j.rotation * axes.inverse()).normalize();
         let children: Vec<usize> = mesh
             .joints
@@ -319,12 +325,16 @@ mod tests {
         assert!((Vec3::from(t) - Vec3::Y).length() < 1e-6);
         let r = Quat::from_array(r);
         assert!((r.to_axis_angle().0 - Vec3::Y).length() < 1e-5);
+        // Forward (+x) is glTF's +Z, left (+y) its +X.
+        assert_eq!(body_to_gltf(Vec3::X), Vec3::Z);
+        assert_eq!(body_to_gltf(Vec3::Y), Vec3::X);
         let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
         let reader = prim.reader(|b| Some(&buffers[b.index()]));
         let weights: Vec<[f32; 4]> = reader.read_weights(0).unwrap().into_f32().collect();
         assert_eq!(weights[1], [0.5, 0.5, 0.0, 0.0]);
         let p: Vec<[f32; 3]> = reader.read_positions().unwrap().collect();
         assert_eq!(p[2], [0.0, 1.0, 0.0]);
+        assert_eq!(p[1], [0.0, 0.0, 1.0]);
         let bad = SkinnedMesh {
             skin_joints: &[[0, 0, 0, 0], [0, 7, 0, 0], [1, 0, 0, 0]],
             ..mesh

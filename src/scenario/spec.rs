@@ -190,6 +190,9 @@ pub struct PersonSpec {
     /// sliders searched to the stature and mass).
     #[serde(default)]
     pub source: BodySource,
+    /// The glTF file of a `source = "gltf"` body, relative to the scenario.
+    #[serde(default)]
+    pub body_file: Option<String>,
     /// What the person wears and carries: `{ hair = "none" | "short" | "long", skirt, coat, backpack,
     /// shoulder_bag, hair_reflectance, garment_reflectance, bag_reflectance }`; default nothing.
     #[serde(default)]
@@ -759,6 +762,30 @@ impl Scenario {
                 c.range(path.key("mass_kg"), m, 15.0, 250.0, " kg");
             }
             c.range(path.key("age_years"), p.age_years, 2.0, 100.0, " years");
+            match (p.source, &p.body_file) {
+                (BodySource::Gltf, None) => c.problems.push(Problem::new(
+                    path.key("body_file"),
+                    "source = \"gltf\" needs body_file = \"person.glb\" (a skinned human, relative to \
+                     the scenario)"
+                        .to_string(),
+                )),
+                (BodySource::Gltf, Some(f)) if !base_dir.join(f).is_file() => {
+                    c.problems.push(Problem::new(
+                        path.key("body_file"),
+                        format!(
+                            "body file {} does not exist (paths are relative to the scenario's folder)",
+                            base_dir.join(f).display()
+                        ),
+                    ))
+                }
+                (BodySource::Procedural | BodySource::Makehuman, Some(_)) => {
+                    c.problems.push(Problem::new(
+                        path.key("body_file"),
+                        "body_file is only used with source = \"gltf\"".to_string(),
+                    ))
+                }
+                _ => {}
+            }
             let looks = path.key("looks");
             for (key, value) in [
                 ("hair_reflectance", p.looks.hair_reflectance),

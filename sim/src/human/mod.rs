@@ -13,6 +13,7 @@
 
 mod body;
 mod gait;
+mod import;
 mod landmarks;
 mod loft;
 mod looks;
@@ -30,6 +31,7 @@ mod tests;
 
 pub use body::BodyModel;
 pub use gait::{gait_stride_m, standing_pose, walking_pose};
+pub use import::{canonical_joint_for, import_gltf_body, ImportError};
 pub use landmarks::{
     foot_contact, joint_angles_deg, segment_yaw_rad, FaceLandmarks, COCO17_NAMES,
     FOOT_CONTACT_TOLERANCE_M, JOINT_ANGLES,

@@ -276,7 +276,7 @@ fn fit_mass(
 
 /// The pose that turns each arm, from the joints of MakeHuman's A-pose, so that the upper arm, the
 /// forearm and the hand (wrist to knuckles) point straight down.
-fn arms_down(joints: &[Vec3; Joint::COUNT]) -> Pose {
+pub(crate) fn arms_down(joints: &[Vec3; Joint::COUNT]) -> Pose {
     let mut pose = Pose::rest();
     let at = |j: Joint| joints[j.index()];
     for (shoulder, elbow, wrist, hand) in [

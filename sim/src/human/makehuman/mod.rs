@@ -9,8 +9,8 @@
 //! to the body frame (metres, +z up, facing +x, left +y, origin on the floor midway between the feet).
 
 pub mod assets;
-mod build;
-mod rig;
+pub(crate) mod build;
+pub(crate) mod rig;
 mod targets;
 #[cfg(test)]
 mod tests;
