@@ -482,6 +482,21 @@ fn makehuman_people_run_with_their_measured_statures_and_full_labels() {
     assert!(!o.status.success());
     let err = stderr(&o);
     assert!(err.contains("source") && err.contains("makehuman"), "{err}");
+    // So do an unknown population, a bad looks key and an out-of-range looks reflectance.
+    let crowd = format!(
+        "{SMALL}\n[crowd]\ncount = 2\narea_min_m = [-3.0, -2.0]\narea_max_m = [3.0, 2.0]\npopulation = \"martians\"\n"
+    );
+    rejects(&crowd, &[], &["crowd.population", "ansur2"]);
+    let looks = text.replace(
+        "source = \"makehuman\"",
+        "source = \"makehuman\"\nlooks = { hat = true }",
+    );
+    rejects(&looks, &[], &["people[0].looks", "hat"]);
+    let looks = text.replace(
+        "source = \"makehuman\"",
+        "source = \"makehuman\"\nlooks = { hair = \"long\", hair_reflectance = 1.5 }",
+    );
+    rejects(&looks, &[], &["people[0].looks.hair_reflectance"]);
 }
 
 /// `(posture, direct points, all points)` from the per-posture lines a run prints for its pan scanners.

@@ -149,7 +149,8 @@ impl PersonState {
 
 impl Person {
     /// A person with id `id` (≥ 1) wearing `body`, moving by `motion`; reflectances in [0, 1]. Builds the
-    /// body's BVH tree (a few ms for a 12 k-triangle body).
+    /// body's BVH tree (about 10 ms for the 12 k-triangle procedural body, 20 ms for a 27 k-triangle
+    /// MakeHuman one).
     pub fn new(
         id: u32,
         body: Arc<BodyModel>,

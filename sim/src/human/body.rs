@@ -8,8 +8,9 @@ use super::skeleton::{BodyPart, Joint};
 
 /// A rigged, labelled human skin in its rest pose.
 ///
-/// This is the one body type: every body source (the procedural body of [`super::ProceduralBody`]
-/// today, a MakeHuman-based body later) produces it, so nothing in it is specific to how it was built.
+/// This is the one body type: every body source (the procedural [`super::ProceduralBody`], the
+/// MakeHuman [`super::makehuman::MakeHumanBody`], a glTF import, and [`super::Looks::dress`] on any of
+/// them) produces it, so nothing in it is specific to how it was built.
 ///
 /// Frame: the body frame — metres, origin on the floor midway between the feet, +x forward (the way the
 /// person faces), +y the person's left, +z up. The rest pose is standing upright with the arms hanging
