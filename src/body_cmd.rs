@@ -126,7 +126,32 @@ pub struct ExportRequest {
     pub mass_kg: Option<f32>,
     pub pose: String,
     pub looks: Looks,
+    pub bake: bool,
     pub output: PathBuf,
+}
+
+/// `body` with `pose` baked into its rest shape: skinned vertices and posed joints become the rest (bind)
+/// pose, so the file's bind pose is the pose (e.g. a T-pose, as Mixamo characters come).
+fn baked(body: &BodyModel, pose: &Pose) -> BodyModel {
+    let skeleton = body.pose_skeleton(pose);
+    let mut positions = Vec::new();
+    body.skin_into(&skeleton, &glam::Affine3A::IDENTITY, &mut positions);
+    let normals = positions
+        .iter()
+        .zip(&body.normals)
+        .zip(&body.skin_joints)
+        .map(|((_, &n), j)| {
+            skeleton.skinning[usize::from(j[0])]
+                .transform_vector3(n)
+                .normalize_or(n)
+        })
+        .collect();
+    BodyModel {
+        rest_joints: skeleton.joints,
+        positions,
+        normals,
+        ..body.clone()
+    }
 }
 
 /// `bodyscan body export`.
@@ -142,7 +167,11 @@ pub fn export(factory: &BodyFactory, r: &ExportRequest) -> anyhow::Result<()> {
     let undressed = factory.build(r.source, &phenotype)?;
     let body = r.looks.dress(&undressed);
     let pose = named_pose(&body, &r.pose)?;
-    write_body_glb(&r.output, &body, &pose)?;
+    if r.bake {
+        write_body_glb(&r.output, &baked(&body, &pose), &Pose::rest())?;
+    } else {
+        write_body_glb(&r.output, &body, &pose)?;
+    }
     let m = measure(&undressed);
     println!(
         "{}: {} {} body, {} vertices, {} triangles, stature {:.3} m, mass estimate {:.1} kg, pose {}",

@@ -124,6 +124,10 @@ enum BodyCommand {
         /// Carries a shoulder bag.
         #[arg(long)]
         shoulder_bag: bool,
+        /// Bakes the pose into the mesh: the file's bind pose is the pose (a T-pose character as Mixamo
+        /// ships them, a static posed mesh), the skeleton at rest.
+        #[arg(long)]
+        bake: bool,
         /// Output .glb.
         #[arg(short, long)]
         output: PathBuf,
@@ -419,6 +423,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     coat,
                     backpack,
                     shoulder_bag,
+                    bake,
                     output,
                     cache_dir,
                 } => body_cmd::export(
@@ -442,6 +447,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                             shoulder_bag,
                             ..Default::default()
                         },
+                        bake,
                         output,
                     },
                 )?,

@@ -786,6 +786,51 @@ fn a_skinned_gltf_human_is_a_body_and_an_unriggable_one_a_clear_error() {
         assert!(second["num_points"].as_u64().unwrap() > 100);
         assert_eq!(second["foot_contact"]["left"], true);
     }
+    // A T-pose character (as Mixamo ships them) hangs its arms down on import, like every body.
+    let tpose = dir.path().join("tpose.glb");
+    let o = run(
+        &[
+            "body",
+            "export",
+            "--sex",
+            "male",
+            "--stature",
+            "1.80",
+            "--pose",
+            "t_pose",
+            "--bake",
+            "-o",
+            tpose.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (doc, _, _) = gltf::import(&tpose).unwrap();
+    assert!(doc.meshes().next().is_some());
+    let t_text = text
+        .replace("person.glb", "tpose.glb")
+        .replace("sex = \"female\"\nsource", "sex = \"male\"\nsource");
+    let t_scenario = write(dir.path(), "tpose.toml", &t_text);
+    let t_out = dir.path().join("tpose.mcap");
+    let o = run_scenario(&t_scenario, &t_out, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&t_out).unwrap();
+    let labels = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .find(|m| m.channel.topic == "/labels/people")
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&labels.data).unwrap();
+    let person = &v["people"][1];
+    assert!((person["stature_m"].as_f64().unwrap() - 1.80).abs() < 0.01);
+    let j = |name: &str| person["joints"][name][2].as_f64().unwrap();
+    // Standing: wrists well below the shoulders, the shoulder angle small.
+    assert!(j("left_shoulder") - j("left_wrist") > 0.4, "{person}");
+    let shoulder = person["joint_angles_deg"]["left_shoulder"]
+        .as_f64()
+        .unwrap();
+    assert!(shoulder < 20.0, "shoulder angle {shoulder}°");
+
     // A mesh without a skin (the world dump) cannot be rigged; the error says why and what to do.
     let bad = write(
         dir.path(),
