@@ -189,6 +189,21 @@ fn same_scenario_and_seed_give_identical_bytes_on_any_thread_count() {
     let o = run_scenario(&scenario, &out, &["--seed", "6"], None);
     assert!(o.status.success());
     assert!(std::fs::read(&out).unwrap() != files[0]);
+    // MakeHuman people, a sampled population and looks are deterministic too.
+    let room = repo().join("scenes/makehuman_room.toml");
+    let runs: Vec<Vec<u8>> = [1, 3]
+        .iter()
+        .map(|&threads| {
+            let out = dir.path().join(format!("mh{threads}.mcap"));
+            let o = run_scenario(&room, &out, &["--set", "duration_s=0.2"], Some(threads));
+            assert!(o.status.success(), "{}", stderr(&o));
+            std::fs::read(&out).unwrap()
+        })
+        .collect();
+    assert!(
+        runs[0] == runs[1],
+        "MakeHuman scene differs between 1 and 3 threads"
+    );
 }
 
 /// Runs a bad scenario and checks the error names `needles` and that no output was left.
