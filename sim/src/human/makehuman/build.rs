@@ -155,7 +155,9 @@ impl MakeHumanBody {
             fit_mass(assets, &mut params, scale, mass, &mut scratch);
             fit_stature(assets, &mut params, &mut scale, stature_m, &mut scratch);
         }
-        let body = MakeHumanBody::build_scaled(assets, &params, scale);
+        let mut body = MakeHumanBody::build_scaled(assets, &params, scale);
+        // MakeHuman's age slider ends at 90 years; the body is labelled with the age asked for.
+        body.phenotype.age_years = age_years;
         Ok(FittedBody {
             params,
             scale,
