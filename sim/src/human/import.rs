@@ -50,10 +50,7 @@ pub enum ImportError {
 /// first candidate present in a file wins.
 const NAMES: &[(Joint, &[&str])] = &[
     (Joint::Pelvis, &["hips", "pelvis", "hip", "root"]),
-    (
-        Joint::Spine,
-        &["spine", "spine03", "lowerback", "abdomen", "spine01ue"],
-    ),
+    (Joint::Spine, &["spine", "spine03", "lowerback", "abdomen"]),
     (
         Joint::Chest,
         &[
