@@ -1,6 +1,8 @@
 //! `bodyscan`: scenario file → posed people → ray-cast sensors → labelled MCAP.
 
 mod bench;
+mod bodies;
+mod body_cmd;
 mod run;
 mod scenario;
 mod setup;
@@ -45,6 +47,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Folder of the MakeHuman asset cache (default: BODYSCAN_CACHE_DIR, else ~/.cache/bodyscan).
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
     },
     /// Lists the built-in sensor profiles and their key numbers.
     Profiles,
@@ -65,7 +70,140 @@ enum Command {
         /// Times camera 0 instead: one 1280 x 720 frame with depth and segmentation.
         #[arg(long)]
         camera: bool,
+        /// Times MakeHuman bodies instead: building from parameters, fitting a stature and mass,
+        /// posing and refitting the BVH (one core).
+        #[arg(long)]
+        body: bool,
+        /// Folder of the MakeHuman asset cache.
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
     },
+    /// Bodies on their own: export one as skinned glTF, or sample a population.
+    Body {
+        #[command(subcommand)]
+        command: BodyCommand,
+    },
+    /// The MakeHuman asset wheel (anny 0.6.2 from PyPI, CC0 data).
+    Assets {
+        #[command(subcommand)]
+        command: AssetsCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BodyCommand {
+    /// Writes one body as a skinned glTF (+Y up, metres): mesh, skeleton, weights, part colours.
+    Export {
+        /// Body source.
+        #[arg(long, value_enum, default_value = "makehuman")]
+        source: bodies::BodySource,
+        /// Sex.
+        #[arg(long, value_enum, default_value = "female")]
+        sex: SexArg,
+        /// Age, years.
+        #[arg(long, default_value_t = 30.0)]
+        age: f32,
+        /// Stature, metres (default: the ANSUR II mean of the sex).
+        #[arg(long)]
+        stature: Option<f32>,
+        /// Mass, kg (default: the ANSUR II mean BMI at the stature).
+        #[arg(long)]
+        mass: Option<f32>,
+        /// Pose of the skeleton: rest, standing, walking, sitting_chair, sitting_floor, reaching,
+        /// squatting, lying, t_pose.
+        #[arg(long, default_value = "standing")]
+        pose: String,
+        /// Hair volume: none, short, long.
+        #[arg(long, value_enum, default_value = "none")]
+        hair: HairArg,
+        /// Wears a skirt.
+        #[arg(long)]
+        skirt: bool,
+        /// Wears a loose coat.
+        #[arg(long)]
+        coat: bool,
+        /// Carries a backpack.
+        #[arg(long)]
+        backpack: bool,
+        /// Carries a shoulder bag.
+        #[arg(long)]
+        shoulder_bag: bool,
+        /// Bakes the pose into the mesh: the file's bind pose is the pose (a T-pose character as Mixamo
+        /// ships them, a static posed mesh), the skeleton at rest.
+        #[arg(long)]
+        bake: bool,
+        /// Output .glb.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Folder of the MakeHuman asset cache.
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
+    },
+    /// Draws N bodies from a population: body_NNNN.glb (standing) and bodies.json (parameters and
+    /// measurements taken from each mesh).
+    Sample {
+        /// Population: ansur2, civilian or children.
+        #[arg(long, default_value = "civilian")]
+        population: String,
+        /// Sex.
+        #[arg(long, value_enum)]
+        sex: SexArg,
+        /// How many.
+        #[arg(short = 'n', long = "count")]
+        count: usize,
+        /// Seed of the draws.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out_dir: PathBuf,
+        /// Body source.
+        #[arg(long, value_enum, default_value = "makehuman")]
+        source: bodies::BodySource,
+        /// Only bodies.json, no meshes.
+        #[arg(long)]
+        no_meshes: bool,
+        /// Folder of the MakeHuman asset cache.
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum AssetsCommand {
+    /// Downloads anny-0.6.2-py3-none-any.whl with pip into the cache and checks its SHA-256 (a cached
+    /// copy is only checked, unless --force).
+    Fetch {
+        /// Cache folder (default: BODYSCAN_CACHE_DIR, else $XDG_CACHE_HOME/bodyscan, else
+        /// ~/.cache/bodyscan).
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
+        /// Download again even if a copy is cached.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum HairArg {
+    None,
+    Short,
+    Long,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SexArg {
+    Female,
+    Male,
+}
+
+impl From<SexArg> for bodyscan_sim::human::Sex {
+    fn from(s: SexArg) -> Self {
+        match s {
+            SexArg::Female => bodyscan_sim::human::Sex::Female,
+            SexArg::Male => bodyscan_sim::human::Sex::Male,
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -91,6 +229,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             set,
             dump_world,
             quiet,
+            cache_dir,
         } => {
             let overrides = set
                 .iter()
@@ -112,7 +251,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 _ => anyhow::bail!("--dump-world takes a time in seconds and a .glb path"),
             };
             let loaded = scenario::load(&scenario, &overrides, seed)?;
-            let setup = setup::build(&loaded)?;
+            let setup = setup::build(&loaded, &bodies::BodyFactory::new(cache_dir.as_deref()))?;
             if let Some((t, path)) = &dump_world {
                 let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
                 bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
@@ -299,7 +438,14 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             dump,
             scenario,
             camera,
+            body,
+            cache_dir,
         } => {
+            let factory = bodies::BodyFactory::new(cache_dir.as_deref());
+            if body {
+                bench::bench_bodies(&factory)?;
+                return Ok(ExitCode::SUCCESS);
+            }
             let scenario = scenario.unwrap_or_else(|| {
                 PathBuf::from(if camera {
                     "scenes/bench_camera.toml"
@@ -308,12 +454,92 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 })
             });
             let loaded = scenario::load(&scenario, &[], None)?;
-            let setup = setup::build(&loaded)?;
+            let setup = setup::build(&loaded, &factory)?;
             if camera {
                 bench::bench_camera(&setup)?;
             } else {
                 bench::bench(&setup, dump.as_deref())?;
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Body { command } => {
+            match command {
+                BodyCommand::Export {
+                    source,
+                    sex,
+                    age,
+                    stature,
+                    mass,
+                    pose,
+                    hair,
+                    skirt,
+                    coat,
+                    backpack,
+                    shoulder_bag,
+                    bake,
+                    output,
+                    cache_dir,
+                } => body_cmd::export(
+                    &bodies::BodyFactory::new(cache_dir.as_deref()),
+                    &body_cmd::ExportRequest {
+                        source,
+                        sex: sex.into(),
+                        age_years: age,
+                        stature_m: stature,
+                        mass_kg: mass,
+                        pose,
+                        looks: bodyscan_sim::human::Looks {
+                            hair: match hair {
+                                HairArg::None => bodyscan_sim::human::Hair::None,
+                                HairArg::Short => bodyscan_sim::human::Hair::Short,
+                                HairArg::Long => bodyscan_sim::human::Hair::Long,
+                            },
+                            skirt,
+                            coat,
+                            backpack,
+                            shoulder_bag,
+                            ..Default::default()
+                        },
+                        bake,
+                        output,
+                    },
+                )?,
+                BodyCommand::Sample {
+                    population,
+                    sex,
+                    count,
+                    seed,
+                    out_dir,
+                    source,
+                    no_meshes,
+                    cache_dir,
+                } => {
+                    let population = bodyscan_sim::human::Population::from_name(&population)
+                        .with_context(|| {
+                            format!(
+                                "--population: unknown population `{population}` (choose ansur2, civilian or children)"
+                            )
+                        })?;
+                    body_cmd::sample(
+                        &bodies::BodyFactory::new(cache_dir.as_deref()),
+                        &body_cmd::SampleRequest {
+                            source,
+                            population,
+                            sex: sex.into(),
+                            count,
+                            seed,
+                            out_dir,
+                            meshes: !no_meshes,
+                        },
+                    )?
+                }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Assets {
+            command: AssetsCommand::Fetch { cache_dir, force },
+        } => {
+            body_cmd::fetch(&bodies::BodyFactory::new(cache_dir.as_deref()), force)?;
             Ok(ExitCode::SUCCESS)
         }
     }

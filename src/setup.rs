@@ -14,7 +14,7 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{
-    Arms, Exercise, Joint, Phenotype, PostureKind, PostureSchedule, PostureStyle, ProceduralBody,
+    Arms, Exercise, Joint, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle,
     ScheduleStep, Sex,
 };
 use bodyscan_sim::motion::PlanarPath;
@@ -22,6 +22,7 @@ use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
+use crate::bodies::{BodyFactory, BodySource};
 use crate::scenario::{
     ArmsName, CameraStream, CrowdSpec, EnvironmentKind, LoadedScenario, PanControlName,
     PanTargetName, PersonSpec, PostureName, PostureStepSpec, WalkSpec,
@@ -115,7 +116,7 @@ fn path_of(w: &WalkSpec) -> PlanarPath {
 }
 
 /// Builds the world and sensors of a checked scenario.
-pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
+pub fn build(loaded: &LoadedScenario, bodies: &BodyFactory) -> anyhow::Result<Setup> {
     let s = &loaded.scenario;
     let statics = build_statics(loaded)?;
 
@@ -132,8 +133,10 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
 
     let mut people = Vec::new();
     for (i, p) in s.people.iter().enumerate() {
-        people
-            .push(listed_person(p, i as u32 + 1, s.seed).with_context(|| format!("people[{i}]"))?);
+        people.push(
+            listed_person(p, i as u32 + 1, s.seed, bodies, &loaded.base_dir)
+                .with_context(|| format!("people[{i}]"))?,
+        );
     }
     if let Some(crowd) = &s.crowd {
         let placed: Vec<Vec2> = people
@@ -146,6 +149,7 @@ pub fn build(loaded: &LoadedScenario) -> anyhow::Result<Setup> {
             people.len() as u32 + 1,
             placed,
             platform_start,
+            bodies,
         )?);
     }
 
@@ -341,7 +345,13 @@ fn posture_kind(step: &PostureStepSpec) -> PostureKind {
     }
 }
 
-fn listed_person(p: &PersonSpec, id: u32, seed: u64) -> anyhow::Result<Person> {
+fn listed_person(
+    p: &PersonSpec,
+    id: u32,
+    seed: u64,
+    bodies: &BodyFactory,
+    base_dir: &std::path::Path,
+) -> anyhow::Result<Person> {
     let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
     let stature_m = p.stature_m.unwrap_or(mean_stature);
     let phenotype = Phenotype {
@@ -381,13 +391,19 @@ fn listed_person(p: &PersonSpec, id: u32, seed: u64) -> anyhow::Result<Person> {
         },
         (None, None) => anyhow::bail!("a person needs position_m or walk"),
     };
+    let body = match (p.source, &p.body_file) {
+        (BodySource::Gltf, Some(file)) => bodies.import(&base_dir.join(file), &phenotype)?,
+        _ => bodies.build(p.source, &phenotype)?,
+    };
+    let body = p.looks.dress(&body);
     Ok(Person::new(
         id,
-        Arc::new(ProceduralBody::build(&phenotype)?),
+        Arc::new(body),
         motion,
         p.skin_reflectance,
         p.clothing_reflectance,
-    ))
+    )
+    .with_looks(p.looks))
 }
 
 /// Draws `crowd.count` people from the seed. Positions are rejection-sampled; a crowd that does not fit
@@ -398,6 +414,7 @@ fn crowd_people(
     first_id: u32,
     mut placed: Vec<Vec2>,
     platform_start: Vec2,
+    bodies: &BodyFactory,
 ) -> anyhow::Result<Vec<Person>> {
     let mut rng = stream(seed, StreamPurpose::Crowd, [0, 0, 0]);
     let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
@@ -416,12 +433,19 @@ fn crowd_people(
         let z_bmi: f32 = Normal::new(0.0, 1.0)?.sample(&mut rng);
         let stature_m = mean_h + sd_h * z_h.clamp(-2.5, 2.5);
         let bmi = (mean_bmi + sd_bmi * z_bmi).clamp(17.0, 40.0);
-        let phenotype = Phenotype {
+        let mut phenotype = Phenotype {
             sex,
             age_years: rng.random_range(18.0..70.0),
             stature_m,
             mass_kg: bmi * stature_m * stature_m,
         };
+        if let Some(population) = crowd.population {
+            // Its own stream per person, so the crowd's placement draws stay as they are.
+            phenotype = population.sample(
+                sex,
+                &mut stream(seed, StreamPurpose::Population, [u64::from(k), 0, 0]),
+            );
+        }
         let start = (0..10_000)
             .map(|_| point(&mut rng))
             .find(|p| {
@@ -450,13 +474,27 @@ fn crowd_people(
         };
         let skin = rng.random_range(0.35..0.65);
         let clothing = rng.random_range(0.1..0.8);
-        people.push(Person::new(
-            first_id + k,
-            Arc::new(ProceduralBody::build(&phenotype)?),
-            motion,
-            skin,
-            clothing,
-        ));
+        let looks = if crowd.looks {
+            Looks::sample(
+                &phenotype,
+                &mut stream(seed, StreamPurpose::Appearance, [u64::from(k), 1, 0]),
+            )
+        } else {
+            Looks::default()
+        };
+        let body = bodies
+            .build(crowd.source, &phenotype)
+            .with_context(|| format!("crowd person {}", k + 1))?;
+        people.push(
+            Person::new(
+                first_id + k,
+                Arc::new(looks.dress(&body)),
+                motion,
+                skin,
+                clothing,
+            )
+            .with_looks(looks),
+        );
     }
     Ok(people)
 }

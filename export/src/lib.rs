@@ -36,6 +36,7 @@ mod inspect;
 pub mod labels;
 mod pan;
 mod recorder;
+mod skinned;
 
 pub use camera::{
     camera_labels_json_schema, CameraLabels, CameraPersonLabel, CocoDataset, FootLabel,
@@ -55,3 +56,4 @@ pub use recorder::{
     FrameTransformRecord, PersonGeometry, Recorder, RecorderOptions, RecordingSummary,
     PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
+pub use skinned::{body_to_gltf, write_skinned_glb, SkinJoint, SkinnedMesh};

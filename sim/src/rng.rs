@@ -22,6 +22,8 @@ pub enum StreamPurpose {
     Imu = 4,
     /// Colour and depth noise of one camera image row.
     CameraNoise = 5,
+    /// Drawing bodies from a population (`bodyscan body sample`, crowds with a `population`).
+    Population = 6,
 }
 
 /// A generator for `purpose` keyed by `seed` and up to three indices (e.g. sensor, sweep, column).

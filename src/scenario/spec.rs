@@ -6,7 +6,9 @@ use std::path::Path;
 use serde::Deserialize;
 
 use bodyscan_sensors::RotatingLidarProfile;
-use bodyscan_sim::human::Sex;
+use bodyscan_sim::human::{Looks, Population, Sex};
+
+use crate::bodies::BodySource;
 
 use super::{KeyPath, Problem};
 
@@ -187,6 +189,17 @@ pub struct WalkSpec {
 pub struct PersonSpec {
     /// `female` or `male`.
     pub sex: Sex,
+    /// Where the body comes from: `procedural` (built in code) or `makehuman` (the MakeHuman body, its
+    /// sliders searched to the stature and mass).
+    #[serde(default)]
+    pub source: BodySource,
+    /// The glTF file of a `source = "gltf"` body, relative to the scenario.
+    #[serde(default)]
+    pub body_file: Option<String>,
+    /// What the person wears and carries: `{ hair = "none" | "short" | "long", skirt, coat, backpack,
+    /// shoulder_bag, hair_reflectance, garment_reflectance, bag_reflectance }`; default nothing.
+    #[serde(default)]
+    pub looks: Looks,
     /// Standing height, metres; default the ANSUR II mean for the sex.
     #[serde(default)]
     pub stature_m: Option<f32>,
@@ -303,6 +316,16 @@ fn default_skin() -> f32 {
 pub struct CrowdSpec {
     /// How many.
     pub count: u32,
+    /// Body source of every crowd member.
+    #[serde(default)]
+    pub source: BodySource,
+    /// Population sex, age, stature and mass are drawn from (`ansur2`, `civilian`, `children`); without
+    /// it, ANSUR II statures and BMIs at ages 18 – 70.
+    #[serde(default)]
+    pub population: Option<Population>,
+    /// Draw each member's looks (hair, skirt, coat, backpack, shoulder bag) from the seed.
+    #[serde(default)]
+    pub looks: bool,
     /// Corner of the area with the smallest x and y (world), metres.
     pub area_min_m: [f32; 2],
     /// Opposite corner, metres.
@@ -765,6 +788,38 @@ impl Scenario {
                 c.range(path.key("mass_kg"), m, 15.0, 250.0, " kg");
             }
             c.range(path.key("age_years"), p.age_years, 2.0, 100.0, " years");
+            match (p.source, &p.body_file) {
+                (BodySource::Gltf, None) => c.problems.push(Problem::new(
+                    path.key("body_file"),
+                    "source = \"gltf\" needs body_file = \"person.glb\" (a skinned human, relative to \
+                     the scenario)"
+                        .to_string(),
+                )),
+                (BodySource::Gltf, Some(f)) if !base_dir.join(f).is_file() => {
+                    c.problems.push(Problem::new(
+                        path.key("body_file"),
+                        format!(
+                            "body file {} does not exist (paths are relative to the scenario's folder)",
+                            base_dir.join(f).display()
+                        ),
+                    ))
+                }
+                (BodySource::Procedural | BodySource::Makehuman, Some(_)) => {
+                    c.problems.push(Problem::new(
+                        path.key("body_file"),
+                        "body_file is only used with source = \"gltf\"".to_string(),
+                    ))
+                }
+                _ => {}
+            }
+            let looks = path.key("looks");
+            for (key, value) in [
+                ("hair_reflectance", p.looks.hair_reflectance),
+                ("garment_reflectance", p.looks.garment_reflectance),
+                ("bag_reflectance", p.looks.bag_reflectance),
+            ] {
+                c.range(looks.key(key), value, 0.0, 1.0, "");
+            }
             c.range(
                 path.key("clothing_reflectance"),
                 p.clothing_reflectance,

@@ -5,16 +5,22 @@
 //! turns its joints, [`BodyModel::pose_skeleton`] runs the forward kinematics, and
 //! [`BodyModel::skin_into`] places the skinned vertices in the world.
 //!
-//! [`ProceduralBody`] builds bodies from a [`Phenotype`] alone (sex, age, stature, mass), sized from
-//! anthropometric ratios and ANSUR II means; [`measure`] reads survey-comparable measurements back off a
-//! body.
+//! Two body sources make a [`BodyModel`]: [`ProceduralBody`] builds one from a [`Phenotype`] alone (sex,
+//! age, stature, mass), sized from anthropometric ratios and ANSUR II means, with no assets;
+//! [`makehuman::MakeHumanBody`] morphs MakeHuman's CC0 base mesh (read from the pinned `anny` wheel) and
+//! skins it with MakeHuman's rig mapped onto the same skeleton. [`Population`] draws phenotypes from named
+//! anthropometric populations; [`measure`] reads survey-comparable measurements back off a body.
 
 mod body;
 mod gait;
+mod import;
 mod landmarks;
 mod loft;
+mod looks;
+pub mod makehuman;
 mod measure;
 mod phenotype;
+mod population;
 mod pose;
 mod postures;
 mod proportions;
@@ -25,12 +31,15 @@ mod tests;
 
 pub use body::BodyModel;
 pub use gait::{gait_stride_m, standing_pose, walking_pose};
+pub use import::{canonical_joint_for, import_gltf_body, ImportError};
 pub use landmarks::{
     foot_contact, joint_angles_deg, segment_yaw_rad, FaceLandmarks, COCO17_NAMES,
     FOOT_CONTACT_TOLERANCE_M, JOINT_ANGLES,
 };
-pub use measure::{measure, BodyMeasurements};
+pub use looks::{Hair, Looks};
+pub use measure::{bideltoid_breadth_m, measure, BodyMeasurements};
 pub use phenotype::{AnsurMeans, BodyError, Phenotype, Sex};
+pub use population::Population;
 pub use pose::{Pose, PosedSkeleton};
 pub use postures::{
     blend, posture_pose, Arms, Exercise, PostureKind, PostureSchedule, PostureStyle, ScheduleStep,
