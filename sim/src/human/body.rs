@@ -122,3 +122,24 @@ pub(crate) fn volume_m3(positions: &[Vec3], triangles: &[[u32; 3]]) -> f32 {
         .sum();
     (sum / 6.0) as f32
 }
+
+/// The four strongest of a vertex's per-joint skinning weights (indexed by [`Joint::index`]), renormalised
+/// to sum to 1, strongest first; ties keep joint order, so the result is deterministic. A vertex with no
+/// weight at all follows the pelvis.
+pub(crate) fn strongest_four(weights: &[f32; Joint::COUNT]) -> ([u8; 4], [f32; 4]) {
+    let mut order: Vec<usize> = (0..Joint::COUNT).filter(|&j| weights[j] > 0.0).collect();
+    order.sort_by(|&a, &b| weights[b].total_cmp(&weights[a]));
+    order.truncate(4);
+    let total: f32 = order.iter().map(|&j| weights[j]).sum();
+    let mut joints = [Joint::Pelvis.index() as u8; 4];
+    let mut out = [0.0; 4];
+    if total > 0.0 {
+        for (k, &j) in order.iter().enumerate() {
+            joints[k] = j as u8;
+            out[k] = weights[j] / total;
+        }
+    } else {
+        out[0] = 1.0;
+    }
+    (joints, out)
+}

@@ -453,23 +453,9 @@ pub fn import_gltf_body(path: &Path, sex: Sex, age_years: f32) -> Result<BodyMod
     let mut skin_weights = Vec::with_capacity(per_joint.len());
     let mut vertex_parts = Vec::with_capacity(per_joint.len());
     for w in &per_joint {
-        let mut order: Vec<usize> = (0..Joint::COUNT).filter(|&j| w[j] > 0.0).collect();
-        order.sort_by(|&a, &b| w[b].total_cmp(&w[a]));
-        let part = order
-            .first()
-            .map_or(joint_part(Joint::Pelvis), |&j| joint_part(Joint::ALL[j]));
-        order.truncate(4);
-        let total: f32 = order.iter().map(|&j| w[j]).sum();
-        let mut joints = [0u8; 4];
-        let mut weights = [0.0; 4];
-        if total > 0.0 {
-            for (k, &j) in order.iter().enumerate() {
-                joints[k] = j as u8;
-                weights[k] = w[j] / total;
-            }
-        } else {
-            weights[0] = 1.0;
-        }
+        // The part of the joint that moves the vertex most.
+        let (joints, weights) = crate::human::body::strongest_four(w);
+        let part = joint_part(Joint::ALL[usize::from(joints[0])]);
         skin_joints.push(joints);
         skin_weights.push(weights);
         vertex_parts.push(part);

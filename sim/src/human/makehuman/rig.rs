@@ -296,21 +296,7 @@ impl Rig {
         }
         let mut skin = CanonicalSkin::default();
         for w in &per_joint {
-            let mut order: Vec<usize> = (0..Joint::COUNT).filter(|&j| w[j] > 0.0).collect();
-            // Stable: ties keep joint order, so the result is deterministic.
-            order.sort_by(|&a, &b| w[b].total_cmp(&w[a]));
-            order.truncate(4);
-            let total: f32 = order.iter().map(|&j| w[j]).sum();
-            let mut joints = [Joint::Pelvis.index() as u8; 4];
-            let mut weights = [0.0; 4];
-            if total > 0.0 {
-                for (k, &j) in order.iter().enumerate() {
-                    joints[k] = j as u8;
-                    weights[k] = w[j] / total;
-                }
-            } else {
-                weights[0] = 1.0;
-            }
+            let (joints, weights) = crate::human::body::strongest_four(w);
             let mut by_part = [0f32; BodyPart::COUNT + 1];
             for joint in Joint::ALL {
                 by_part[usize::from(joint_part(joint).id())] += w[joint.index()];
