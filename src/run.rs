@@ -319,18 +319,14 @@ impl<'s> PanRun<'s> {
                 .map(|r| empty_room.cast(r).map_or(f32::INFINITY, |h| h.t))
                 .collect()
         };
-        let background = match (&self.background, sensor.track.is_static()) {
-            (Some(b), true) => b.clone(),
-            _ => {
-                let b = cast_background();
-                self.background = Some(b.clone());
-                b
-            }
-        };
+        if self.background.is_none() || !sensor.track.is_static() {
+            self.background = Some(cast_background());
+        }
+        let background = self.background.as_deref().unwrap_or_default();
         let scan: Vec<ScanReturn> = sweep
             .points
             .iter()
-            .zip(&background)
+            .zip(background)
             .map(|(p, &background_m)| ScanReturn {
                 point: p.position.truncate(),
                 range_m: p.range_m,

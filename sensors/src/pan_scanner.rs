@@ -420,6 +420,10 @@ impl<'w> PanScanCaster<'w> {
             posed.push(in_window);
         }
 
+        let scenes: Vec<CastScene> = posed
+            .iter()
+            .map(|people| CastScene::new(&world.statics, people.iter().map(|p| &**p)))
+            .collect();
         let noise = scanner.noise();
         let normal = Normal::new(0.0f32, profile.range_noise_sigma_m.max(0.0)).ok();
         let (min_range, max_range) = (profile.min_range_m, profile.max_range_m);
@@ -477,9 +481,7 @@ impl<'w> PanScanCaster<'w> {
                             world_from_head.transform_vector3(ray.direction),
                             ray.t_max,
                         );
-                        let scene =
-                            CastScene::new(&world.statics, posed[window].iter().map(|p| &**p));
-                        let Some(hit) = scene.cast(&world_ray) else {
+                        let Some(hit) = scenes[window].cast(&world_ray) else {
                             return point;
                         };
                         point.instance = hit.instance;
