@@ -15,7 +15,7 @@ use std::sync::Arc;
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 
-use bodyscan_sensors::{LidarSettings, RotatingLidar, RotatingLidarProfile};
+use bodyscan_sensors::{BuiltInProfile, LidarSettings, RotatingLidar, RotatingLidarProfile};
 use bodyscan_sim::time::nanos_from_seconds;
 
 /// Sensor simulator and synthetic-data generator for people seen by LiDARs and cameras.

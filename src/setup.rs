@@ -9,8 +9,8 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
 use bodyscan_sensors::{
-    LidarSettings, Mount, PanControl, PanScanner, PanScannerSettings, PlatformMotion,
-    RotatingLidar, SegmentImu, SensorTrack,
+    BuiltInProfile, LidarSettings, Mount, PanControl, PanScanner, PanScannerSettings,
+    PlatformMotion, RotatingLidar, SegmentImu, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{

@@ -189,7 +189,7 @@ impl Recorder {
         points: &[PanCloudPoint],
     ) -> Result<(), ExportError> {
         let topic = crate::points_topic(sensor);
-        self.log_packed_cloud(&topic, frame_id, t_nanos, pan_fields(), pack(points))
+        self.log_pan_cloud(&topic, frame_id, t_nanos, points)
     }
 
     /// Publishes one swing's returns on `/sensors/<sensor>/swing`, timestamp = the swing's last scan.
@@ -200,8 +200,22 @@ impl Recorder {
         t_nanos: u64,
         points: &[PanCloudPoint],
     ) -> Result<(), ExportError> {
-        let topic = format!("/sensors/{sensor}/swing");
-        self.log_packed_cloud(&topic, frame_id, t_nanos, pan_fields(), pack(points))
+        self.log_pan_cloud(
+            &format!("/sensors/{sensor}/swing"),
+            frame_id,
+            t_nanos,
+            points,
+        )
+    }
+
+    fn log_pan_cloud(
+        &mut self,
+        topic: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        points: &[PanCloudPoint],
+    ) -> Result<(), ExportError> {
+        self.log_packed_cloud(topic, frame_id, t_nanos, pan_fields(), pack(points), &[])
     }
 
     /// Publishes a scan line's labels on `/sensors/<sensor>/scan_labels` (JSON, schema

@@ -218,12 +218,11 @@ pub struct Recorder {
     tf: Channel<FrameTransforms>,
     scene: Channel<SceneUpdate>,
     people: Arc<RawChannel>,
-    /// Point-cloud channels by sensor name, made on a sensor's first cloud.
-    points: BTreeMap<String, Channel<PointCloud>>,
-    /// Laser-scan channels by sensor name, made on a sensor's first scan.
+    /// Point-cloud channels (every layout) by topic, made on first use.
+    clouds: BTreeMap<String, Channel<PointCloud>>,
+    /// Laser-scan channels by topic, made on a sensor's first scan.
     scans: BTreeMap<String, Channel<LaserScan>>,
-    /// Clouds of other layouts and JSON channels, by topic, made on first use.
-    topic_clouds: BTreeMap<String, Channel<PointCloud>>,
+    /// JSON channels by topic, made on first use.
     topic_json: BTreeMap<String, Arc<RawChannel>>,
     /// Camera channels by topic, made on their first message.
     camera_images: BTreeMap<String, Channel<RawImage>>,
@@ -374,6 +373,23 @@ const BONE_THICKNESS_M: f64 = 0.02;
 /// Opacity of the person boxes (0 = invisible, 1 = opaque).
 const BOX_ALPHA: f64 = 0.25;
 
+/// The channel of `topic` in `channels`, made with `metadata` on its first message.
+fn channel_for<'c, T: foxglove::Encode>(
+    context: &Arc<Context>,
+    channels: &'c mut BTreeMap<String, Channel<T>>,
+    topic: &str,
+    metadata: &[(&str, &str)],
+) -> &'c Channel<T> {
+    channels.entry(topic.to_string()).or_insert_with(|| {
+        metadata
+            .iter()
+            .fold(context.channel_builder(topic), |b, (k, v)| {
+                b.add_metadata(k, v)
+            })
+            .build::<T>()
+    })
+}
+
 impl Recorder {
     /// Writes to `<path>.partial` and renames to `path` in `finish()`, so a file at `path` is
     /// always complete; a recorder dropped without finishing (an error on the way) removes its
@@ -442,9 +458,8 @@ impl Recorder {
             tf,
             scene,
             people,
-            points: BTreeMap::new(),
+            clouds: BTreeMap::new(),
             scans: BTreeMap::new(),
-            topic_clouds: BTreeMap::new(),
             topic_json: BTreeMap::new(),
             camera_images: BTreeMap::new(),
             calibrations: BTreeMap::new(),
@@ -539,28 +554,14 @@ impl Recorder {
         points: &[CloudPoint],
     ) -> Result<(), ExportError> {
         check_name(&self.path, "sensor name", sensor)?;
-        if frame_id.is_empty() {
-            return Err(ExportError::invalid(&self.path, "empty frame id"));
-        }
-        let stamp = timestamp(&self.path, t_nanos)?;
-        let topic = points_topic(sensor);
-        let context = &self.context;
-        let channel = self.points.entry(sensor.to_string()).or_insert_with(|| {
-            context
-                .channel_builder(topic.clone())
-                .add_metadata("sensor", sensor)
-                .build::<PointCloud>()
-        });
-        let message = PointCloud {
-            timestamp: Some(stamp),
-            frame_id: frame_id.to_string(),
-            pose: Some(identity_pose()),
-            point_stride: POINT_STRIDE_BYTES,
-            fields: packed_fields(),
-            data: pack_points(points).into(),
-        };
-        channel.log_with_time(&message, t_nanos);
-        self.check_io(&topic)
+        self.log_packed_cloud(
+            &points_topic(sensor),
+            frame_id,
+            t_nanos,
+            (POINT_STRIDE_BYTES, packed_fields()),
+            pack_points(points),
+            &[("sensor", sensor)],
+        )
     }
 
     /// Publishes one planar scan on `/sensors/<sensor>/scan` as `foxglove.LaserScan` in `frame_id`: ranges
@@ -578,11 +579,7 @@ impl Recorder {
         check_name(&self.path, "sensor name", sensor)?;
         let stamp = timestamp(&self.path, t_nanos)?;
         let topic = format!("/sensors/{sensor}/scan");
-        let context = &self.context;
-        let channel = self
-            .scans
-            .entry(sensor.to_string())
-            .or_insert_with(|| context.channel_builder(topic.clone()).build::<LaserScan>());
+        let channel = channel_for(&self.context, &mut self.scans, &topic, &[]);
         let message = LaserScan {
             timestamp: Some(stamp),
             frame_id: frame_id.to_string(),
@@ -597,7 +594,7 @@ impl Recorder {
     }
 
     /// Publishes a `foxglove.PointCloud` of any packed layout on `topic` in `frame_id` (identity pose),
-    /// timestamp = log time = `t_nanos`.
+    /// timestamp = log time = `t_nanos`; the channel gets `metadata` when it is made.
     pub(crate) fn log_packed_cloud(
         &mut self,
         topic: &str,
@@ -605,16 +602,13 @@ impl Recorder {
         t_nanos: u64,
         (point_stride, fields): (u32, Vec<foxglove::messages::PackedElementField>),
         data: Vec<u8>,
+        metadata: &[(&str, &str)],
     ) -> Result<(), ExportError> {
         if frame_id.is_empty() {
             return Err(ExportError::invalid(&self.path, "empty frame id"));
         }
         let stamp = timestamp(&self.path, t_nanos)?;
-        let context = &self.context;
-        let channel = self
-            .topic_clouds
-            .entry(topic.to_string())
-            .or_insert_with(|| context.channel_builder(topic).build::<PointCloud>());
+        let channel = channel_for(&self.context, &mut self.clouds, topic, metadata);
         let message = PointCloud {
             timestamp: Some(stamp),
             frame_id: frame_id.to_string(),
@@ -943,11 +937,7 @@ impl Recorder {
             ));
         }
         let topic = camera_topic(camera, stream);
-        let context = &self.context;
-        let channel = self
-            .camera_images
-            .entry(topic.clone())
-            .or_insert_with(|| context.channel_builder(topic.clone()).build::<RawImage>());
+        let channel = channel_for(&self.context, &mut self.camera_images, &topic, &[]);
         let message = RawImage {
             timestamp: Some(stamp),
             frame_id: frame_id.to_string(),
@@ -981,12 +971,7 @@ impl Recorder {
                 .collect();
         check_finite(&self.path, || format!("camera {camera} calibration"), &all)?;
         let topic = camera_topic(camera, "calibration");
-        let context = &self.context;
-        let channel = self.calibrations.entry(topic.clone()).or_insert_with(|| {
-            context
-                .channel_builder(topic.clone())
-                .build::<CameraCalibration>()
-        });
+        let channel = channel_for(&self.context, &mut self.calibrations, &topic, &[]);
         let message = CameraCalibration {
             timestamp: Some(stamp),
             frame_id: frame_id.to_string(),
@@ -1126,15 +1111,7 @@ impl Recorder {
             }
         }
         let topic = camera_topic(&labels.camera, "annotations");
-        let context = &self.context;
-        let channel = self
-            .image_annotations
-            .entry(topic.clone())
-            .or_insert_with(|| {
-                context
-                    .channel_builder(topic.clone())
-                    .build::<ImageAnnotations>()
-            });
+        let channel = channel_for(&self.context, &mut self.image_annotations, &topic, &[]);
         channel.log_with_time(&message, t_nanos);
         self.check_io(&topic)
     }

@@ -20,7 +20,7 @@ use bodyscan_sim::rng::{stream, SimRng, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, seconds_from_nanos, Nanos};
 use bodyscan_sim::world::Person;
 
-use crate::profile::{built_in_text, ProfileError};
+use crate::profile::{parse_toml, BuiltInProfile, ProfileError};
 
 /// Standard gravity, m/s².
 pub const GRAVITY_MPS2: f32 = 9.81;
@@ -59,19 +59,11 @@ const BUILT_IN: [(&str, &str); 2] = [
     ),
 ];
 
-impl ImuProfile {
-    /// Names of the built-in IMU profiles.
-    pub fn built_in_names() -> impl Iterator<Item = &'static str> {
-        BUILT_IN.iter().map(|(n, _)| *n)
-    }
+impl BuiltInProfile for ImuProfile {
+    const BUILT_IN: &'static [(&'static str, &'static str)] = &BUILT_IN;
 
-    /// A built-in profile by name.
-    pub fn built_in(name: &str) -> Result<ImuProfile, ProfileError> {
-        let text = built_in_text(&BUILT_IN, name)?;
-        let p: ImuProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
-            origin: format!("built-in {name}"),
-            message: e.to_string(),
-        })?;
+    fn from_toml(text: &str, origin: &str) -> Result<ImuProfile, ProfileError> {
+        let p: ImuProfile = parse_toml(text, origin)?;
         let densities = [
             p.gyro_noise_density,
             p.gyro_random_walk,
@@ -80,7 +72,7 @@ impl ImuProfile {
         ];
         if !(p.rate_hz > 0.0 && densities.iter().all(|d| d.is_finite() && *d >= 0.0)) {
             return Err(ProfileError::Invalid {
-                origin: format!("built-in {name}"),
+                origin: origin.to_string(),
                 message: "rate must be positive and noise densities finite and non-negative".into(),
             });
         }

@@ -25,7 +25,7 @@ pub use pan::{PanControl, PanLimits, PanTarget, PanTrajectory, PAN_STEP_NANOS};
 pub use pan_scanner::{
     PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerProfile, PanScannerSettings,
 };
-pub use profile::{Laser, ProfileError, RotatingLidarProfile};
+pub use profile::{BuiltInProfile, Laser, ProfileError, RotatingLidarProfile};
 pub use rotating::{LidarSettings, RotatingLidar};
 pub use sweep::{
     scan_sweep, LidarCaster, ScanSettings, Sweep, SweepPoint, SweepStats, SweepTimings,

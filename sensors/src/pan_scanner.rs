@@ -27,7 +27,7 @@ use bodyscan_sim::world::{CastScene, PersonState, PosedPerson, World};
 use crate::mirror::{trace_beam, BeamExit, DevicePart, Mirror};
 use crate::mount::SensorTrack;
 use crate::pan::{PanLimits, PanTrajectory};
-use crate::profile::{built_in_text, ProfileError, RotatingLidarProfile};
+use crate::profile::{parse_toml, BuiltInProfile, ProfileError, RotatingLidarProfile};
 use crate::rotating::{LidarSettings, RotatingLidar};
 
 /// One mirror of a device profile, in the head frame's x–z plane; millimetres and degrees as drawn.
@@ -95,23 +95,12 @@ const BUILT_IN: [(&str, &str); 2] = [
     ),
 ];
 
-impl PanScannerProfile {
-    /// Names of the built-in device profiles.
-    pub fn built_in_names() -> impl Iterator<Item = &'static str> {
-        BUILT_IN.iter().map(|(n, _)| *n)
-    }
-
-    /// A built-in device profile by name.
-    pub fn built_in(name: &str) -> Result<PanScannerProfile, ProfileError> {
-        Self::from_toml(built_in_text(&BUILT_IN, name)?, &format!("built-in {name}"))
-    }
+impl BuiltInProfile for PanScannerProfile {
+    const BUILT_IN: &'static [(&'static str, &'static str)] = &BUILT_IN;
 
     /// Parses and validates a device profile; `origin` names it in errors.
-    pub fn from_toml(text: &str, origin: &str) -> Result<PanScannerProfile, ProfileError> {
-        let p: PanScannerProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
+    fn from_toml(text: &str, origin: &str) -> Result<PanScannerProfile, ProfileError> {
+        let p: PanScannerProfile = parse_toml(text, origin)?;
         let invalid = |message: String| ProfileError::Invalid {
             origin: origin.to_string(),
             message,

@@ -137,39 +137,12 @@ const BUILT_IN: [(&str, &str); 5] = [
     ),
 ];
 
-/// The text of the built-in profile `name` in `table` (name, TOML), or an error listing the names there.
-pub(crate) fn built_in_text(
-    table: &[(&'static str, &'static str)],
-    name: &str,
-) -> Result<&'static str, ProfileError> {
-    table
-        .iter()
-        .find(|(n, _)| *n == name)
-        .map(|(_, text)| *text)
-        .ok_or_else(|| ProfileError::Unknown {
-            name: name.to_string(),
-            known: table.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
-        })
-}
-
-impl RotatingLidarProfile {
-    /// Names of the built-in profiles (the files in `assets/sensors/`, compiled in).
-    pub fn built_in_names() -> impl Iterator<Item = &'static str> {
-        BUILT_IN.iter().map(|(n, _)| *n)
-    }
-
-    /// A built-in profile by name.
-    pub fn built_in(name: &str) -> Result<RotatingLidarProfile, ProfileError> {
-        Self::from_toml(built_in_text(&BUILT_IN, name)?, &format!("built-in {name}"))
-    }
+impl BuiltInProfile for RotatingLidarProfile {
+    const BUILT_IN: &'static [(&'static str, &'static str)] = &BUILT_IN;
 
     /// Parses and validates a profile; `origin` names it in errors.
-    pub fn from_toml(text: &str, origin: &str) -> Result<RotatingLidarProfile, ProfileError> {
-        let mut p: RotatingLidarProfile =
-            toml::from_str(text).map_err(|e| ProfileError::Parse {
-                origin: origin.to_string(),
-                message: e.to_string(),
-            })?;
+    fn from_toml(text: &str, origin: &str) -> Result<RotatingLidarProfile, ProfileError> {
+        let mut p: RotatingLidarProfile = parse_toml(text, origin)?;
         let invalid = |message: String| ProfileError::Invalid {
             origin: origin.to_string(),
             message,
@@ -232,7 +205,58 @@ impl RotatingLidarProfile {
         }
         Ok(p)
     }
+}
 
+/// A kind of profile (a LiDAR, a pan device, a camera, an IMU), read from TOML, with built-in profiles
+/// compiled in from `assets/sensors/`.
+pub trait BuiltInProfile: Sized {
+    /// `(name, TOML text)` of each built-in profile.
+    const BUILT_IN: &'static [(&'static str, &'static str)];
+
+    /// Parses and validates a profile; `origin` names it in errors (a file path or `built-in <name>`).
+    fn from_toml(text: &str, origin: &str) -> Result<Self, ProfileError>;
+
+    /// Names of the built-in profiles.
+    fn built_in_names() -> impl Iterator<Item = &'static str> {
+        Self::BUILT_IN.iter().map(|(n, _)| *n)
+    }
+
+    /// A built-in profile by name.
+    fn built_in(name: &str) -> Result<Self, ProfileError> {
+        Self::from_toml(
+            built_in_text(Self::BUILT_IN, name)?,
+            &format!("built-in {name}"),
+        )
+    }
+}
+
+/// Reads profile TOML into `T` (unknown keys are errors where `T` says so); `origin` names it in errors.
+pub(crate) fn parse_toml<T: serde::de::DeserializeOwned>(
+    text: &str,
+    origin: &str,
+) -> Result<T, ProfileError> {
+    toml::from_str(text).map_err(|e| ProfileError::Parse {
+        origin: origin.to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// The text of the built-in profile `name` in `table` (name, TOML), or an error listing the names there.
+pub(crate) fn built_in_text(
+    table: &[(&'static str, &'static str)],
+    name: &str,
+) -> Result<&'static str, ProfileError> {
+    table
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, text)| *text)
+        .ok_or_else(|| ProfileError::Unknown {
+            name: name.to_string(),
+            known: table.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", "),
+        })
+}
+
+impl RotatingLidarProfile {
     /// The lasers in firing order with SI units and ring numbers (0 = lowest elevation).
     pub fn lasers(&self) -> Vec<Laser> {
         let n = self.elevation_deg.len();

@@ -250,6 +250,7 @@ impl RotatingLidar {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::profile::BuiltInProfile;
 
     fn lidar(name: &str, rate_hz: f64) -> RotatingLidar {
         RotatingLidar::new(

@@ -6,8 +6,8 @@ use glam::{Affine3A, DVec2, Vec2, Vec3};
 
 use bodyscan_sensors::camera::{StereoNoise, Visibility};
 use bodyscan_sensors::{
-    CameraProfile, CameraRenderer, CameraSettings, Mount, PinholeCamera, PlatformMotion,
-    SensorTrack,
+    BuiltInProfile, CameraProfile, CameraRenderer, CameraSettings, Mount, PinholeCamera,
+    PlatformMotion, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};

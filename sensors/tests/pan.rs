@@ -6,8 +6,8 @@ use std::sync::Arc;
 use glam::{Affine3A, Vec2, Vec3};
 
 use bodyscan_sensors::{
-    Mount, PanControl, PanLimits, PanScan, PanScanCaster, PanScanner, PanScannerProfile,
-    PanScannerSettings, PanTarget, PanTrajectory, PlatformMotion, SensorTrack,
+    BuiltInProfile, Mount, PanControl, PanLimits, PanScan, PanScanCaster, PanScanner,
+    PanScannerProfile, PanScannerSettings, PanTarget, PanTrajectory, PlatformMotion, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};

@@ -6,8 +6,8 @@ use std::sync::Arc;
 use glam::{Affine3A, Vec2, Vec3};
 
 use bodyscan_sensors::{
-    observe_people, scan_sweep, LidarSettings, Mount, PlatformMotion, RotatingLidar,
-    RotatingLidarProfile, ScanSettings, SensorTrack, Sweep,
+    observe_people, scan_sweep, BuiltInProfile, LidarSettings, Mount, PlatformMotion,
+    RotatingLidar, RotatingLidarProfile, ScanSettings, SensorTrack, Sweep,
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{BodyPart, Phenotype, ProceduralBody, Sex};

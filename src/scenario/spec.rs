@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use bodyscan_sensors::RotatingLidarProfile;
+use bodyscan_sensors::{BuiltInProfile, RotatingLidarProfile};
 use bodyscan_sim::human::{Looks, Population, Sex};
 
 use crate::bodies::BodySource;
@@ -1134,13 +1134,7 @@ impl Scenario {
         d: &PanScannerSpec,
         base_dir: &Path,
     ) -> Result<bodyscan_sensors::PanScannerProfile, String> {
-        use bodyscan_sensors::PanScannerProfile;
-        named_profile(
-            &d.device,
-            base_dir,
-            PanScannerProfile::from_toml,
-            PanScannerProfile::built_in,
-        )
+        named_profile(&d.device, base_dir)
     }
 
     /// The profile a sensor names: built-in, or a TOML file relative to `base_dir`.
@@ -1149,29 +1143,19 @@ impl Scenario {
         s: &SensorSpec,
         base_dir: &Path,
     ) -> Result<RotatingLidarProfile, String> {
-        named_profile(
-            &s.profile,
-            base_dir,
-            RotatingLidarProfile::from_toml,
-            RotatingLidarProfile::built_in,
-        )
+        named_profile(&s.profile, base_dir)
     }
 }
 
 /// A profile named in a scenario: a `.toml` path relative to `base_dir`, or a built-in name.
-fn named_profile<T>(
-    key: &str,
-    base_dir: &Path,
-    from_toml: impl Fn(&str, &str) -> Result<T, bodyscan_sensors::ProfileError>,
-    built_in: impl Fn(&str) -> Result<T, bodyscan_sensors::ProfileError>,
-) -> Result<T, String> {
+fn named_profile<T: BuiltInProfile>(key: &str, base_dir: &Path) -> Result<T, String> {
     if key.ends_with(".toml") {
         let file = base_dir.join(key);
         let text = std::fs::read_to_string(&file)
             .map_err(|e| format!("cannot read profile file {}: {e}", file.display()))?;
-        from_toml(&text, &file.display().to_string()).map_err(|e| e.to_string())
+        T::from_toml(&text, &file.display().to_string()).map_err(|e| e.to_string())
     } else {
-        built_in(key).map_err(|e| e.to_string())
+        T::built_in(key).map_err(|e| e.to_string())
     }
 }
 
@@ -1259,13 +1243,7 @@ impl Scenario {
         s: &CameraSpec,
         base_dir: &Path,
     ) -> Result<bodyscan_sensors::CameraProfile, String> {
-        use bodyscan_sensors::CameraProfile;
-        named_profile(
-            &s.profile,
-            base_dir,
-            CameraProfile::from_toml,
-            CameraProfile::built_in,
-        )
+        named_profile(&s.profile, base_dir)
     }
 
     fn check_cameras(&self, c: &mut Checker, base_dir: &Path) {

@@ -5,7 +5,7 @@
 use serde::Deserialize;
 
 use crate::camera::intrinsics::{Distortion, Intrinsics};
-use crate::profile::{built_in_text, ProfileError};
+use crate::profile::{parse_toml, BuiltInProfile, ProfileError};
 
 /// A camera as the hardware is. Angles in degrees, times in milliseconds here (as datasheets give
 /// them); [`CameraProfile::intrinsics`] gives the calibrated model.
@@ -111,52 +111,12 @@ const BUILT_IN: [(&str, &str); 4] = [
     ),
 ];
 
-impl CameraProfile {
-    /// Names of the built-in camera profiles.
-    pub fn built_in_names() -> impl Iterator<Item = &'static str> {
-        BUILT_IN.iter().map(|(n, _)| *n)
-    }
-
-    /// A built-in profile by name.
-    pub fn built_in(name: &str) -> Result<CameraProfile, ProfileError> {
-        Self::from_toml(built_in_text(&BUILT_IN, name)?, &format!("built-in {name}"))
-    }
-
-    /// The kind of depth this camera measures.
-    pub fn depth_kind(&self) -> DepthKind {
-        match (self.tof, self.stereo) {
-            (Some(t), _) => DepthKind::Tof(t),
-            (None, Some(s)) => DepthKind::Stereo(s),
-            (None, None) => DepthKind::Exact,
-        }
-    }
-
-    /// The calibrated camera model (checked when the profile was read).
-    pub fn intrinsics(&self) -> Intrinsics {
-        let distortion = Distortion::from_array(self.distortion);
-        let fold = distortion.fold_radius();
-        let limit = self
-            .field_limit_deg
-            .map_or(f64::INFINITY, |d| d.to_radians().tan());
-        Intrinsics {
-            width_px: self.width_px,
-            height_px: self.height_px,
-            fx: self.fx_px,
-            fy: self.fy_px,
-            cx: self.cx_px,
-            cy: self.cy_px,
-            distortion,
-            // Just inside the fold, where Newton's method still has a unique answer.
-            max_radius: limit.min(fold * (1.0 - 1e-6)),
-        }
-    }
+impl BuiltInProfile for CameraProfile {
+    const BUILT_IN: &'static [(&'static str, &'static str)] = &BUILT_IN;
 
     /// Parses and validates a profile; `origin` names it in errors (a file path or `built-in <name>`).
-    pub fn from_toml(text: &str, origin: &str) -> Result<CameraProfile, ProfileError> {
-        let p: CameraProfile = toml::from_str(text).map_err(|e| ProfileError::Parse {
-            origin: origin.to_string(),
-            message: e.to_string(),
-        })?;
+    fn from_toml(text: &str, origin: &str) -> Result<CameraProfile, ProfileError> {
+        let p: CameraProfile = parse_toml(text, origin)?;
         let invalid = |message: String| ProfileError::Invalid {
             origin: origin.to_string(),
             message,
@@ -242,6 +202,37 @@ impl CameraProfile {
         }
         p.check_distortion(origin)?;
         Ok(p)
+    }
+}
+
+impl CameraProfile {
+    /// The kind of depth this camera measures.
+    pub fn depth_kind(&self) -> DepthKind {
+        match (self.tof, self.stereo) {
+            (Some(t), _) => DepthKind::Tof(t),
+            (None, Some(s)) => DepthKind::Stereo(s),
+            (None, None) => DepthKind::Exact,
+        }
+    }
+
+    /// The calibrated camera model (checked when the profile was read).
+    pub fn intrinsics(&self) -> Intrinsics {
+        let distortion = Distortion::from_array(self.distortion);
+        let fold = distortion.fold_radius();
+        let limit = self
+            .field_limit_deg
+            .map_or(f64::INFINITY, |d| d.to_radians().tan());
+        Intrinsics {
+            width_px: self.width_px,
+            height_px: self.height_px,
+            fx: self.fx_px,
+            fy: self.fy_px,
+            cx: self.cx_px,
+            cy: self.cy_px,
+            distortion,
+            // Just inside the fold, where Newton's method still has a unique answer.
+            max_radius: limit.min(fold * (1.0 - 1e-6)),
+        }
     }
 
     /// Every border pixel must map to one direction: a distortion that folds over inside the image would
