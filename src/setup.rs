@@ -70,8 +70,6 @@ pub struct PanSetup {
 pub struct ImuSetup {
     /// Name: frame id and topic component.
     pub name: String,
-    /// Id of the person wearing it.
-    pub person_id: u32,
     /// The IMU.
     pub imu: SegmentImu,
 }
@@ -253,7 +251,6 @@ pub fn build(loaded: &LoadedScenario, bodies: &BodyFactory) -> anyhow::Result<Se
         let rate = spec.rate_hz.unwrap_or(profile.rate_hz);
         imus.push(ImuSetup {
             name: spec.name.clone(),
-            person_id: spec.person,
             imu: SegmentImu::new(profile, person, joint, rate, spec.noise, s.seed, i as u64),
         });
     }

@@ -10,7 +10,26 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
+use bodyscan_sensors::camera::Visibility;
+use bodyscan_sensors::FrameCapture;
+
 use crate::ExportError;
+
+/// What a camera writes.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraStream {
+    /// Colour (`/sensors/<name>/image`).
+    Image,
+    /// Metric depth (`/sensors/<name>/depth`).
+    Depth,
+    /// Person ids (`/sensors/<name>/instance`).
+    Instance,
+    /// Body part ids (`/sensors/<name>/part`).
+    Part,
+    /// Surface normals in the optical frame (`/sensors/<name>/normals`); not written by default.
+    Normals,
+}
 
 /// Name of the JSON schema of [`CameraLabels`].
 pub const CAMERA_LABELS_SCHEMA_NAME: &str = "bodyscan.CameraLabels";
@@ -105,6 +124,57 @@ pub struct CameraLabels {
 }
 
 impl CameraLabels {
+    /// The labels of one captured frame: the people in view, pixel coordinates with the image's corner at
+    /// (0, 0).
+    pub fn new(capture: &FrameCapture) -> CameraLabels {
+        let frame = &capture.frame;
+        let xyz = |v: glam::Vec3| v.to_array();
+        CameraLabels {
+            camera: capture.sensor.to_string(),
+            frame: frame.index,
+            t_ns: frame.t_nanos,
+            camera_height_m: frame.world_from_optical.translation.z,
+            people: capture
+                .people
+                .iter()
+                .filter(|p| p.in_view())
+                .map(|p| CameraPersonLabel {
+                    id: p.id,
+                    t_ns: p.t_nanos,
+                    bbox_xywh: p.bbox.map(|b| b.coco_xywh()),
+                    visible_pixels: p.visible_pixels,
+                    keypoints: p
+                        .keypoints
+                        .iter()
+                        .map(|k| match k.visibility {
+                            Visibility::Outside => [0.0, 0.0, 0.0],
+                            v => [
+                                (k.pixel.x + 0.5) as f32,
+                                (k.pixel.y + 0.5) as f32,
+                                v as u8 as f32,
+                            ],
+                        })
+                        .collect(),
+                    keypoints_world: p.keypoints_world.iter().map(|&k| xyz(k)).collect(),
+                    ground_distance_m: p.ground_distance_m,
+                    feet: ["left", "right"]
+                        .iter()
+                        .zip(&p.feet)
+                        .map(|(side, f)| FootLabel {
+                            side: side.to_string(),
+                            class: if f.on_ground { "on_ground" } else { "in_air" }.to_string(),
+                            bbox_xywh: f.bbox.map(|b| b.coco_xywh()),
+                            pixels: f.pixels,
+                            lift_m: f.lift_m,
+                            ground_distance_m: f.ground_distance_m,
+                            position_world: xyz(f.position_world),
+                        })
+                        .collect(),
+                })
+                .collect(),
+        }
+    }
+
     /// Whether every number is finite (JSON has no NaN).
     pub fn is_finite(&self) -> bool {
         self.camera_height_m.is_finite()

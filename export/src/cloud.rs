@@ -20,23 +20,7 @@
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::PackedElementField;
 
-/// One point of a LiDAR sweep, in the sensor frame (REP-103: x forward, y left, z up), metres.
-/// A miss has x = y = z = NaN (organised cloud: every ray has a point).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct CloudPoint {
-    /// Position in the sensor frame, metres; NaN in all three components for a miss.
-    pub position: glam::Vec3,
-    /// Return strength from the sensor model (unitless).
-    pub intensity: f32,
-    /// Beam (laser) index of the ray.
-    pub ring: u16,
-    /// Firing time of the ray, seconds since the sweep's start.
-    pub time_s: f32,
-    /// 0 = background, else the person id that was hit.
-    pub instance: u32,
-    /// Body part label of the hit, 0 = none.
-    pub part: u16,
-}
+use bodyscan_sensors::SweepPoint;
 
 /// Bytes between consecutive points in `PointCloud.data`.
 pub const POINT_STRIDE_BYTES: u32 = 28;
@@ -70,7 +54,7 @@ pub(crate) fn packed_fields() -> Vec<PackedElementField> {
 }
 
 /// Packs points into the layout of [`POINT_FIELDS`]. NaN bit patterns are copied as they are.
-pub(crate) fn pack_points(points: &[CloudPoint]) -> Vec<u8> {
+pub(crate) fn pack_points(points: &[SweepPoint]) -> Vec<u8> {
     let mut data = Vec::with_capacity(points.len() * POINT_STRIDE_BYTES as usize);
     for p in points {
         data.extend_from_slice(&p.position.x.to_le_bytes());
@@ -121,8 +105,9 @@ mod tests {
 
     #[test]
     fn packing_puts_each_field_at_its_offset() {
-        let p = CloudPoint {
+        let p = SweepPoint {
             position: glam::Vec3::new(1.5, -2.0, f32::NAN),
+            range_m: 2.5,
             intensity: 0.25,
             ring: 513,
             time_s: 0.05,

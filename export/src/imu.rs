@@ -5,6 +5,8 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
+use bodyscan_sensors::ImuCapture;
+
 /// Name of the JSON schema of [`ImuMessage`] in MCAP files.
 pub const IMU_SCHEMA_NAME: &str = "bodyscan.Imu";
 
@@ -32,6 +34,22 @@ pub struct ImuMessage {
 }
 
 impl ImuMessage {
+    /// The message of one captured sample.
+    pub fn new(capture: &ImuCapture) -> ImuMessage {
+        let s = &capture.sample;
+        ImuMessage {
+            t_ns: s.t_nanos,
+            frame_id: capture.sensor.to_string(),
+            person_id: capture.person_id,
+            segment: capture.segment.name().to_string(),
+            orientation_xyzw: s.orientation.to_array(),
+            angular_velocity: s.angular_velocity.to_array(),
+            linear_acceleration: s.specific_force.to_array(),
+            true_angular_velocity: s.true_angular_velocity.to_array(),
+            true_linear_acceleration: s.true_specific_force.to_array(),
+        }
+    }
+
     /// Whether every number is finite (JSON has no NaN).
     pub fn is_finite(&self) -> bool {
         self.orientation_xyzw

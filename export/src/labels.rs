@@ -11,6 +11,10 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
+use bodyscan_sensors::{PersonObservation, SweepCapture};
+use bodyscan_sim::human::{Joint, Phenotype, JOINT_ANGLES};
+use bodyscan_sim::world::World;
+
 /// Version of the label schema. Bump it when a field is added, removed or changes meaning; it is
 /// written into the `/labels/people` channel metadata (`schema_version`) and the schema's
 /// `$comment`, so readers can tell which layout a file has.
@@ -95,7 +99,64 @@ pub struct PeopleLabels {
     pub people: Vec<PersonLabel>,
 }
 
+impl PersonLabel {
+    /// The label of one person as a sweep saw them, with their phenotype.
+    pub fn new(o: &PersonObservation, phenotype: &Phenotype) -> PersonLabel {
+        PersonLabel {
+            id: o.id,
+            t_ns: o.t_nanos,
+            sex: phenotype.sex.name().to_string(),
+            age_years: phenotype.age_years,
+            stature_m: phenotype.stature_m,
+            mass_kg: phenotype.mass_kg,
+            position_world: o.position_world.to_array(),
+            position_sensor: o.position_sensor.to_array(),
+            distance_m: o.distance_m,
+            ground_distance_m: o.ground_distance_m,
+            yaw_world_rad: o.state.yaw_rad,
+            body_angle_rad: o.body_angle_rad,
+            posture: o.state.posture.name().to_string(),
+            num_points: o.num_points,
+            joints: Joint::ALL
+                .iter()
+                .map(|j| (j.name().to_string(), o.joints_world[j.index()].to_array()))
+                .collect(),
+            keypoints_coco17: o.keypoints_coco17.iter().map(|k| k.to_array()).collect(),
+            joint_angles_deg: JOINT_ANGLES
+                .iter()
+                .zip(o.joint_angles_deg)
+                .map(|((name, ..), a)| (name.to_string(), a))
+                .collect(),
+            foot_contact: [("left", o.foot_contact[0]), ("right", o.foot_contact[1])]
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            speed_mps: o.state.speed_mps,
+            torso_yaw_world_rad: o.torso_yaw_world_rad,
+            head_yaw_world_rad: o.head_yaw_world_rad,
+            exercise: o.exercise.map_or("none", |(name, _)| name).to_string(),
+            exercise_commanded_deg: o.exercise.map_or(0.0, |(_, angle)| angle),
+        }
+    }
+}
+
 impl PeopleLabels {
+    /// The labels of one captured sweep: everyone in `world` as it saw them.
+    pub fn new(world: &World, capture: &SweepCapture) -> PeopleLabels {
+        let sweep = &capture.sweep;
+        PeopleLabels {
+            sensor: capture.sensor.to_string(),
+            sweep: sweep.index,
+            t_start_ns: sweep.t_start,
+            t_end_ns: sweep.t_end,
+            people: capture
+                .seen
+                .iter()
+                .map(|o| PersonLabel::new(o, &world.people[o.person].body.phenotype))
+                .collect(),
+        }
+    }
+
     /// The first field holding a NaN or infinity, as a path like `people[2].joints.head[1]`.
     /// JSON has no NaN: serde_json would silently write `null`, which does not read back.
     pub(crate) fn first_non_finite(&self) -> Option<String> {

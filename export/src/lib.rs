@@ -1,5 +1,7 @@
 //! bodyscan's writers: MCAP with Foxglove schemas, the label schema, glTF dumps.
 //!
+//! - [`CaptureWriter`] turns each sensor product of a run ([`bodyscan_sensors::Capture`]) into its
+//!   records: this crate alone decides how a sweep, a pan scan, a camera frame or an IMU sample is written.
 //! - [`Recorder`] writes one MCAP file per run through the foxglove SDK: `/tf`
 //!   (`foxglove.FrameTransforms`), `/sensors/<sensor>/points` (`foxglove.PointCloud`),
 //!   `/labels/people` (JSON, schema [`people_labels_json_schema`]) and `/scene`
@@ -27,6 +29,7 @@
 //! machine.
 
 pub mod camera;
+mod capture;
 mod cloud;
 mod error;
 mod glb;
@@ -39,16 +42,18 @@ mod recorder;
 mod skinned;
 
 pub use camera::{
-    camera_labels_json_schema, CameraLabels, CameraPersonLabel, CocoDataset, FootLabel,
+    camera_labels_json_schema, CameraLabels, CameraPersonLabel, CameraStream, CocoDataset,
+    FootLabel,
 };
-pub use cloud::{CloudPoint, POINT_FIELDS, POINT_STRIDE_BYTES};
+pub use capture::{CaptureOptions, CaptureWriter, PLATFORM_FRAME};
+pub use cloud::{POINT_FIELDS, POINT_STRIDE_BYTES};
 pub use error::ExportError;
 pub use glb::{world_to_gltf, write_glb};
 pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};
 pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
 pub use pan::{
-    scan_line_labels_json_schema, PanCloudPoint, ScanLineLabels, ScanLinePerson, PAN_POINT_FIELDS,
+    scan_line_labels_json_schema, ScanLineLabels, ScanLinePerson, PAN_POINT_FIELDS,
     PAN_POINT_STRIDE_BYTES, SCAN_LINE_LABELS_SCHEMA_NAME,
 };
 pub use recorder::{

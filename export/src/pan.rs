@@ -23,29 +23,10 @@ use foxglove::messages::PackedElementField;
 use serde::Serialize;
 use serde_json::{json, Value};
 
+use bodyscan_sensors::{PanPoint, ScanLineObservation};
+
 use crate::recorder::Recorder;
 use crate::ExportError;
-
-/// One point of a pan scanner, device frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PanCloudPoint {
-    /// Position, metres, device frame; NaN for no return.
-    pub position: glam::Vec3,
-    /// Return strength (unitless).
-    pub intensity: f32,
-    /// Pan angle at the step's instant, radians.
-    pub pan_rad: f32,
-    /// Seconds since the scan's start.
-    pub time_s: f32,
-    /// 0 = background or the device, else the person id.
-    pub instance: u32,
-    /// Scanner step.
-    pub step: u16,
-    /// Body part, 0 = none.
-    pub part: u16,
-    /// 0 = direct, else the 1-based mirror.
-    pub mirror: u8,
-}
 
 /// Bytes between consecutive pan points.
 pub const PAN_POINT_STRIDE_BYTES: u32 = 36;
@@ -79,7 +60,7 @@ fn pan_fields() -> (u32, Vec<PackedElementField>) {
     (PAN_POINT_STRIDE_BYTES, fields)
 }
 
-fn pack(points: &[PanCloudPoint]) -> Vec<u8> {
+fn pack(points: &[PanPoint]) -> Vec<u8> {
     let mut data = Vec::with_capacity(points.len() * PAN_POINT_STRIDE_BYTES as usize);
     for p in points {
         for v in [
@@ -115,6 +96,19 @@ pub struct ScanLinePerson {
     pub distance_m: f32,
     /// Bearing of the person in the device frame, radians (counter-clockwise from +x).
     pub bearing_rad: f32,
+}
+
+impl From<&ScanLineObservation> for ScanLinePerson {
+    fn from(o: &ScanLineObservation) -> ScanLinePerson {
+        ScanLinePerson {
+            id: o.id,
+            posture: o.posture.to_string(),
+            num_points: o.points_by_mirror.iter().sum(),
+            points_by_mirror: o.points_by_mirror.clone(),
+            distance_m: o.distance_m,
+            bearing_rad: o.bearing_rad,
+        }
+    }
 }
 
 /// The label of one vertical scan line.
@@ -186,7 +180,7 @@ impl Recorder {
         sensor: &str,
         frame_id: &str,
         t_nanos: u64,
-        points: &[PanCloudPoint],
+        points: &[PanPoint],
     ) -> Result<(), ExportError> {
         let topic = crate::points_topic(sensor);
         self.log_pan_cloud(&topic, frame_id, t_nanos, points)
@@ -198,7 +192,7 @@ impl Recorder {
         sensor: &str,
         frame_id: &str,
         t_nanos: u64,
-        points: &[PanCloudPoint],
+        points: &[PanPoint],
     ) -> Result<(), ExportError> {
         self.log_pan_cloud(
             &format!("/sensors/{sensor}/swing"),
@@ -213,7 +207,7 @@ impl Recorder {
         topic: &str,
         frame_id: &str,
         t_nanos: u64,
-        points: &[PanCloudPoint],
+        points: &[PanPoint],
     ) -> Result<(), ExportError> {
         self.log_packed_cloud(topic, frame_id, t_nanos, pan_fields(), pack(points), &[])
     }
@@ -268,8 +262,9 @@ mod tests {
             end = offset + size;
         }
         assert!(end <= PAN_POINT_STRIDE_BYTES && PAN_POINT_STRIDE_BYTES.is_multiple_of(4));
-        let p = PanCloudPoint {
+        let p = PanPoint {
             position: glam::Vec3::new(1.0, 2.0, 3.0),
+            range_m: 3.7,
             intensity: 0.5,
             pan_rad: -0.25,
             time_s: 0.01,

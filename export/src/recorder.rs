@@ -38,7 +38,7 @@ use foxglove::{
 use crate::camera::{
     camera_labels_json_schema, CameraLabels, CAMERA_LABELS_SCHEMA_NAME, COCO17_SKELETON,
 };
-use crate::cloud::{pack_points, packed_fields, CloudPoint, POINT_STRIDE_BYTES};
+use crate::cloud::{pack_points, packed_fields, POINT_STRIDE_BYTES};
 use crate::labels::{
     people_labels_json_schema, PeopleLabels, PEOPLE_LABELS_SCHEMA_NAME,
     PEOPLE_LABELS_SCHEMA_VERSION,
@@ -194,15 +194,16 @@ impl Seek for TrackedFile {
 /// topics get their first message, so the same call sequence gives the same file.
 ///
 /// ```
-/// use bodyscan_export::{CloudPoint, Recorder, RecorderOptions};
+/// use bodyscan_export::{Recorder, RecorderOptions};
+/// use bodyscan_sensors::SweepPoint;
 /// # fn main() -> Result<(), bodyscan_export::ExportError> {
 /// let dir = std::env::temp_dir().join(format!("bodyscan-doc-{}", std::process::id()));
 /// std::fs::create_dir_all(&dir).map_err(|e| bodyscan_export::ExportError::Io {
 ///     path: dir.clone(), action: "create directory", source: e })?;
 /// let path = dir.join("run.mcap");
 /// let mut rec = Recorder::create(&path, &RecorderOptions::default())?;
-/// let hit = CloudPoint { position: glam::Vec3::new(2.0, 0.0, 0.1), intensity: 0.5, ring: 0,
-///                        time_s: 0.0, instance: 1, part: 3 };
+/// let hit = SweepPoint { position: glam::Vec3::new(2.0, 0.0, 0.1), range_m: 2.0, intensity: 0.5,
+///                        ring: 0, time_s: 0.0, instance: 1, part: 3 };
 /// rec.log_point_cloud("front", "front", 100_000_000, &[hit])?;
 /// let summary = rec.finish()?;
 /// assert_eq!(summary.messages_per_topic["/sensors/front/points"], 1);
@@ -551,7 +552,7 @@ impl Recorder {
         sensor: &str,
         frame_id: &str,
         t_nanos: u64,
-        points: &[CloudPoint],
+        points: &[bodyscan_sensors::SweepPoint],
     ) -> Result<(), ExportError> {
         check_name(&self.path, "sensor name", sensor)?;
         self.log_packed_cloud(

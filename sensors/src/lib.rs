@@ -9,8 +9,11 @@ pub mod mount;
 pub mod observe;
 pub mod pan;
 pub mod pan_scanner;
+pub mod pan_sensor;
 pub mod profile;
 pub mod rotating;
+pub mod schedule;
+pub mod sensor;
 pub mod sweep;
 
 pub use camera::{
@@ -25,8 +28,15 @@ pub use pan::{PanControl, PanLimits, PanTarget, PanTrajectory, PAN_STEP_NANOS};
 pub use pan_scanner::{
     PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerProfile, PanScannerSettings,
 };
+pub use pan_sensor::{
+    PanAim, PanCapture, PanSensor, ScanLineObservation, SwingCapture, TrackerUpdate,
+};
 pub use profile::{BuiltInProfile, Laser, ProfileError, RotatingLidarProfile};
 pub use rotating::{LidarSettings, RotatingLidar};
+pub use schedule::Scheduler;
+pub use sensor::{
+    CameraSensor, Capture, FrameCapture, ImuCapture, ImuSensor, LidarSensor, Sensor, SweepCapture,
+};
 pub use sweep::{
     scan_sweep, LidarCaster, ScanSettings, Sweep, SweepPoint, SweepStats, SweepTimings,
     DEFAULT_MAX_POSE_ERROR_NANOS,

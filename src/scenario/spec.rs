@@ -1161,21 +1161,8 @@ fn named_profile<T: BuiltInProfile>(key: &str, base_dir: &Path) -> Result<T, Str
 
 // Cameras: the `[[cameras]]` list.
 
-/// What a camera writes.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, PartialOrd, Ord)]
-#[serde(rename_all = "snake_case")]
-pub enum CameraStream {
-    /// Colour (`/sensors/<name>/image`).
-    Image,
-    /// Metric depth (`/sensors/<name>/depth`).
-    Depth,
-    /// Person ids (`/sensors/<name>/instance`).
-    Instance,
-    /// Body part ids (`/sensors/<name>/part`).
-    Part,
-    /// Surface normals in the optical frame (`/sensors/<name>/normals`); not written by default.
-    Normals,
-}
+/// What a camera writes (export owns the streams and their topics).
+pub use bodyscan_export::CameraStream;
 
 /// One camera on the platform.
 #[derive(Clone, Debug, Deserialize)]
