@@ -9,7 +9,9 @@ pub mod mount;
 pub mod observe;
 pub mod pan;
 pub mod pan_scanner;
+pub mod pose_windows;
 pub mod profile;
+pub mod range;
 pub mod rotating;
 pub mod sweep;
 
@@ -25,7 +27,9 @@ pub use pan::{PanControl, PanLimits, PanTarget, PanTrajectory, PAN_STEP_NANOS};
 pub use pan_scanner::{
     PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerProfile, PanScannerSettings,
 };
+pub use pose_windows::{PoseWindows, WindowCut};
 pub use profile::{BuiltInProfile, Laser, ProfileError, RotatingLidarProfile};
+pub use range::{RangeDraw, RangeMeasurement};
 pub use rotating::{LidarSettings, RotatingLidar};
 pub use sweep::{
     scan_sweep, LidarCaster, ScanSettings, Sweep, SweepPoint, SweepStats, SweepTimings,

@@ -1,16 +1,22 @@
 //! One sweep of a rotating LiDAR cast against the world, every firing at its own time.
 //!
 //! Each column is cast with the sensor pose at the column's start and each laser with the head angle at its
-//! own firing instant. People are posed per *window*: a sweep is cut into windows of at most
-//! `2 · max_pose_error − (last firing offset)` and everyone a window's rays can reach is posed once, at the
-//! window's middle, so no firing sees a pose more than `max_pose_error` away from its own time. The sensor
-//! pose within one column is taken at the column's start (the firing sequence lasts < 60 µs: at 5 m/s that is
-//! < 0.3 mm).
+//! own firing instant. People are posed per *window* ([`crate::pose_windows`]): a sweep is cut into windows
+//! of at most `2 · (max_pose_error − last firing offset)` and everyone a window's rays can reach is posed
+//! once, at the window's middle, so no firing sees a pose more than `max_pose_error` away from its own
+//! time. The sensor pose within one column is taken at the column's start (the firing sequence lasts
+//! < 60 µs: at 5 m/s that is < 0.3 mm).
 //!
-//! Which people a column can reach is decided exactly, not guessed: every posed mesh lies inside its
-//! person's reach sphere, a ray can only meet that sphere if its horizontal projection passes within the
-//! radius of the sphere's centre, and the column's rays span a known azimuth range. People outside every
-//! column of a window are never posed, and a column's rays test only the people it can reach.
+//! A sweep is cast in four phases, each timed in [`SweepTimings`]:
+//! 1. *plan*: each column's time, sensor pose, window and the people it can reach. Which people a column
+//!    can reach is decided exactly, not guessed: every posed mesh lies inside its person's reach sphere, a
+//!    ray can only meet that sphere if its horizontal projection passes within the radius of the sphere's
+//!    centre, and the column's rays span a known azimuth range ([`Wedge`]).
+//! 2. *pose*: everyone some column of a window can reach, once per window; people outside every column of a
+//!    window are never posed.
+//! 3. *cast*: every column's rays ([`ray_of`]) against the static world and the people it can reach, and
+//!    each hit through the range model ([`measure`]).
+//! 4. *assemble*: the ring-major organised cloud and its counts.
 //!
 //! A [`LidarCaster`] keeps what stays true between sweeps, so the work is exactly what full casting gives:
 //! a person whose state has not changed (standing still) keeps their posed mesh, and a static sensor, whose
@@ -20,16 +26,16 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use glam::{Affine3A, Vec3};
-use rand::Rng;
-use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 
 use bodyscan_sim::geometry::{wrap_angle, Ray};
-use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
-use bodyscan_sim::world::{CastScene, Hit, Motion, PosedPerson, World};
+use bodyscan_sim::world::{CastScene, Hit, Motion, PersonState, PosedPerson, World};
 
 use crate::mount::SensorTrack;
+use crate::pose_windows::{PoseRequest, PoseWindows, WindowCut};
+use crate::profile::Laser;
+use crate::range::{RangeDraw, RangeMeasurement};
 use crate::rotating::RotatingLidar;
 
 /// Default bound on |pose time − firing time| for people, nanoseconds (5 ms).
@@ -156,6 +162,8 @@ struct Wedge {
 }
 
 impl Wedge {
+    /// The wedge of the circle of `radius` (m) around `centre` (world frame) seen from a sensor at
+    /// `sensor_from_world`, widened by `spread` (rad) for the azimuths a column's rays span.
     fn new(sensor_from_world: &Affine3A, centre: Vec3, radius: f32, spread: f32) -> Wedge {
         let p = sensor_from_world.transform_point3(centre);
         let d = p.truncate().length();
@@ -170,6 +178,7 @@ impl Wedge {
         }
     }
 
+    /// Whether a column whose head angle (sensor frame, rad) is `head` can reach the circle.
     #[inline]
     fn contains(&self, head: f32) -> bool {
         self.near || wrap_angle(self.azimuth - head).abs() <= self.half_width
@@ -180,12 +189,59 @@ impl Wedge {
 struct ColumnPlan {
     /// Column index within the revolution.
     column: usize,
+    /// Column start, ns.
     t_nanos: Nanos,
     world_from_sensor: Affine3A,
     sensor_from_world: Affine3A,
+    /// Pose window of the column's start.
     window: usize,
     /// Indices into `World::people`.
     reachable: Vec<usize>,
+}
+
+/// The plan of one sweep: its windows and columns, and what casting needs to know about reach.
+struct SweepPlan {
+    sweep: u64,
+    t_start: Nanos,
+    t_end: Nanos,
+    windows: WindowCut,
+    /// `states[window][person]`.
+    states: Vec<Vec<PersonState>>,
+    /// Azimuth the rays of one column span around the head angle at its start, rad: the lasers' azimuth
+    /// offsets, the head's turn during the firing sequence, and a margin for rounding.
+    spread: f32,
+    /// Offset of the beam origins from the spin axis, m (inflates every reach circle).
+    beam_radius: f32,
+    /// A static sensor's `(world_from_sensor, sensor_from_world)`.
+    static_pose: Option<(Affine3A, Affine3A)>,
+    /// A static sensor keeping work: what it sees of the static world is cast once.
+    keep_static: bool,
+    /// People cast with the static world (standing still before a static sensor that keeps work).
+    standing: Vec<bool>,
+    /// The columns in view, in order.
+    columns: Vec<ColumnPlan>,
+}
+
+impl SweepPlan {
+    /// Head angle of `column` at its start, sensor frame, rad.
+    fn head(&self, lidar: &RotatingLidar, column: &ColumnPlan) -> f32 {
+        lidar.head_angle_in_sweep(column.t_nanos - self.t_start)
+    }
+}
+
+/// The people of one sweep as posed, and which of them each column tests.
+struct SweepPoses {
+    /// One pose per (window, person) some column reaches.
+    posed: Vec<Arc<PosedPerson>>,
+    /// Per column, indices into `posed` of the people it can reach.
+    column_slots: Vec<Vec<usize>>,
+    /// Per pose, the circle (world centre, radius m) around its box's floor plan, inflated by the beam
+    /// radius.
+    footprints: Vec<(Vec3, f32)>,
+    /// A static sensor's wedge of each footprint.
+    static_footprint_wedges: Option<Vec<Wedge>>,
+    /// Poses built (not kept).
+    built: u64,
 }
 
 /// One ray's outcome, in firing order within its column.
@@ -193,6 +249,25 @@ struct ColumnPlan {
 struct RayOutcome {
     point: SweepPoint,
     hit_distance_m: f32,
+}
+
+impl RayOutcome {
+    /// Before any hit: a miss stamped with the ring and firing time of `laser` in `column`.
+    fn unhit(t_start: Nanos, column: &ColumnPlan, laser: &Laser) -> RayOutcome {
+        RayOutcome {
+            point: SweepPoint {
+                position: Vec3::NAN,
+                range_m: f32::NAN,
+                intensity: 0.0,
+                time_s: seconds_from_nanos(column.t_nanos + laser.firing_offset_nanos - t_start)
+                    as f32,
+                instance: 0,
+                part: 0,
+                ring: laser.ring,
+            },
+            hit_distance_m: f32::INFINITY,
+        }
+    }
 }
 
 /// What a static sensor's rays meet of the static world; the same every sweep.
@@ -213,18 +288,89 @@ struct ColumnCounts {
     max_pose_error: Nanos,
 }
 
+impl ColumnCounts {
+    fn merge(a: ColumnCounts, b: ColumnCounts) -> ColumnCounts {
+        ColumnCounts {
+            near_people: a.near_people + b.near_people,
+            max_pose_error: a.max_pose_error.max(b.max_pose_error),
+        }
+    }
+}
+
+/// The beam of `laser` fired in `column` of the sweep starting at `t_start` (ns), world frame: from the
+/// head angle at the laser's own firing instant, with the sensor pose at the column's start; cast up to
+/// the profile's maximum range (m).
+fn ray_of(lidar: &RotatingLidar, t_start: Nanos, column: &ColumnPlan, laser: &Laser) -> Ray {
+    let t_fire = column.t_nanos + laser.firing_offset_nanos;
+    let (origin, direction) = lidar.beam(laser, lidar.head_angle_in_sweep(t_fire - t_start));
+    Ray::new(
+        column.world_from_sensor.transform_point3(origin),
+        column.world_from_sensor.transform_vector3(direction),
+        lidar.profile().max_range_m,
+    )
+}
+
+/// What the LiDAR reports for `hit` on `ray` (fired in `column`), with `draw`'s noise: the range model's
+/// report, placed along the ray and taken to the sensor frame at the column's start; intensity from the
+/// true distance. Writes `out` and says whether the ray returned (a lost or gated return stays a miss, but
+/// keeps its exact hit distance).
+fn measure(
+    range: &RangeMeasurement,
+    out: &mut RayOutcome,
+    hit: &Hit,
+    draw: Option<RangeDraw>,
+    ray: &Ray,
+    column: &ColumnPlan,
+) -> bool {
+    out.hit_distance_m = hit.t;
+    let Some(range_m) = range.report(hit.t, draw) else {
+        return false;
+    };
+    out.point = SweepPoint {
+        position: column.sensor_from_world.transform_point3(ray.at(range_m)),
+        range_m,
+        intensity: RangeMeasurement::intensity(hit.reflectance, hit.cos_incidence, 1.0, hit.t),
+        instance: hit.instance,
+        part: hit.part,
+        ..out.point
+    };
+    true
+}
+
+/// Measures an elapsed wall time per phase.
+struct PhaseClock {
+    start: std::time::Instant,
+    last: f64,
+}
+
+impl PhaseClock {
+    fn start() -> PhaseClock {
+        PhaseClock {
+            start: std::time::Instant::now(),
+            last: 0.0,
+        }
+    }
+
+    /// Seconds since the last lap.
+    fn lap(&mut self) -> f64 {
+        let now = self.start.elapsed().as_secs_f64();
+        let dt = now - self.last;
+        self.last = now;
+        dt
+    }
+}
+
 /// Casts the sweeps of one rotating LiDAR, keeping what stays true from one sweep to the next.
 pub struct LidarCaster<'w> {
     lidar: &'w RotatingLidar,
     track: &'w SensorTrack,
     world: &'w World,
     settings: ScanSettings,
+    range: RangeMeasurement,
     /// A static sensor's rays and their hits on the static world, from its first sweep on.
     static_rays: Option<StaticRays>,
-    /// The latest pose of each person; reused while their state stays the same.
-    poses: Vec<Option<Arc<PosedPerson>>>,
-    /// Poses no longer needed, whose buffers the next new poses reuse.
-    spare_poses: Vec<PosedPerson>,
+    /// People's poses, kept while their state stays the same.
+    poses: PoseWindows,
     /// Per-ray results of the sweep being cast (kept to save reallocating megabytes every sweep).
     outcomes: Vec<RayOutcome>,
 }
@@ -241,63 +387,55 @@ impl<'w> LidarCaster<'w> {
             lidar,
             track,
             world,
+            range: RangeMeasurement::new(lidar.profile(), lidar.noise()),
+            poses: PoseWindows::new(world.people.len(), settings.keep_work),
             settings,
             static_rays: None,
-            poses: vec![None; world.people.len()],
-            spare_poses: Vec::new(),
             outcomes: Vec::new(),
         }
     }
 
     /// Casts sweep `sweep`.
     pub fn sweep(&mut self, sweep: u64) -> Sweep {
-        let clock = std::time::Instant::now();
-        let mut lap = {
-            let mut last = 0.0;
-            move || {
-                let now = clock.elapsed().as_secs_f64();
-                let dt = now - last;
-                last = now;
-                dt
-            }
+        let mut clock = PhaseClock::start();
+        let plan = self.plan(sweep);
+        let plan_s = clock.lap();
+        let poses = self.pose(&plan);
+        let pose_s = clock.lap();
+        let (counts, background_poses) = self.cast(&plan, &poses);
+        let cast_s = clock.lap();
+        let mut result = self.assemble(&plan);
+        result.stats.rays_near_people = counts.near_people;
+        result.stats.max_pose_error_nanos = counts.max_pose_error;
+        result.stats.poses_built = poses.built + background_poses;
+        for pose in poses.posed {
+            self.poses.recycle(pose);
+        }
+        result.timings = SweepTimings {
+            plan_s,
+            pose_s,
+            cast_s,
+            assemble_s: clock.lap(),
         };
+        result
+    }
+
+    /// Phase 1: the windows, every person's state per window, and each column in view with its time,
+    /// sensor pose and the people its rays can reach.
+    fn plan(&self, sweep: u64) -> SweepPlan {
         let (lidar, track, world) = (self.lidar, self.track, self.world);
         let settings = &self.settings;
         let t_start = lidar.sweep_start(sweep);
         let t_end = lidar.sweep_start(sweep + 1);
-        // Only the columns the sensor reports (all, or a planar scanner's field of view) are cast.
-        let view = lidar.columns_in_view();
-        let columns = view.len();
-        let rings = lidar.rings();
         let max_fire = lidar.max_firing_offset_nanos();
-
-        // Windows: a firing at most `max_fire` after its column start stays within the bound of the middle.
-        let window_nanos = (2 * settings.max_pose_error_nanos)
-            .saturating_sub(2 * max_fire)
-            .max(1);
-        let window_count = (t_end - t_start).div_ceil(window_nanos).max(1) as usize;
-        let pose_time = |w: usize| -> Nanos {
-            if settings.freeze_people {
-                t_start
-            } else {
-                let a = t_start + w as u64 * window_nanos;
-                let b = (a + window_nanos).min(t_end);
-                a + (b - a) / 2
-            }
-        };
-        let states: Vec<Vec<bodyscan_sim::world::PersonState>> = (0..window_count)
-            .map(|w| {
-                world
-                    .people
-                    .iter()
-                    .map(|p| p.state_at(pose_time(w)))
-                    .collect()
-            })
-            .collect();
-
-        // Reach spheres per window (radius inflated by the beam origins' offset from the spin axis), and the
-        // azimuth the rays of one column span around the head angle at its start: the lasers' azimuth offsets,
-        // the head's turn during the firing sequence, and a margin for rounding.
+        let windows = WindowCut::new(
+            t_start,
+            t_end,
+            settings.max_pose_error_nanos,
+            max_fire,
+            settings.freeze_people,
+        );
+        let states = windows.states(world);
         let beam_radius = lidar.profile().beam_origin_radius_m;
         let reach: Vec<Vec<(Vec3, f32)>> = states
             .iter()
@@ -328,8 +466,6 @@ impl<'w> LidarCaster<'w> {
                 })
                 .collect()
         });
-
-        // What a static sensor sees of the static world and of people standing still is cast once.
         let keep_static = settings.keep_work && track.is_static();
         // A static sensor casts people who stand still once, with the static world (they are part of its
         // background from then on); everyone else is cast per window.
@@ -338,11 +474,13 @@ impl<'w> LidarCaster<'w> {
             .iter()
             .map(|p| keep_static && matches!(p.motion, Motion::Standing { .. }))
             .collect();
-        let plans: Vec<ColumnPlan> = view
+        // Only the columns the sensor reports (all, or a planar scanner's field of view) are cast.
+        let columns: Vec<ColumnPlan> = lidar
+            .columns_in_view()
             .par_iter()
             .map(|&c| {
                 let t = lidar.column_start(sweep, c);
-                let window = (((t - t_start) / window_nanos) as usize).min(window_count - 1);
+                let window = windows.window_of(t);
                 let head = lidar.head_angle_in_sweep(t - t_start);
                 let (world_from_sensor, sensor_from_world, reachable) =
                     match (&static_wedges, static_pose) {
@@ -378,73 +516,43 @@ impl<'w> LidarCaster<'w> {
                 }
             })
             .collect();
+        SweepPlan {
+            sweep,
+            t_start,
+            t_end,
+            windows,
+            states,
+            spread,
+            beam_radius,
+            static_pose,
+            keep_static,
+            standing,
+            columns,
+        }
+    }
 
-        let plan_s = lap();
-        // Pose everyone some column can reach, once per pose time; keep a pose while the state is unchanged.
+    /// Phase 2: everyone some column can reach, posed once per window (kept while their state is
+    /// unchanged), and the posed footprint each column tests.
+    fn pose(&mut self, plan: &SweepPlan) -> SweepPoses {
+        // One slot per (window, person), numbered in the order the columns first reach them.
         let mut slots: BTreeMap<(usize, usize), usize> = BTreeMap::new();
-        for plan in &plans {
-            for &p in &plan.reachable {
+        for column in &plan.columns {
+            for &p in &column.reachable {
                 let next = slots.len();
-                slots.entry((plan.window, p)).or_insert(next);
+                slots.entry((column.window, p)).or_insert(next);
             }
         }
         let mut jobs: Vec<((usize, usize), usize)> = slots.iter().map(|(&k, &v)| (k, v)).collect();
         jobs.sort_by_key(|&(_, slot)| slot);
-        // Each new pose gets the buffers of a pose no longer needed, if there is one.
-        let mut spares: Vec<Option<PosedPerson>> = jobs
+        let requests: Vec<PoseRequest> = jobs
             .iter()
-            .map(|&((w, p), _)| {
-                let kept = self.poses[p]
-                    .as_ref()
-                    .is_some_and(|cached| settings.keep_work && cached.state == states[w][p]);
-                if kept {
-                    None
-                } else {
-                    self.spare_poses.pop()
-                }
+            .map(|&((w, p), _)| PoseRequest {
+                person: p,
+                t_nanos: plan.windows.pose_time(w),
+                state: &plan.states[w][p],
             })
             .collect();
-        let posed: Vec<Arc<PosedPerson>> = jobs
-            .par_iter()
-            .zip(spares.par_iter_mut())
-            .map(|(&((w, p), _), spare)| {
-                let state = &states[w][p];
-                match &self.poses[p] {
-                    Some(cached) if settings.keep_work && cached.state == *state => {
-                        Arc::clone(cached)
-                    }
-                    _ => Arc::new(PosedPerson::from_state_reusing(
-                        p,
-                        &world.people[p],
-                        pose_time(w),
-                        state.clone(),
-                        spare.take(),
-                    )),
-                }
-            })
-            .collect();
-        // Spares not needed after all go back.
-        self.spare_poses.extend(spares.into_iter().flatten());
-        let poses_built = posed
-            .iter()
-            .zip(&jobs)
-            .filter(|(pose, ((_, p), _))| {
-                !self.poses[*p]
-                    .as_ref()
-                    .is_some_and(|cached| Arc::ptr_eq(cached, pose))
-            })
-            .count() as u64;
-        // The latest window's pose of each person is the one the next sweep may reuse.
-        for (pose, ((_, p), _)) in posed.iter().zip(&jobs) {
-            let newer = self.poses[*p]
-                .as_ref()
-                .is_none_or(|cached| cached.t_nanos <= pose.t_nanos);
-            if newer {
-                if let Some(old) = self.poses[*p].replace(Arc::clone(pose)) {
-                    recycle(&mut self.spare_poses, old);
-                }
-            }
-        }
+        let (posed, built) = self.poses.pose(self.world, &requests);
 
         // Posed meshes are much smaller than reach spheres: a column tests only the people whose posed
         // footprint (the circle around their box's floor plan) its rays can reach.
@@ -453,126 +561,97 @@ impl<'w> LidarCaster<'w> {
             .map(|pp| {
                 let b = pp.bounds();
                 let half = (b.max - b.min).truncate() * 0.5;
-                (b.center(), half.length() + beam_radius)
+                (b.center(), half.length() + plan.beam_radius)
             })
             .collect();
-        let static_footprint_wedges: Option<Vec<Wedge>> =
-            static_pose.map(|(_, sensor_from_world)| {
-                footprints
-                    .iter()
-                    .map(|&(c, r)| Wedge::new(&sensor_from_world, c, r, spread))
-                    .collect()
-            });
-        let plan_slots: Vec<Vec<usize>> = plans
+        let static_footprint_wedges = plan.static_pose.map(|(_, sensor_from_world)| {
+            footprints
+                .iter()
+                .map(|&(c, r)| Wedge::new(&sensor_from_world, c, r, plan.spread))
+                .collect()
+        });
+        let column_slots = plan
+            .columns
             .iter()
-            .map(|plan| {
-                plan.reachable
+            .map(|column| {
+                column
+                    .reachable
                     .iter()
-                    .map(|&p| slots[&(plan.window, p)])
+                    .map(|&p| slots[&(column.window, p)])
                     .collect()
             })
             .collect();
+        SweepPoses {
+            posed,
+            column_slots,
+            footprints,
+            static_footprint_wedges,
+            built,
+        }
+    }
 
-        let pose_s = lap();
-        let profile = lidar.profile();
-        let noise = lidar.noise();
-        let resolution = profile.range_resolution_m;
-        let (min_range, max_range) = (profile.min_range_m, profile.max_range_m);
-        let normal = Normal::new(0.0f32, profile.range_noise_sigma_m.max(0.0)).ok();
+    /// A static sensor's first sweep: records its rays and their hits on the static world (with the people
+    /// standing still) for all later sweeps, and without noise also each ray's whole background outcome.
+    /// Returns the poses built for it.
+    fn record_static_rays(&mut self, plan: &SweepPlan) -> u64 {
+        let (lidar, world, range) = (self.lidar, self.world, &self.range);
         let lasers = lidar.lasers();
-        let ray_of = |plan: &ColumnPlan, laser: &crate::profile::Laser| -> Ray {
-            let t_fire = plan.t_nanos + laser.firing_offset_nanos;
-            let (origin, direction) =
-                lidar.beam(laser, lidar.head_angle_in_sweep(t_fire - t_start));
-            Ray::new(
-                plan.world_from_sensor.transform_point3(origin),
-                plan.world_from_sensor.transform_vector3(direction),
-                max_range,
-            )
-        };
-        // The ray's outcome before any hit: a miss stamped with its ring and firing time.
-        let unhit = |plan: &ColumnPlan, laser: &crate::profile::Laser| RayOutcome {
-            point: SweepPoint {
-                position: Vec3::NAN,
-                range_m: f32::NAN,
-                intensity: 0.0,
-                time_s: seconds_from_nanos(plan.t_nanos + laser.firing_offset_nanos - t_start)
-                    as f32,
-                instance: 0,
-                part: 0,
-                ring: laser.ring,
-            },
-            hit_distance_m: f32::INFINITY,
-        };
-        // What the sensor reports for `hit` measured at `range` (noise already added): quantised, gated by
-        // the range limits, in the sensor frame at the firing instant. `None` = no return.
-        let measure =
-            |out: &mut RayOutcome, hit: &Hit, range: f32, ray: &Ray, plan: &ColumnPlan| -> bool {
-                out.hit_distance_m = hit.t;
-                let range = if resolution > 0.0 {
-                    (range / resolution).round() * resolution
-                } else {
-                    range
-                };
-                if !(min_range..=max_range).contains(&range) {
-                    return false;
-                }
-                out.point = SweepPoint {
-                    position: plan.sensor_from_world.transform_point3(ray.at(range)),
-                    range_m: range,
-                    intensity: hit.reflectance * hit.cos_incidence / (hit.t * hit.t),
-                    instance: hit.instance,
-                    part: hit.part,
-                    ..out.point
-                };
-                true
-            };
-        let mut background_poses = 0;
-        // A static sensor's first sweep records its rays and their static hits for all later sweeps, and
-        // without noise also each ray's whole background outcome.
-        if keep_static && self.static_rays.is_none() {
-            let rays: Vec<Ray> = plans
-                .par_iter()
-                .flat_map_iter(|plan| lasers.iter().map(move |l| ray_of(plan, l)))
-                .collect();
-            // Standing people never change pose: posed once, they are as static as the walls.
-            let still: Vec<PosedPerson> = world
-                .people
+        let rings = lidar.rings();
+        let rays: Vec<Ray> = plan
+            .columns
+            .par_iter()
+            .flat_map_iter(|column| {
+                lasers
+                    .iter()
+                    .map(move |l| ray_of(lidar, plan.t_start, column, l))
+            })
+            .collect();
+        // Standing people never change pose: posed once, they are as static as the walls.
+        let still: Vec<PosedPerson> = world
+            .people
+            .par_iter()
+            .enumerate()
+            .filter(|&(i, _)| plan.standing[i])
+            .map(|(i, p)| PosedPerson::new(i, p, plan.t_start))
+            .collect();
+        let scene = CastScene::new(&world.statics, &still);
+        let background: Vec<Option<Hit>> = rays.par_iter().map(|r| scene.cast(r)).collect();
+        let outcomes = (!range.noisy()).then(|| {
+            plan.columns
                 .par_iter()
                 .enumerate()
-                .filter(|&(i, _)| standing[i])
-                .map(|(i, p)| PosedPerson::new(i, p, t_start))
-                .collect();
-            background_poses = still.len() as u64;
-            let scene = CastScene::new(&world.statics, &still);
-            let background: Vec<Option<Hit>> = rays.par_iter().map(|r| scene.cast(r)).collect();
-            let outcomes = (!noise).then(|| {
-                plans
-                    .par_iter()
-                    .enumerate()
-                    .flat_map_iter(|(c, plan)| {
-                        let (rays, background) = (&rays, &background);
-                        lasers.iter().enumerate().map(move |(i, laser)| {
-                            let mut out = unhit(plan, laser);
-                            if let Some(hit) = &background[c * rings + i] {
-                                measure(&mut out, hit, hit.t, &rays[c * rings + i], plan);
-                            }
-                            out
-                        })
+                .flat_map_iter(|(c, column)| {
+                    let (rays, background) = (&rays, &background);
+                    lasers.iter().enumerate().map(move |(i, laser)| {
+                        let mut out = RayOutcome::unhit(plan.t_start, column, laser);
+                        if let Some(hit) = &background[c * rings + i] {
+                            measure(range, &mut out, hit, None, &rays[c * rings + i], column);
+                        }
+                        out
                     })
-                    .collect()
-            });
-            self.static_rays = Some(StaticRays {
-                rays,
-                background,
-                outcomes,
-            });
-        }
-        let static_rays = self.static_rays.as_ref().filter(|_| keep_static);
+                })
+                .collect()
+        });
+        self.static_rays = Some(StaticRays {
+            rays,
+            background,
+            outcomes,
+        });
+        still.len() as u64
+    }
 
+    /// Phase 3: every column's rays, into `self.outcomes` (column-major, firing order). Returns the
+    /// counters and the poses built for a static sensor's background.
+    fn cast(&mut self, plan: &SweepPlan, poses: &SweepPoses) -> (ColumnCounts, u64) {
+        let background_poses = if plan.keep_static && self.static_rays.is_none() {
+            self.record_static_rays(plan)
+        } else {
+            0
+        };
+        let rings = self.lidar.rings();
         self.outcomes.clear();
         self.outcomes.resize(
-            rings * columns,
+            rings * plan.columns.len(),
             RayOutcome {
                 point: SweepPoint {
                     position: Vec3::NAN,
@@ -586,101 +665,32 @@ impl<'w> LidarCaster<'w> {
                 hit_distance_m: f32::INFINITY,
             },
         );
+        let caster = ColumnCaster {
+            lidar: self.lidar,
+            world: self.world,
+            settings: &self.settings,
+            range: &self.range,
+            plan,
+            poses,
+            static_rays: self.static_rays.as_ref().filter(|_| plan.keep_static),
+        };
         let counts = self
             .outcomes
             .par_chunks_mut(rings)
-            .zip(plans.par_iter().zip(&plan_slots))
+            .zip(plan.columns.par_iter().zip(&poses.column_slots))
             .enumerate()
-            .map(|(c, (column, (plan, plan_slots)))| {
-                let pose_t = pose_time(plan.window);
-                let head = lidar.head_angle_in_sweep(plan.t_nanos - t_start);
-                let scene = CastScene::new(
-                    &world.statics,
-                    plan_slots
-                        .iter()
-                        .filter(|&&slot| match &static_footprint_wedges {
-                            Some(w) => w[slot].contains(head),
-                            None => {
-                                let (c, r) = footprints[slot];
-                                Wedge::new(&plan.sensor_from_world, c, r, spread).contains(head)
-                            }
-                        })
-                        .map(|&slot| &*posed[slot]),
-                );
-                let mut counts = ColumnCounts {
-                    near_people: if plan.reachable.is_empty() {
-                        0
-                    } else {
-                        rings as u64
-                    },
-                    max_pose_error: 0,
-                };
-                let range = c * rings..(c + 1) * rings;
-                // Static and noiseless: the background outcome is known; only people can change it.
-                if let Some((s, cached)) = static_rays.and_then(|s| Some((s, s.outcomes.as_ref()?)))
-                {
-                    column.copy_from_slice(&cached[range.clone()]);
-                    if scene.has_people() {
-                        for (i, (laser, out)) in lasers.iter().zip(column.iter_mut()).enumerate() {
-                            let (ray, back) = (&s.rays[c * rings + i], s.background[c * rings + i]);
-                            match scene.cast_people(ray, back) {
-                                Some(hit) if is_new_person_hit(&hit, &back) => {
-                                    *out = unhit(plan, laser);
-                                    if measure(out, &hit, hit.t, ray, plan) {
-                                        let t_fire = plan.t_nanos + laser.firing_offset_nanos;
-                                        counts.max_pose_error =
-                                            counts.max_pose_error.max(t_fire.abs_diff(pose_t));
-                                    }
-                                }
-                                _ => {}
-                            }
-                        }
-                    }
-                    return counts;
-                }
-                let mut rng = noise.then(|| {
-                    stream(
-                        settings.seed,
-                        StreamPurpose::RangeNoise,
-                        [settings.sensor_index, sweep, plan.column as u64],
-                    )
-                });
-                for (i, (laser, out)) in lasers.iter().zip(column.iter_mut()).enumerate() {
-                    *out = unhit(plan, laser);
-                    let (ray, back) = match static_rays {
-                        Some(s) => (s.rays[c * rings + i], s.background[c * rings + i]),
-                        None => {
-                            let ray = ray_of(plan, laser);
-                            (ray, scene.cast_background(&ray))
-                        }
-                    };
-                    let Some(hit) = scene.cast_people(&ray, back) else {
-                        continue;
-                    };
-                    let mut range = hit.t;
-                    if let Some(rng) = rng.as_mut() {
-                        // Draw both numbers whatever happens, so one ray's outcome never shifts the next's draws.
-                        let lost = rng.random::<f32>() < profile.dropout_probability;
-                        let error = normal.map_or(0.0, |n| n.sample(rng));
-                        if lost {
-                            out.hit_distance_m = hit.t;
-                            continue;
-                        }
-                        range += error;
-                    }
-                    if measure(out, &hit, range, &ray, plan) && is_new_person_hit(&hit, &back) {
-                        let t_fire = plan.t_nanos + laser.firing_offset_nanos;
-                        counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
-                    }
-                }
-                counts
-            })
-            .reduce(ColumnCounts::default, |a, b| ColumnCounts {
-                near_people: a.near_people + b.near_people,
-                max_pose_error: a.max_pose_error.max(b.max_pose_error),
-            });
+            .map(|(c, (out, (column, slots)))| caster.cast_column(c, column, slots, out))
+            .reduce(ColumnCounts::default, ColumnCounts::merge);
+        (counts, background_poses)
+    }
 
-        let cast_s = lap();
+    /// Phase 4: the ring-major organised cloud from `self.outcomes`, and its counts (the stats of the
+    /// other phases and the timings are the caller's).
+    fn assemble(&self, plan: &SweepPlan) -> Sweep {
+        let (lidar, world) = (self.lidar, self.world);
+        let lasers = lidar.lasers();
+        let rings = lidar.rings();
+        let columns = plan.columns.len();
         // Ring-major assembly, one ring per task; counts summed in a fixed order, whatever the thread count.
         let mut laser_of_ring = vec![0usize; rings];
         for (i, l) in lasers.iter().enumerate() {
@@ -701,10 +711,14 @@ impl<'w> LidarCaster<'w> {
                     *d = o.hit_distance_m;
                 }
             });
-        let rays = if settings.keep_rays {
+        let rays = if self.settings.keep_rays {
             laser_of_ring
                 .iter()
-                .flat_map(|&i| plans.iter().map(move |plan| ray_of(plan, &lasers[i])))
+                .flat_map(|&i| {
+                    plan.columns
+                        .iter()
+                        .map(move |column| ray_of(lidar, plan.t_start, column, &lasers[i]))
+                })
                 .collect()
         } else {
             Vec::new()
@@ -728,24 +742,13 @@ impl<'w> LidarCaster<'w> {
                 }
             }
         }
-        for pose in posed {
-            recycle(&mut self.spare_poses, pose);
-        }
-        let timings = SweepTimings {
-            plan_s,
-            pose_s,
-            cast_s,
-            assemble_s: lap(),
-        };
-        let angle_span_rad = (
-            lidar.head_angle_in_sweep(plans[0].t_nanos - t_start),
-            lidar.head_angle_in_sweep(plans[columns - 1].t_nanos - t_start),
-        );
+        // Every sensor has a column in view (checked when it is built).
+        let head_of = |column: Option<&ColumnPlan>| column.map_or(0.0, |c| plan.head(lidar, c));
         Sweep {
-            index: sweep,
-            angle_span_rad,
-            t_start,
-            t_end,
+            index: plan.sweep,
+            angle_span_rad: (head_of(plan.columns.first()), head_of(plan.columns.last())),
+            t_start: plan.t_start,
+            t_end: plan.t_end,
             rings,
             columns,
             points,
@@ -755,12 +758,115 @@ impl<'w> LidarCaster<'w> {
             stats: SweepStats {
                 rays: (rings * columns) as u64,
                 returns,
-                rays_near_people: counts.near_people,
-                poses_built: poses_built + background_poses,
-                max_pose_error_nanos: counts.max_pose_error,
+                ..SweepStats::default()
             },
-            timings,
+            timings: SweepTimings::default(),
         }
+    }
+}
+
+/// What casting a column reads: the sensor, the sweep's plan and poses, and a static sensor's kept rays.
+struct ColumnCaster<'a> {
+    lidar: &'a RotatingLidar,
+    world: &'a World,
+    settings: &'a ScanSettings,
+    range: &'a RangeMeasurement,
+    plan: &'a SweepPlan,
+    poses: &'a SweepPoses,
+    static_rays: Option<&'a StaticRays>,
+}
+
+impl ColumnCaster<'_> {
+    /// Casts column `c` of the plan (whose people are `slots` of the poses) into `out`, one outcome per
+    /// laser in firing order.
+    fn cast_column(
+        &self,
+        c: usize,
+        column: &ColumnPlan,
+        slots: &[usize],
+        out: &mut [RayOutcome],
+    ) -> ColumnCounts {
+        let (lidar, plan, poses, range) = (self.lidar, self.plan, self.poses, self.range);
+        let lasers = lidar.lasers();
+        let rings = lasers.len();
+        let pose_t = plan.windows.pose_time(column.window);
+        let head = plan.head(lidar, column);
+        let scene = CastScene::new(
+            &self.world.statics,
+            slots
+                .iter()
+                .filter(|&&slot| match &poses.static_footprint_wedges {
+                    Some(w) => w[slot].contains(head),
+                    None => {
+                        let (c, r) = poses.footprints[slot];
+                        Wedge::new(&column.sensor_from_world, c, r, plan.spread).contains(head)
+                    }
+                })
+                .map(|&slot| &*poses.posed[slot]),
+        );
+        let mut counts = ColumnCounts {
+            near_people: if column.reachable.is_empty() {
+                0
+            } else {
+                rings as u64
+            },
+            max_pose_error: 0,
+        };
+        let mut note_pose_error = |laser: &Laser| {
+            let t_fire = column.t_nanos + laser.firing_offset_nanos;
+            counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
+        };
+        let kept = c * rings..(c + 1) * rings;
+        // Static and noiseless: the background outcome is known; only people can change it.
+        if let Some((s, cached)) = self
+            .static_rays
+            .and_then(|s| Some((s, s.outcomes.as_ref()?)))
+        {
+            out.copy_from_slice(&cached[kept.clone()]);
+            if scene.has_people() {
+                for ((laser, out), (ray, back)) in lasers
+                    .iter()
+                    .zip(out.iter_mut())
+                    .zip(s.rays[kept.clone()].iter().zip(&s.background[kept]))
+                {
+                    match scene.cast_people(ray, *back) {
+                        Some(hit) if is_new_person_hit(&hit, back) => {
+                            *out = RayOutcome::unhit(plan.t_start, column, laser);
+                            if measure(range, out, &hit, None, ray, column) {
+                                note_pose_error(laser);
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+            }
+            return counts;
+        }
+        let settings = self.settings;
+        let mut rng = range.stream(
+            settings.seed,
+            settings.sensor_index,
+            plan.sweep,
+            column.column as u64,
+        );
+        for (i, (laser, out)) in lasers.iter().zip(out.iter_mut()).enumerate() {
+            *out = RayOutcome::unhit(plan.t_start, column, laser);
+            let (ray, back) = match self.static_rays {
+                Some(s) => (s.rays[c * rings + i], s.background[c * rings + i]),
+                None => {
+                    let ray = ray_of(lidar, plan.t_start, column, laser);
+                    (ray, scene.cast_background(&ray))
+                }
+            };
+            let Some(hit) = scene.cast_people(&ray, back) else {
+                continue;
+            };
+            let draw = rng.as_mut().map(|rng| range.draw(rng));
+            if measure(range, out, &hit, draw, &ray, column) && is_new_person_hit(&hit, &back) {
+                note_pose_error(laser);
+            }
+        }
+        counts
     }
 }
 
@@ -768,18 +874,6 @@ impl<'w> LidarCaster<'w> {
 /// standing still, whose pose is exact at every instant).
 fn is_new_person_hit(hit: &Hit, background: &Option<Hit>) -> bool {
     hit.instance != 0 && background.is_none_or(|b| b.instance != hit.instance || b.t != hit.t)
-}
-
-/// Most spare poses a caster keeps (each is about a megabyte).
-const MAX_SPARE_POSES: usize = 64;
-
-/// Keeps the buffers of a pose nobody else holds for the next new pose.
-fn recycle(spares: &mut Vec<PosedPerson>, pose: Arc<PosedPerson>) {
-    if spares.len() < MAX_SPARE_POSES {
-        if let Ok(p) = Arc::try_unwrap(pose) {
-            spares.push(p);
-        }
-    }
 }
 
 /// Casts sweep `sweep` of `lidar` moving along `track` through `world`, from scratch (a [`LidarCaster`]
