@@ -3,6 +3,7 @@
 //! [`bodyscan_sim::world::World`]; this crate does no I/O.
 
 pub mod camera;
+mod crossing;
 pub mod imu;
 pub mod mirror;
 pub mod mount;

@@ -10,6 +10,7 @@ use bodyscan_sim::human::{foot_contact, joint_angles_deg, segment_yaw_rad, Joint
 use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::{PersonState, Posture, World};
 
+use crate::crossing::crossing_time;
 use crate::mount::SensorTrack;
 use crate::rotating::RotatingLidar;
 use crate::sweep::Sweep;
@@ -66,17 +67,13 @@ pub fn observe_people(
         .iter()
         .enumerate()
         .map(|(i, person)| {
-            // The crossing time depends on where the person is then; two fixed-point steps from the sweep's
-            // middle settle it to well under a column for walking speeds.
-            let mut t = sweep.t_start + (sweep.t_end - sweep.t_start) / 2;
-            for _ in 0..2 {
-                let centre = person.reach_center(&person.state_at(t));
-                let p = track
-                    .world_from_sensor(t)
-                    .inverse()
-                    .transform_point3(centre);
-                t = lidar.time_facing(sweep.index, p.y.atan2(p.x));
-            }
+            // From the sweep's middle: the instant the head's azimuth points at the person.
+            let t = crossing_time(
+                person,
+                sweep.t_start + (sweep.t_end - sweep.t_start) / 2,
+                |t| track.world_from_sensor(t),
+                |p| lidar.time_facing(sweep.index, p.y.atan2(p.x)),
+            );
             let state = person.state_at(t);
             let skeleton = person.skeleton(&state);
             let world_from_body = state.world_from_body();

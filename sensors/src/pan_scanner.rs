@@ -11,23 +11,20 @@
 //! - the *scanner frame* is the head frame rolled +90° about x: the scanner's own x–y scan plane is the
 //!   head's x–z plane, its +y the head's +z (up).
 
-use std::sync::Arc;
-
 use glam::{Affine3A, Quat, Vec2, Vec3};
-use rand::Rng;
-use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::Deserialize;
 
 use bodyscan_sim::geometry::{Aabb, Ray};
-use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
-use bodyscan_sim::world::{CastScene, PersonState, PosedPerson, World};
+use bodyscan_sim::world::{CastScene, PosedPerson, World};
 
 use crate::mirror::{trace_beam, BeamExit, DevicePart, Mirror};
 use crate::mount::SensorTrack;
 use crate::pan::{PanLimits, PanTrajectory};
+use crate::pose_windows::{PoseRequest, PoseWindows, WindowCut};
 use crate::profile::{parse_toml, BuiltInProfile, ProfileError, RotatingLidarProfile};
+use crate::range::RangeMeasurement;
 use crate::rotating::{LidarSettings, RotatingLidar};
 
 /// One mirror of a device profile, in the head frame's x–z plane; millimetres and degrees as drawn.
@@ -338,11 +335,13 @@ pub struct PanScanCaster<'w> {
     track: &'w SensorTrack,
     world: &'w World,
     settings: PanScannerSettings,
-    poses: Vec<Option<Arc<PosedPerson>>>,
+    range: RangeMeasurement,
+    poses: PoseWindows,
 }
 
 impl<'w> PanScanCaster<'w> {
-    /// A caster for `device` on `track` in `world`.
+    /// A caster for `device` on `track` in `world`; it keeps poses between scans (see
+    /// [`PanScanCaster::set_keep_work`]).
     pub fn new(
         device: &'w PanScanner,
         track: &'w SensorTrack,
@@ -354,69 +353,65 @@ impl<'w> PanScanCaster<'w> {
             track,
             world,
             settings,
-            poses: vec![None; world.people.len()],
+            range: RangeMeasurement::new(device.scanner().profile(), device.scanner().noise()),
+            poses: PoseWindows::new(world.people.len(), true),
         }
+    }
+
+    /// Keep what stays true between scans (a person whose state has not changed keeps their posed mesh);
+    /// off poses everyone anew. The scans are the same either way.
+    pub fn set_keep_work(&mut self, keep_work: bool) {
+        self.poses.set_keep_work(keep_work);
     }
 
     /// Scan `k` with the head following `pan` (which must be known up to the scan's last step).
     pub fn scan(&mut self, k: u64, pan: &PanTrajectory) -> PanScan {
         let (device, world, settings) = (self.device, self.world, &self.settings);
-        let scanner = device.scanner();
-        let profile = scanner.profile();
         let t_start = device.scan_start(k);
         let t_end = device.scan_start(k + 1);
         let steps = device.steps();
         let first = device.step_time(k, 0);
         let last = device.step_time(k, steps - 1);
 
-        // People are posed per window of at most twice the allowed pose error, at its middle.
-        let window_nanos = (2 * settings.max_pose_error_nanos).max(1);
-        let windows = ((last - first) / window_nanos + 1) as usize;
-        let pose_time = |w: usize| -> Nanos {
-            let a = first + w as Nanos * window_nanos;
-            let b = (a + window_nanos).min(last + 1);
-            a + (b - a) / 2
-        };
-        let max_turn = device.pan_limits().max_rate_rad_s * seconds_from_nanos(window_nanos) as f32;
-        let mut posed: Vec<Vec<Arc<PosedPerson>>> = Vec::with_capacity(windows);
-        for w in 0..windows {
-            let t = pose_time(w);
+        // A step fires at its own instant (no firing sequence), so windows span the whole 2 · bound.
+        let windows = WindowCut::new(first, last + 1, settings.max_pose_error_nanos, 0, false);
+        let states = windows.states(world);
+        let max_turn =
+            device.pan_limits().max_rate_rad_s * seconds_from_nanos(windows.length_nanos()) as f32;
+        let mut requests = Vec::new();
+        let mut window_of_request = Vec::new();
+        for (w, window_states) in states.iter().enumerate() {
+            let t = windows.pose_time(w);
             let world_from_head =
                 self.track.world_from_sensor(t) * PanScanner::device_from_head(pan.angle_at(t));
             let origin = Vec3::from(world_from_head.translation);
             let plane_normal = world_from_head.transform_vector3(Vec3::Y);
-            let mut in_window = Vec::new();
-            for (i, person) in world.people.iter().enumerate() {
-                let state: PersonState = person.state_at(t);
+            for (i, (person, state)) in world.people.iter().zip(window_states).enumerate() {
                 // Every beam stays in the head's x–z plane; a person whose reach sphere is farther from
                 // that plane (allowing for the head's turn within the window) cannot be hit.
-                let centre: Vec3 = person.reach_center(&state);
-                let offset = centre - origin;
+                let offset = person.reach_center(state) - origin;
                 let margin = offset.length() * max_turn + 1e-3;
                 if offset.dot(plane_normal).abs() > person.reach_radius_m() + margin {
                     continue;
                 }
-                let pose = match &self.poses[i] {
-                    Some(cached) if cached.state == state => Arc::clone(cached),
-                    _ => {
-                        let pose = Arc::new(PosedPerson::from_state(i, person, t, state));
-                        self.poses[i] = Some(Arc::clone(&pose));
-                        pose
-                    }
-                };
-                in_window.push(pose);
+                requests.push(PoseRequest {
+                    person: i,
+                    t_nanos: t,
+                    state,
+                });
+                window_of_request.push(w);
             }
-            posed.push(in_window);
         }
-
-        let scenes: Vec<CastScene> = posed
-            .iter()
-            .map(|people| CastScene::new(&world.statics, people.iter().map(|p| &**p)))
+        let (posed, _) = self.poses.pose(world, &requests);
+        let mut people_of_window: Vec<Vec<&PosedPerson>> = vec![Vec::new(); windows.count()];
+        for (pose, &w) in posed.iter().zip(&window_of_request) {
+            people_of_window[w].push(pose);
+        }
+        let scenes: Vec<CastScene> = people_of_window
+            .into_iter()
+            .map(|people| CastScene::new(&world.statics, people))
             .collect();
-        let noise = scanner.noise();
-        let normal = Normal::new(0.0f32, profile.range_noise_sigma_m.max(0.0)).ok();
-        let (min_range, max_range) = (profile.min_range_m, profile.max_range_m);
-        let resolution = profile.range_resolution_m;
+        let range = &self.range;
         let points: Vec<PanPoint> = (0..steps)
             .into_par_iter()
             .map(|step| {
@@ -424,7 +419,7 @@ impl<'w> PanScanCaster<'w> {
                 let pan_rad = pan.angle_at(t);
                 let device_from_head = PanScanner::device_from_head(pan_rad);
                 let world_from_head = self.track.world_from_sensor(t) * device_from_head;
-                let window = (((t - first) / window_nanos) as usize).min(windows - 1);
+                let window = windows.window_of(t);
                 let mut point = PanPoint {
                     position: Vec3::NAN,
                     range_m: f32::NAN,
@@ -436,28 +431,21 @@ impl<'w> PanScanCaster<'w> {
                     instance: 0,
                     part: 0,
                 };
-                // Both draws are made whatever happens, so no step shifts another's noise, and the
-                // mirrors on or off change nothing but the folded beams.
-                let (lost, error) = if noise {
-                    let mut rng = stream(
-                        settings.seed,
-                        StreamPurpose::RangeNoise,
-                        [settings.sensor_index, k, step as u64],
-                    );
-                    let lost = rng.random::<f32>() < profile.dropout_probability;
-                    (lost, normal.map_or(0.0, |n| n.sample(&mut rng)))
-                } else {
-                    (false, 0.0)
-                };
+                // One stream per step, drawn before the beam is traced: the mirrors on or off change
+                // nothing but the folded beams.
+                let draw = range
+                    .stream(settings.seed, settings.sensor_index, k, step as u64)
+                    .map(|mut rng| range.draw(&mut rng));
                 let exit = trace_beam(
                     Vec3::ZERO,
                     device.step_direction(step),
-                    max_range,
+                    range.max_range_m(),
                     &device.mirrors,
                     &device.parts,
                 );
-                // (last segment in the head frame, path before it, true path, hit, power factor)
-                let (segment, before, path, hit, gain) = match exit {
+                // (last segment in the head frame, path before it, true path, reflectance, cos(incidence),
+                // power left after the mirrors)
+                let (segment, before, path, reflectance, cos_incidence, gain) = match exit {
                     BeamExit::Out {
                         ray,
                         travelled_m,
@@ -475,8 +463,15 @@ impl<'w> PanScanCaster<'w> {
                         };
                         point.instance = hit.instance;
                         point.part = hit.part;
-                        let strength = hit.reflectance * hit.cos_incidence;
-                        (ray, travelled_m, travelled_m + hit.t, strength, gain)
+                        let path = travelled_m + hit.t;
+                        (
+                            ray,
+                            travelled_m,
+                            path,
+                            hit.reflectance,
+                            hit.cos_incidence,
+                            gain,
+                        )
                     }
                     BeamExit::Device {
                         range_m,
@@ -484,32 +479,36 @@ impl<'w> PanScanCaster<'w> {
                         point: end,
                         direction,
                     } => {
-                        // The device's own surfaces return like any other (reflectance 0.5 assumed).
+                        // The device's own surfaces return like any other (reflectance 0.5, head-on
+                        // assumed).
                         point.mirror = mirror;
-                        (Ray::new(end, direction, 0.0), range_m, range_m, 0.5, 1.0)
+                        (
+                            Ray::new(end, direction, 0.0),
+                            range_m,
+                            range_m,
+                            0.5,
+                            1.0,
+                            1.0,
+                        )
                     }
                 };
-                if lost {
+                let Some(range_m) = range.report(path, draw) else {
                     point.instance = 0;
                     point.part = 0;
                     return point;
-                }
-                let mut range = path + error;
-                if resolution > 0.0 {
-                    range = (range / resolution).round() * resolution;
-                }
-                if !(min_range..=max_range).contains(&range) {
-                    point.instance = 0;
-                    point.part = 0;
-                    return point;
-                }
-                point.range_m = range;
-                point.intensity = hit * gain / (path * path);
+                };
+                point.range_m = range_m;
+                point.intensity =
+                    RangeMeasurement::intensity(reflectance, cos_incidence, gain, path);
                 point.position =
-                    device_from_head.transform_point3(segment.at((range - before).max(0.0)));
+                    device_from_head.transform_point3(segment.at((range_m - before).max(0.0)));
                 point
             })
             .collect();
+        drop(scenes);
+        for pose in posed {
+            self.poses.recycle(pose);
+        }
 
         let mut points_per_person = vec![vec![0u32; device.mirrors.len() + 1]; world.people.len()];
         for p in points.iter().filter(|p| p.instance != 0) {

@@ -54,6 +54,23 @@ impl RotatingLidar {
                 settings.rate_hz, profile.rates_hz
             )));
         }
+        // Profiles read from TOML are checked for these; one built in code may not be, and a sensor
+        // without a laser or a column would have nothing to index.
+        if profile.elevation_deg.is_empty() {
+            return Err(invalid(
+                "elevation_deg lists no laser; give at least one elevation".into(),
+            ));
+        }
+        if profile.firing_cycle_us.is_none()
+            && profile
+                .columns_per_revolution
+                .as_ref()
+                .is_some_and(|c| c.is_empty() || c.contains(&0))
+        {
+            return Err(invalid(
+                "columns_per_revolution must list column counts > 0".into(),
+            ));
+        }
         let columns = match (settings.columns, &profile.columns_per_revolution) {
             (None, _) => profile.default_columns(settings.rate_hz),
             (Some(c), Some(allowed)) if allowed.contains(&c) => c,
@@ -86,14 +103,29 @@ impl RotatingLidar {
             .iter()
             .map(|l| l.azimuth_offset_rad.abs())
             .fold(0.0, f32::max);
-        Ok(RotatingLidar {
+        let lidar = RotatingLidar {
             profile,
             lasers,
             rate_hz: settings.rate_hz,
             columns,
             noise: settings.noise,
             max_abs_azimuth_offset_rad,
-        })
+        };
+        if let (true, Some([from, to])) = (
+            lidar.columns_in_view().is_empty(),
+            lidar.profile.field_of_view_deg,
+        ) {
+            let step = 360.0 / columns as f64;
+            return Err(ProfileError::Invalid {
+                origin: lidar.profile.name.clone(),
+                message: format!(
+                    "field_of_view_deg [{from}, {to}] holds no column: at {columns} columns per revolution the \
+                     columns are {step:.4}° apart; widen field_of_view_deg to span at least one column \
+                     (more than {step:.4}°) or use more columns per revolution"
+                ),
+            });
+        }
+        Ok(lidar)
     }
 
     /// The hardware description.
@@ -251,6 +283,50 @@ impl RotatingLidar {
 mod tests {
     use super::*;
     use crate::profile::BuiltInProfile;
+
+    #[test]
+    fn a_field_of_view_without_a_column_is_a_profile_error() {
+        // The UTM-30LX's columns are 0.25° apart: [0.1°, 0.2°] holds none.
+        let text = include_str!("../../assets/sensors/hokuyo_utm30lx.toml")
+            .replace("[-135.0, 135.0]", "[0.1, 0.2]");
+        let profile = RotatingLidarProfile::from_toml(&text, "narrow.toml").unwrap();
+        let settings = LidarSettings {
+            rate_hz: 40.0,
+            columns: None,
+            noise: false,
+        };
+        let message = RotatingLidar::new(profile.clone(), &settings)
+            .err()
+            .expect("no column in view")
+            .to_string();
+        assert!(message.contains("field_of_view_deg"), "{message}");
+        assert!(message.contains("holds no column"), "{message}");
+        // One column step wide is enough.
+        let mut wide = profile;
+        wide.field_of_view_deg = Some([0.1, 0.4]);
+        assert_eq!(
+            RotatingLidar::new(wide, &settings)
+                .unwrap()
+                .columns_in_view()
+                .len(),
+            1
+        );
+    }
+
+    #[test]
+    fn a_profile_without_lasers_or_columns_is_an_error() {
+        let settings = LidarSettings {
+            rate_hz: 10.0,
+            columns: None,
+            noise: false,
+        };
+        let mut no_lasers = RotatingLidarProfile::built_in("ouster_os0_32").unwrap();
+        no_lasers.elevation_deg.clear();
+        assert!(RotatingLidar::new(no_lasers, &settings).is_err());
+        let mut no_columns = RotatingLidarProfile::built_in("ouster_os0_32").unwrap();
+        no_columns.columns_per_revolution = Some(Vec::new());
+        assert!(RotatingLidar::new(no_columns, &settings).is_err());
+    }
 
     fn lidar(name: &str, rate_hz: f64) -> RotatingLidar {
         RotatingLidar::new(

@@ -307,3 +307,80 @@ fn each_step_is_cast_at_the_pan_angle_of_its_own_instant() {
         assert!((azimuth - p.pan_rad).abs() < 1e-4, "step {}", p.step);
     }
 }
+
+#[test]
+fn keeping_work_between_scans_changes_nothing() {
+    // A person standing and one walking across the scan plane, noise on: every scan of a caster that
+    // keeps poses equals the scan of one that poses everyone anew, bit for bit.
+    let body = |sex| Arc::new(ProceduralBody::build(&Phenotype::average(sex)).unwrap());
+    let world = wall_world(vec![
+        Person::new(
+            1,
+            body(Sex::Female),
+            Motion::Standing {
+                position: Vec2::new(1.0, 0.1),
+                yaw_rad: std::f32::consts::PI,
+            },
+            0.5,
+            0.4,
+        ),
+        Person::new(
+            2,
+            body(Sex::Male),
+            Motion::Walking(
+                bodyscan_sim::motion::PlanarPath::new(
+                    vec![Vec2::new(0.8, -1.0), Vec2::new(0.8, 1.0)],
+                    1.5,
+                    true,
+                )
+                .unwrap(),
+            ),
+            0.5,
+            0.4,
+        ),
+    ]);
+    let d = device(true, true);
+    let track = track();
+    let pan = fixed_pan(0.0, &d, 2_000_000_000);
+    let settings = PanScannerSettings {
+        noise: true,
+        mirrors: true,
+        seed: 11,
+        sensor_index: 0,
+        max_pose_error_nanos: 2_000_000,
+    };
+    let mut kept = PanScanCaster::new(&d, &track, &world, settings.clone());
+    let mut anew = PanScanCaster::new(&d, &track, &world, settings);
+    anew.set_keep_work(false);
+    let mut on_people = 0;
+    for k in 0..30 {
+        let (a, b) = (kept.scan(k, &pan), anew.scan(k, &pan));
+        assert_eq!(a.points_per_person, b.points_per_person, "scan {k}");
+        on_people += a.points.iter().filter(|p| p.instance != 0).count();
+        for (p, q) in a.points.iter().zip(&b.points) {
+            assert_eq!(
+                p.position.to_array().map(f32::to_bits),
+                q.position.to_array().map(f32::to_bits),
+                "scan {k}, step {}",
+                p.step
+            );
+            assert_eq!(
+                (
+                    p.instance,
+                    p.part,
+                    p.mirror,
+                    p.range_m.to_bits(),
+                    p.intensity.to_bits()
+                ),
+                (
+                    q.instance,
+                    q.part,
+                    q.mirror,
+                    q.range_m.to_bits(),
+                    q.intensity.to_bits()
+                )
+            );
+        }
+    }
+    assert!(on_people > 100, "{on_people} points on people");
+}

@@ -12,6 +12,7 @@ use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::CastScene;
 
 use crate::camera::render::{CameraFrame, CameraRenderer};
+use crate::crossing::crossing_time;
 
 /// COCO keypoint visibility: the `v` of COCO's `[x, y, v]` triples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -185,23 +186,24 @@ impl CameraRenderer<'_> {
             .iter()
             .enumerate()
             .map(|(i, person)| {
-                // The person's instant: the row time where they appear (two fixed-point steps settle it).
+                // The person's instant: the row time where they appear. A global shutter exposes every
+                // row at the frame's start, so there is nothing to find.
                 let mut t = frame.t_nanos;
                 let mut row = 0usize;
                 if camera.readout_nanos() > 0 {
-                    for _ in 0..2 {
-                        let centre = person.reach_center(&person.state_at(t));
-                        let p = self
-                            .world_from_optical(t)
-                            .inverse()
-                            .transform_point3(centre);
-                        let v = intrinsics
-                            .project(p)
-                            .map_or(0.5 * h as f64, |px| px.y)
-                            .clamp(0.0, (h - 1) as f64);
-                        row = v.round() as usize;
-                        t = camera.row_time(frame.index, v);
-                    }
+                    t = crossing_time(
+                        person,
+                        frame.t_nanos,
+                        |t| self.world_from_optical(t),
+                        |p| {
+                            let v = intrinsics
+                                .project(p)
+                                .map_or(0.5 * h as f64, |px| px.y)
+                                .clamp(0.0, (h - 1) as f64);
+                            row = v.round() as usize;
+                            camera.row_time(frame.index, v)
+                        },
+                    );
                 }
                 let state = person.state_at(t);
                 let skeleton = person.skeleton(&state);

@@ -29,6 +29,7 @@ use crate::camera::intrinsics::Intrinsics;
 use crate::camera::profile::CameraProfile;
 use crate::camera::CameraError;
 use crate::mount::SensorTrack;
+use crate::pose_windows::{row_bands, PoseRequest, PoseWindows};
 
 const NANOS_PER_SECOND: f64 = 1e9;
 
@@ -268,8 +269,8 @@ pub struct CameraRenderer<'w> {
     pub(crate) camera: &'w PinholeCamera,
     pub(crate) track: &'w SensorTrack,
     pub(crate) world: &'w World,
-    /// The latest pose of each person, kept while their state stays the same.
-    cache: Vec<Option<Arc<PosedPerson>>>,
+    /// People's poses, kept while their state stays the same.
+    poses: PoseWindows,
     /// A static camera's hit on the static world for each pixel's centre ray, from its first frame on.
     background: Option<Vec<Option<Hit>>>,
     /// The bands of the frame rendered last (its annotations cast against them).
@@ -422,7 +423,7 @@ impl<'w> CameraRenderer<'w> {
             camera,
             track,
             world,
-            cache: vec![None; world.people.len()],
+            poses: PoseWindows::new(world.people.len(), camera.settings.keep_work),
             background: None,
             bands: Vec::new(),
         }
@@ -438,21 +439,18 @@ impl<'w> CameraRenderer<'w> {
         self.bands.iter().find(|b| b.rows.contains(&row))
     }
 
-    /// Poses the people in view for each band of frame `k`.
+    /// Poses the people in view for each band of frame `k` (bands of rows at most twice the pose-error
+    /// bound apart in time, each posed at its middle row's time).
     fn plan_bands(&mut self, k: u64) {
         let camera = self.camera;
         let h = camera.intrinsics.height_px as usize;
-        let readout = camera.readout_nanos();
-        let window = (2 * camera.settings.max_pose_error_nanos).max(1);
-        let count = (readout.div_ceil(window).max(1) as usize).min(h);
-        let rows_per_band = h.div_ceil(count);
         let world = self.world;
-        let mut bands = Vec::with_capacity(count);
-        for b in 0..count {
-            let rows = b * rows_per_band..((b + 1) * rows_per_band).min(h);
-            if rows.is_empty() {
-                continue;
-            }
+        let mut wanted = Vec::new();
+        for rows in row_bands(
+            h,
+            camera.readout_nanos(),
+            camera.settings.max_pose_error_nanos,
+        ) {
             let middle = 0.5 * (rows.start + rows.end - 1) as f64;
             let t_pose = camera.row_time(k, middle);
             let optical_from_world = self.world_from_optical(t_pose).inverse();
@@ -462,7 +460,7 @@ impl<'w> CameraRenderer<'w> {
                 .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), (l, h)| {
                     (a.min(l), b.max(h))
                 });
-            let states: Vec<(usize, PersonState)> = world
+            let in_view: Vec<(usize, PersonState)> = world
                 .people
                 .iter()
                 .enumerate()
@@ -473,21 +471,34 @@ impl<'w> CameraRenderer<'w> {
                     lo <= hi && sphere_meets_slab(c, p.reach_radius_m(), (lo, hi))
                 })
                 .collect();
-            let cache = &self.cache;
-            let keep = camera.settings.keep_work;
-            let people: Vec<Arc<PosedPerson>> = states
-                .into_par_iter()
-                .map(|(i, state)| match &cache[i] {
-                    Some(kept) if keep && kept.state == state => Arc::clone(kept),
-                    _ => Arc::new(PosedPerson::from_state(i, &world.people[i], t_pose, state)),
-                })
-                .collect();
-            for p in &people {
-                self.cache[p.person] = Some(Arc::clone(p));
-            }
-            bands.push(Band { rows, people });
+            wanted.push((rows, t_pose, in_view));
         }
-        self.bands = bands;
+        let requests: Vec<PoseRequest> = wanted
+            .iter()
+            .flat_map(|(_, t_pose, in_view)| {
+                in_view.iter().map(|(person, state)| PoseRequest {
+                    person: *person,
+                    t_nanos: *t_pose,
+                    state,
+                })
+            })
+            .collect();
+        self.poses.set_keep_work(camera.settings.keep_work);
+        let (posed, _) = self.poses.pose(world, &requests);
+        let mut posed = posed.into_iter();
+        let bands = wanted
+            .into_iter()
+            .map(|(rows, _, in_view)| Band {
+                rows,
+                people: posed.by_ref().take(in_view.len()).collect(),
+            })
+            .collect();
+        // The last frame's poses are free now unless kept: their buffers serve the next new poses.
+        for band in std::mem::replace(&mut self.bands, bands) {
+            for pose in band.people {
+                self.poses.recycle(pose);
+            }
+        }
     }
 
     /// Renders frame `k`.
