@@ -296,8 +296,7 @@ mod tests {
             noise: false,
         };
         let message = RotatingLidar::new(profile.clone(), &settings)
-            .err()
-            .expect("no column in view")
+            .expect_err("no column in view")
             .to_string();
         assert!(message.contains("field_of_view_deg"), "{message}");
         assert!(message.contains("holds no column"), "{message}");

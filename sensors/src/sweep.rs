@@ -252,6 +252,20 @@ struct RayOutcome {
 }
 
 impl RayOutcome {
+    /// No return and no time: what every outcome is overwritten from.
+    const MISS: RayOutcome = RayOutcome {
+        point: SweepPoint {
+            position: Vec3::NAN,
+            range_m: f32::NAN,
+            intensity: 0.0,
+            time_s: 0.0,
+            instance: 0,
+            part: 0,
+            ring: 0,
+        },
+        hit_distance_m: f32::INFINITY,
+    };
+
     /// Before any hit: a miss stamped with the ring and firing time of `laser` in `column`.
     fn unhit(t_start: Nanos, column: &ColumnPlan, laser: &Laser) -> RayOutcome {
         RayOutcome {
@@ -650,21 +664,8 @@ impl<'w> LidarCaster<'w> {
         };
         let rings = self.lidar.rings();
         self.outcomes.clear();
-        self.outcomes.resize(
-            rings * plan.columns.len(),
-            RayOutcome {
-                point: SweepPoint {
-                    position: Vec3::NAN,
-                    range_m: f32::NAN,
-                    intensity: 0.0,
-                    time_s: 0.0,
-                    instance: 0,
-                    part: 0,
-                    ring: 0,
-                },
-                hit_distance_m: f32::INFINITY,
-            },
-        );
+        self.outcomes
+            .resize(rings * plan.columns.len(), RayOutcome::MISS);
         let caster = ColumnCaster {
             lidar: self.lidar,
             world: self.world,
@@ -697,7 +698,7 @@ impl<'w> LidarCaster<'w> {
             laser_of_ring[l.ring as usize] = i;
         }
         let outcomes = &self.outcomes;
-        let mut points = vec![outcomes[0].point; rings * columns];
+        let mut points = vec![RayOutcome::MISS.point; rings * columns];
         let mut hit_distance_m = vec![f32::INFINITY; rings * columns];
         points
             .par_chunks_mut(columns)
