@@ -3,6 +3,7 @@
 //! [`bodyscan_sim::world::World`]; this crate does no I/O.
 
 pub mod camera;
+mod crossing;
 pub mod imu;
 pub mod mirror;
 pub mod mount;
@@ -10,7 +11,9 @@ pub mod observe;
 pub mod pan;
 pub mod pan_scanner;
 pub mod pan_sensor;
+pub mod pose_windows;
 pub mod profile;
+pub mod range;
 pub mod rotating;
 pub mod schedule;
 pub mod sensor;
@@ -31,7 +34,9 @@ pub use pan_scanner::{
 pub use pan_sensor::{
     PanAim, PanCapture, PanSensor, ScanLineObservation, SwingCapture, TrackerUpdate,
 };
+pub use pose_windows::{PoseWindows, WindowCut};
 pub use profile::{BuiltInProfile, Laser, ProfileError, RotatingLidarProfile};
+pub use range::{RangeDraw, RangeMeasurement};
 pub use rotating::{LidarSettings, RotatingLidar};
 pub use schedule::Scheduler;
 pub use sensor::{
