@@ -220,6 +220,18 @@ fn main() -> ExitCode {
     }
 }
 
+/// Reads the scenario `file` and resolves it into a setup; every problem of the file, located, on failure.
+fn resolve(
+    file: &std::path::Path,
+    overrides: &[scenario::Override],
+    seed: Option<u64>,
+    bodies: &bodies::BodyFactory,
+) -> Result<(scenario::LoadedScenario, setup::Setup), scenario::ScenarioError> {
+    let loaded = scenario::load(file, overrides, seed)?;
+    let setup = setup::resolve(&loaded, bodies).map_err(|problems| loaded.error(&problems))?;
+    Ok((loaded, setup))
+}
+
 fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Run {
@@ -250,8 +262,8 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 }
                 _ => anyhow::bail!("--dump-world takes a time in seconds and a .glb path"),
             };
-            let loaded = scenario::load(&scenario, &overrides, seed)?;
-            let setup = setup::build(&loaded, &bodies::BodyFactory::new(cache_dir.as_deref()))?;
+            let factory = bodies::BodyFactory::new(cache_dir.as_deref());
+            let (loaded, setup) = resolve(&scenario, &overrides, seed, &factory)?;
             if let Some((t, path)) = &dump_world {
                 let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
                 bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
@@ -453,8 +465,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     "scenes/bench_hall.toml"
                 })
             });
-            let loaded = scenario::load(&scenario, &[], None)?;
-            let setup = setup::build(&loaded, &factory)?;
+            let (_, setup) = resolve(&scenario, &[], None, &factory)?;
             if camera {
                 bench::bench_camera(&setup)?;
             } else {

@@ -1,35 +1,35 @@
-//! A checked scenario turned into the things a run needs: the world (static BVH, people with their bodies)
-//! and the sensors with their tracks.
+//! A scenario resolved into the things a run needs: the world (static BVH, people with their bodies) and
+//! the sensors with their tracks. [`resolve`] builds each object once, in the code that knows its key, so
+//! every problem names the key it comes from; it collects every problem of the file before giving up, and
+//! registers every frame id and topic in one [`Names`] registry.
 
+mod sensors;
+
+use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::Context as _;
 use glam::{Affine3A, Quat, Vec2, Vec3};
 use rand::Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::StandardNormal;
 
 use bodyscan_sensors::{
-    BuiltInProfile, LidarSettings, Mount, PanControl, PanScanner, PanScannerSettings,
-    PlatformMotion, RotatingLidar, SegmentImu, SensorTrack,
+    PanControl, PanScanner, PanScannerSettings, PlatformMotion, RotatingLidar, SegmentImu,
+    SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::human::{
-    Arms, Exercise, Joint, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle,
-    ScheduleStep, Sex,
+    Arms, Exercise, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle, ScheduleStep, Sex,
 };
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};
-use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
+use bodyscan_sim::world::{Motion, Person, StaticScene, StaticSceneBuilder, World};
 
 use crate::bodies::{BodyFactory, BodySource};
 use crate::scenario::{
-    ArmsName, CameraStream, CrowdSpec, EnvironmentKind, LoadedScenario, PanControlName,
-    PanTargetName, PersonSpec, PostureName, PostureStepSpec, WalkSpec,
+    ArmsName, CameraStream, CrowdSpec, EnvironmentKind, KeyPath, LoadedScenario, Names, PersonSpec,
+    PostureName, PostureStepSpec, Problem, Problems, WalkSpec,
 };
-
-/// Added to a pan scanner's index to key its noise stream apart from the rotating sensors'.
-const PAN_NOISE_KEY: u64 = 1 << 32;
 
 /// One sensor of the run.
 pub struct SensorSetup {
@@ -108,156 +108,94 @@ fn ansur(sex: Sex) -> (f32, f32, f32, f32) {
     }
 }
 
-fn path_of(w: &WalkSpec) -> PlanarPath {
-    let points = w.waypoints_m.iter().map(|&p| Vec2::from(p)).collect();
-    // Checked in `Scenario::check`: at least two points, non-zero length, positive speed.
-    PlanarPath::new(points, w.speed_mps, w.closed)
-        .expect("walk paths are checked when the scenario loads")
+/// The key path of a top-level key.
+fn root(key: &str) -> KeyPath {
+    KeyPath::default().key(key)
 }
 
-/// Builds the world and sensors of a checked scenario.
-pub fn build(loaded: &LoadedScenario, bodies: &BodyFactory) -> anyhow::Result<Setup> {
-    let s = &loaded.scenario;
-    let statics = build_statics(loaded)?;
+/// What resolving is doing: the scenario, the problems found so far, the frame ids and topics taken.
+struct Resolver<'a> {
+    loaded: &'a LoadedScenario,
+    problems: Problems,
+    names: Names,
+}
 
-    let platform = match &s.platform.path {
-        Some(w) => PlatformMotion::Path(path_of(w)),
-        None => PlatformMotion::Static {
-            world_from_platform: Affine3A::from_rotation_translation(
-                Quat::from_rotation_z(s.platform.yaw_deg.to_radians()),
-                Vec2::from(s.platform.position_m).extend(0.0),
-            ),
-        },
+/// Builds the world and sensors of `loaded`, checking every value where it is used; on any problem, every
+/// problem of the file (bodies, the slow part, are built only once everything else resolved).
+pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, Vec<Problem>> {
+    let s = &loaded.scenario;
+    let mut r = Resolver {
+        loaded,
+        problems: Problems::default(),
+        names: Names::new(),
     };
+    r.problems
+        .range(root("duration_s"), s.duration_s, 0.001, 86_400.0, " s");
+    let statics = r.statics();
+    let platform = r.platform();
     let platform_start = platform.world_from_platform(0).translation.truncate();
 
-    let mut people = Vec::new();
+    let mut plans: Vec<PersonPlan> = Vec::new();
     for (i, p) in s.people.iter().enumerate() {
-        people.push(
-            listed_person(p, i as u32 + 1, s.seed, bodies, &loaded.base_dir)
-                .with_context(|| format!("people[{i}]"))?,
-        );
+        plans.extend(r.listed_person(i, p));
     }
     if let Some(crowd) = &s.crowd {
-        let placed: Vec<Vec2> = people
-            .iter()
-            .map(|p: &Person| p.state_at(0).position.truncate())
-            .collect();
-        people.extend(crowd_people(
-            crowd,
-            s.seed,
-            people.len() as u32 + 1,
-            placed,
-            platform_start,
-            bodies,
-        )?);
+        let placed = plans.iter().map(|p| start_of(&p.motion)).collect();
+        let first_id = s.people.len() as u32 + 1;
+        plans.extend(
+            r.crowd(crowd, first_id, placed, platform_start)
+                .into_iter()
+                .flatten(),
+        );
     }
+    let people_count = s.people.len() as u64 + s.crowd.as_ref().map_or(0, |c| u64::from(c.count));
 
-    let mut sensors = Vec::new();
-    for (i, spec) in s.sensors.iter().enumerate() {
-        let profile = s
-            .sensor_profile(spec, &loaded.base_dir)
-            .map_err(anyhow::Error::msg)?;
-        let lidar = RotatingLidar::new(
-            profile,
-            &LidarSettings {
-                rate_hz: spec.rate_hz,
-                columns: spec.columns,
-                noise: spec.noise,
-            },
-        )?;
-        sensors.push(SensorSetup {
-            name: spec.name.clone(),
-            index: i as u64,
-            lidar,
-            track: SensorTrack {
-                platform: platform.clone(),
-                mount: Mount::from_position_rpy_deg(
-                    Vec3::from(spec.position_m),
-                    Vec3::from(spec.rpy_deg),
-                ),
-            },
-        });
-    }
+    r.problems.range(
+        root("output").key("max_pose_error_ms"),
+        s.output.max_pose_error_ms,
+        0.01,
+        1000.0,
+        " ms",
+    );
     let max_pose_error_nanos = nanos_from_seconds(s.output.max_pose_error_ms / 1000.0);
-    let mut pan_scanners = Vec::new();
-    for (i, spec) in s.pan_scanners.iter().enumerate() {
-        let profile = s
-            .pan_device_profile(spec, &loaded.base_dir)
-            .map_err(anyhow::Error::msg)?;
-        let settings = PanScannerSettings {
-            noise: spec.noise,
-            mirrors: spec.mirrors,
-            seed: s.seed,
-            // Noise streams apart from the rotating sensors' (which use their index).
-            sensor_index: PAN_NOISE_KEY + i as u64,
-            max_pose_error_nanos,
-        };
-        let device = PanScanner::new(profile, &settings)
-            .with_context(|| format!("pan_scanners[{i}].device"))?;
-        let pan = &spec.pan;
-        let control = match pan.control {
-            PanControlName::Fixed => PanControl::Fixed(pan.angle_deg.to_radians()),
-            PanControlName::Swing => PanControl::Swing {
-                slow_rad_s: pan.slow_deg_s.to_radians(),
-                fast_rad_s: pan.fast_deg_s.to_radians(),
-                body_width_m: pan.body_width_m,
-            },
-        };
-        let person = match pan.control {
-            PanControlName::Fixed => None,
-            PanControlName::Swing => Some(
-                people
-                    .iter()
-                    .position(|p| p.id == pan.person)
-                    .with_context(|| format!("pan_scanners[{i}].pan.person"))?,
-            ),
-        };
-        pan_scanners.push(PanSetup {
-            name: spec.name.clone(),
-            device,
-            track: SensorTrack {
-                platform: platform.clone(),
-                mount: Mount::from_position_rpy_deg(
-                    Vec3::from(spec.position_m),
-                    Vec3::new(0.0, 0.0, spec.yaw_deg),
-                ),
-            },
-            control,
-            start_rad: pan.angle_deg.to_radians(),
-            person,
-            tracker_sensor: match pan.target {
-                PanTargetName::GroundTruth => None,
-                PanTargetName::Tracker => Some(
-                    s.sensors
-                        .iter()
-                        .position(|o| Some(&o.name) == pan.tracker_sensor.as_ref())
-                        .with_context(|| format!("pan_scanners[{i}].pan.tracker_sensor"))?,
-                ),
-            },
-            target_period: nanos_from_seconds(1.0 / pan.target_rate_hz),
-            settings,
-        });
+    if s.sensors.is_empty() && s.pan_scanners.is_empty() && s.cameras.is_empty() {
+        r.problems.push(
+            root("sensors"),
+            "the scenario has no sensor",
+            "add at least one [[sensors]], [[pan_scanners]] or [[cameras]] entry",
+        );
     }
-    let mut imus = Vec::new();
-    for (i, (_, spec)) in s.all_imus().iter().enumerate() {
-        let profile = bodyscan_sensors::ImuProfile::built_in(&spec.profile)?;
-        let joint = Joint::ALL
-            .into_iter()
-            .find(|j| j.name() == spec.segment)
-            .with_context(|| format!("imus[{i}].segment"))?;
-        let person = people
-            .iter()
-            .position(|p| p.id == spec.person)
-            .with_context(|| format!("imus[{i}]: no person {}", spec.person))?;
-        let rate = spec.rate_hz.unwrap_or(profile.rate_hz);
-        imus.push(ImuSetup {
-            name: spec.name.clone(),
-            person_id: spec.person,
-            imu: SegmentImu::new(profile, person, joint, rate, spec.noise, s.seed, i as u64),
-        });
+    let sensors = r.sensors(&platform);
+    let pan_scanners = r.pan_scanners(&platform, &sensors, people_count, max_pose_error_nanos);
+    let cameras = r.cameras(&platform, max_pose_error_nanos);
+    let imus = r.imus(people_count);
+
+    let mut problems = r.problems;
+    let built = (
+        statics,
+        sensors.into_iter().collect::<Option<Vec<_>>>(),
+        pan_scanners.into_iter().collect::<Option<Vec<_>>>(),
+        cameras.into_iter().collect::<Option<Vec<_>>>(),
+        imus.into_iter().collect::<Option<Vec<_>>>(),
+    );
+    // Every `None` above came with a problem.
+    let (Some(statics), Some(sensors), Some(pan_scanners), Some(cameras), Some(imus)) = built
+    else {
+        return Err(problems.0);
+    };
+    if problems.count() > 0 {
+        return Err(problems.0);
     }
-    let cameras = build_cameras(loaded, &platform)?;
+    let mut people = Vec::new();
+    for plan in plans {
+        match plan.build(bodies) {
+            Ok(person) => people.push(person),
+            Err(problem) => problems.0.push(problem),
+        }
+    }
+    if problems.count() > 0 {
+        return Err(problems.0);
+    }
     Ok(Setup {
         world: World { statics, people },
         sensors,
@@ -272,51 +210,593 @@ pub fn build(loaded: &LoadedScenario, bodies: &BodyFactory) -> anyhow::Result<Se
     })
 }
 
-fn build_statics(loaded: &LoadedScenario) -> anyhow::Result<bodyscan_sim::world::StaticScene> {
-    let e = &loaded.scenario.environment;
-    let mut builder = StaticSceneBuilder::default();
-    let [sx, sy] = e.size_m;
-    builder.add(
-        &TriangleMesh::floor_rectangle(sx, sy),
-        &Affine3A::IDENTITY,
-        e.floor_reflectance,
-    );
-    if matches!(e.kind, EnvironmentKind::Room | EnvironmentKind::Hall) {
-        let (t, h) = (e.wall_thickness_m, e.wall_height_m);
-        // Walls stand outside the floor's edges, so the floor's size is the free inner size.
-        let along_x = TriangleMesh::cuboid(Vec3::new(sx * 0.5 + t, t * 0.5, h * 0.5));
-        let along_y = TriangleMesh::cuboid(Vec3::new(t * 0.5, sy * 0.5 + t, h * 0.5));
-        for side in [-1.0f32, 1.0] {
-            let at_y = Affine3A::from_translation(Vec3::new(0.0, side * (sy + t) * 0.5, h * 0.5));
-            builder.add(&along_x, &at_y, e.wall_reflectance);
-            let at_x = Affine3A::from_translation(Vec3::new(side * (sx + t) * 0.5, 0.0, h * 0.5));
-            builder.add(&along_y, &at_x, e.wall_reflectance);
+/// A walked or driven path; `None` (with the problems) unless it is one.
+fn walk_path(
+    problems: &mut Problems,
+    path: &KeyPath,
+    w: &WalkSpec,
+    max_speed: f64,
+) -> Option<PlanarPath> {
+    let before = problems.count();
+    let key = path.key("waypoints_m");
+    let n = w.waypoints_m.len();
+    if n < 2 {
+        problems.push(
+            key.clone(),
+            format!("{n} waypoint(s)"),
+            "a path needs at least two",
+        );
+    }
+    for (i, p) in w.waypoints_m.iter().enumerate() {
+        problems.finite(key.index(i), p);
+    }
+    problems.range(path.key("speed_mps"), w.speed_mps, 0.01, max_speed, " m/s");
+    if problems.count() > before {
+        return None;
+    }
+    let points: Vec<Vec2> = w.waypoints_m.iter().map(|&p| Vec2::from(p)).collect();
+    // Every leg needs a length (the closing one too on a closed path), else its direction is undefined.
+    let legs = if w.closed { n } else { n - 1 };
+    let short = |i: usize| points[i].distance(points[(i + 1) % n]) <= 1e-3;
+    if (0..legs).all(short) {
+        problems.push(
+            key,
+            "the waypoints are all at one place",
+            "a path needs length: give at least two different points",
+        );
+        return None;
+    }
+    for i in (0..legs).filter(|&i| short(i)) {
+        if i + 1 == n {
+            problems.push(
+                key.index(i),
+                "the last waypoint is the first, and closed = true already walks back to it",
+                "remove the last waypoint, or set closed = false",
+            );
+        } else {
+            problems.push(
+                key.index(i + 1),
+                format!(
+                    "waypoint [{}] repeats waypoint [{i}]: that leg has no length",
+                    i + 1
+                ),
+                "remove the repeated waypoint",
+            );
         }
     }
-    for b in &e.boxes {
-        let [x, y, z] = b.size_m;
-        let placement = Affine3A::from_rotation_translation(
-            Quat::from_rotation_z(b.yaw_deg.to_radians()),
-            Vec3::new(b.position_m[0], b.position_m[1], 0.5 * z),
+    if problems.count() > before {
+        return None;
+    }
+    let planar = PlanarPath::new(points, w.speed_mps, w.closed);
+    if planar.is_none() {
+        problems.push(path.clone(), "not a path", "check its waypoints and speed");
+    }
+    planar
+}
+
+/// Where a person stands at time 0.
+fn start_of(motion: &Motion) -> Vec2 {
+    match motion {
+        Motion::Standing { position, .. }
+        | Motion::Performing {
+            entry: None,
+            position,
+            ..
+        } => *position,
+        Motion::Walking(path)
+        | Motion::Performing {
+            entry: Some(path), ..
+        } => path.state_at(0.0).position,
+    }
+}
+
+/// Where a body comes from.
+enum BodyPlan {
+    /// Built (procedural, MakeHuman) to the phenotype.
+    Build(BodySource),
+    /// Imported from a glTF file.
+    Import(PathBuf),
+}
+
+/// A person resolved up to the body, which is built last.
+struct PersonPlan {
+    /// The key body problems are reported at.
+    key: KeyPath,
+    id: u32,
+    phenotype: Phenotype,
+    body: BodyPlan,
+    looks: Looks,
+    motion: Motion,
+    skin: f32,
+    clothing: f32,
+}
+
+impl PersonPlan {
+    fn build(self, bodies: &BodyFactory) -> Result<Person, Problem> {
+        let body = match &self.body {
+            BodyPlan::Build(source) => bodies.build(*source, &self.phenotype),
+            BodyPlan::Import(file) => bodies.import(file, &self.phenotype),
+        }
+        .map_err(|e| {
+            Problem::new(
+                self.key.clone(),
+                format!("cannot make the body of person {}: {e:#}", self.id),
+                "",
+            )
+        })?;
+        Ok(Person::new(
+            self.id,
+            Arc::new(self.looks.dress(&body)),
+            self.motion,
+            self.skin,
+            self.clothing,
+        )
+        .with_looks(self.looks))
+    }
+}
+
+impl Resolver<'_> {
+    /// The floor, walls, boxes and props.
+    fn statics(&mut self) -> Option<StaticScene> {
+        let e = &self.loaded.scenario.environment;
+        let env = root("environment");
+        let p = &mut self.problems;
+        let before = p.count();
+        for (i, s) in e.size_m.iter().enumerate() {
+            p.range(env.key("size_m").index(i), *s, 0.5, 10_000.0, " m");
+        }
+        p.range(env.key("wall_height_m"), e.wall_height_m, 0.1, 100.0, " m");
+        p.range(
+            env.key("wall_thickness_m"),
+            e.wall_thickness_m,
+            0.01,
+            10.0,
+            " m",
         );
+        p.range(
+            env.key("floor_reflectance"),
+            e.floor_reflectance,
+            0.0,
+            1.0,
+            "",
+        );
+        p.range(
+            env.key("wall_reflectance"),
+            e.wall_reflectance,
+            0.0,
+            1.0,
+            "",
+        );
+        for (i, b) in e.boxes.iter().enumerate() {
+            let path = env.key("boxes").index(i);
+            for (k, v) in b.size_m.iter().enumerate() {
+                p.range(path.key("size_m").index(k), *v, 0.01, 100.0, " m");
+            }
+            p.finite(path.key("position_m"), &b.position_m);
+            p.finite(path.key("yaw_deg"), &[b.yaw_deg]);
+            p.range(path.key("reflectance"), b.reflectance, 0.0, 1.0, "");
+        }
+        for (i, prop) in e.props.iter().enumerate() {
+            let path = env.key("props").index(i);
+            p.finite(path.key("position_m"), &prop.position_m);
+            p.finite(path.key("yaw_deg"), &[prop.yaw_deg]);
+            p.range(path.key("scale"), prop.scale, 1e-4, 1e4, "");
+            p.range(path.key("reflectance"), prop.reflectance, 0.0, 1.0, "");
+        }
+        let mut builder = StaticSceneBuilder::default();
+        let [sx, sy] = e.size_m;
         builder.add(
-            &TriangleMesh::cuboid(Vec3::new(x, y, z) * 0.5),
-            &placement,
-            b.reflectance,
+            &TriangleMesh::floor_rectangle(sx, sy),
+            &Affine3A::IDENTITY,
+            e.floor_reflectance,
         );
+        if matches!(e.kind, EnvironmentKind::Room | EnvironmentKind::Hall) {
+            let (t, h) = (e.wall_thickness_m, e.wall_height_m);
+            // Walls stand outside the floor's edges, so the floor's size is the free inner size.
+            let along_x = TriangleMesh::cuboid(Vec3::new(sx * 0.5 + t, t * 0.5, h * 0.5));
+            let along_y = TriangleMesh::cuboid(Vec3::new(t * 0.5, sy * 0.5 + t, h * 0.5));
+            for side in [-1.0f32, 1.0] {
+                let at_y =
+                    Affine3A::from_translation(Vec3::new(0.0, side * (sy + t) * 0.5, h * 0.5));
+                builder.add(&along_x, &at_y, e.wall_reflectance);
+                let at_x =
+                    Affine3A::from_translation(Vec3::new(side * (sx + t) * 0.5, 0.0, h * 0.5));
+                builder.add(&along_y, &at_x, e.wall_reflectance);
+            }
+        }
+        for b in &e.boxes {
+            let [x, y, z] = b.size_m;
+            let placement = Affine3A::from_rotation_translation(
+                Quat::from_rotation_z(b.yaw_deg.to_radians()),
+                Vec3::new(b.position_m[0], b.position_m[1], 0.5 * z),
+            );
+            builder.add(
+                &TriangleMesh::cuboid(Vec3::new(x, y, z) * 0.5),
+                &placement,
+                b.reflectance,
+            );
+        }
+        for (i, prop) in e.props.iter().enumerate() {
+            let key = env.key("props").index(i).key("file");
+            let file = self.loaded.base_dir.join(&prop.file);
+            if !file.is_file() {
+                p.push(
+                    key,
+                    format!("prop file {} does not exist", file.display()),
+                    "paths are relative to the scenario's folder",
+                );
+                continue;
+            }
+            match bodyscan_sim::props::load_gltf(&file) {
+                Ok(mesh) => {
+                    let placement = Affine3A::from_scale_rotation_translation(
+                        Vec3::splat(prop.scale),
+                        Quat::from_rotation_z(prop.yaw_deg.to_radians()),
+                        Vec3::from(prop.position_m),
+                    );
+                    builder.add(&mesh, &placement, prop.reflectance);
+                }
+                Err(e) => p.push(key, format!("{e:#}"), ""),
+            }
+        }
+        (p.count() == before).then(|| builder.build())
     }
-    for (i, prop) in e.props.iter().enumerate() {
-        let file = loaded.base_dir.join(&prop.file);
-        let mesh = bodyscan_sim::props::load_gltf(&file)
-            .with_context(|| format!("{}: environment.props[{i}].file", loaded.file.display()))?;
-        let placement = Affine3A::from_scale_rotation_translation(
-            Vec3::splat(prop.scale),
-            Quat::from_rotation_z(prop.yaw_deg.to_radians()),
-            Vec3::from(prop.position_m),
+
+    /// What carries the sensors; a static stand-in where the path has problems (they are reported).
+    fn platform(&mut self) -> PlatformMotion {
+        let spec = &self.loaded.scenario.platform;
+        let key = root("platform");
+        self.problems
+            .finite(key.key("position_m"), &spec.position_m);
+        self.problems.finite(key.key("yaw_deg"), &[spec.yaw_deg]);
+        let path = spec
+            .path
+            .as_ref()
+            .and_then(|w| walk_path(&mut self.problems, &key.key("path"), w, 30.0));
+        match path {
+            Some(path) => PlatformMotion::Path(path),
+            None => PlatformMotion::Static {
+                world_from_platform: Affine3A::from_rotation_translation(
+                    Quat::from_rotation_z(spec.yaw_deg.to_radians()),
+                    Vec2::from(spec.position_m).extend(0.0),
+                ),
+            },
+        }
+    }
+
+    /// One listed person up to the body (id `i + 1`).
+    fn listed_person(&mut self, i: usize, p: &PersonSpec) -> Option<PersonPlan> {
+        let path = root("people").index(i);
+        let base_dir = &self.loaded.base_dir;
+        let seed = self.loaded.scenario.seed;
+        let pr = &mut self.problems;
+        let before = pr.count();
+        if let Some(s) = p.stature_m {
+            pr.range(path.key("stature_m"), s, 0.9, 2.3, " m");
+        }
+        if let Some(m) = p.mass_kg {
+            pr.range(path.key("mass_kg"), m, 15.0, 250.0, " kg");
+        }
+        pr.range(path.key("age_years"), p.age_years, 2.0, 100.0, " years");
+        let body_key = path.key("body_file");
+        let body = match (p.source, &p.body_file) {
+            (BodySource::Gltf, None) => {
+                pr.push(
+                    body_key.clone(),
+                    "source = \"gltf\" needs a body file",
+                    "add body_file = \"person.glb\" (a skinned human, relative to the scenario)",
+                );
+                None
+            }
+            (BodySource::Gltf, Some(f)) if !base_dir.join(f).is_file() => {
+                pr.push(
+                    body_key.clone(),
+                    format!("body file {} does not exist", base_dir.join(f).display()),
+                    "paths are relative to the scenario's folder",
+                );
+                None
+            }
+            (BodySource::Gltf, Some(f)) => Some(BodyPlan::Import(base_dir.join(f))),
+            (BodySource::Procedural | BodySource::Makehuman, Some(_)) => {
+                pr.push(
+                    body_key.clone(),
+                    "body_file is only used with source = \"gltf\"",
+                    "remove it, or set source = \"gltf\"",
+                );
+                None
+            }
+            (source, None) => Some(BodyPlan::Build(source)),
+        };
+        let looks = path.key("looks");
+        for (key, value) in [
+            ("hair_reflectance", p.looks.hair_reflectance),
+            ("garment_reflectance", p.looks.garment_reflectance),
+            ("bag_reflectance", p.looks.bag_reflectance),
+        ] {
+            pr.range(looks.key(key), value, 0.0, 1.0, "");
+        }
+        pr.range(
+            path.key("clothing_reflectance"),
+            p.clothing_reflectance,
+            0.0,
+            1.0,
+            "",
         );
-        builder.add(&mesh, &placement, prop.reflectance);
+        pr.range(
+            path.key("skin_reflectance"),
+            p.skin_reflectance,
+            0.0,
+            1.0,
+            "",
+        );
+        pr.finite(path.key("yaw_deg"), &[p.yaw_deg]);
+        for (k, step) in p.postures.iter().enumerate() {
+            let at = path.key("postures").index(k);
+            pr.range(at.key("at_s"), step.at_s, 0.0, 86_400.0, " s");
+            if k > 0 && step.at_s <= p.postures[k - 1].at_s {
+                pr.push(
+                    at.key("at_s"),
+                    format!("{} s is not after the posture before it", step.at_s),
+                    "postures must start in increasing time order",
+                );
+            }
+            if let Some(r) = step.range_deg {
+                pr.range(at.key("range_deg"), r, 1.0, 180.0, "°");
+            }
+            pr.range(at.key("period_s"), step.period_s, 0.2, 600.0, " s");
+            if let Some(y) = step.yaw_deg {
+                pr.range(at.key("yaw_deg"), y, -720.0, 720.0, "°");
+            }
+        }
+        pr.range(path.key("transition_s"), p.transition_s, 0.0, 10.0, " s");
+        if !p.postures.is_empty() && p.walk.as_ref().is_some_and(|w| w.closed) {
+            pr.push(
+                path.key("walk").key("closed"),
+                "a walk before postures must end somewhere",
+                "set closed = false",
+            );
+        }
+        // Where the person starts: a place, or a path walked.
+        let start = match (&p.position_m, &p.walk) {
+            (Some(pos), None) => pr
+                .finite(path.key("position_m"), pos)
+                .then(|| Ok(Vec2::from(*pos))),
+            (None, Some(w)) => walk_path(pr, &path.key("walk"), w, 4.0).map(Err),
+            (Some(_), Some(_)) => {
+                pr.push(
+                    path.key("walk"),
+                    "a person both stands (position_m) and walks (walk)",
+                    "give either position_m (standing) or walk (walking), not both",
+                );
+                None
+            }
+            (None, None) => {
+                pr.push(
+                    path.clone(),
+                    "a person needs a place",
+                    "give position_m (standing) or walk (walking)",
+                );
+                None
+            }
+        };
+        if pr.count() > before {
+            return None;
+        }
+        let (body, start) = (body?, start?);
+        let id = i as u32 + 1;
+        let yaw_rad = p.yaw_deg.to_radians();
+        let motion = match start {
+            Ok(position) if p.postures.is_empty() => Motion::Standing { position, yaw_rad },
+            Err(walk) if p.postures.is_empty() => Motion::Walking(walk),
+            start => {
+                let (entry, position) = match start {
+                    Ok(position) => (None, position),
+                    Err(walk) => (Some(walk), Vec2::ZERO),
+                };
+                let steps = p
+                    .postures
+                    .iter()
+                    .map(|s| ScheduleStep {
+                        start_s: s.at_s,
+                        kind: posture_kind(s),
+                        yaw_rad: s.yaw_deg.map(f32::to_radians),
+                    })
+                    .collect();
+                // No two people perform alike: range and timing vary per person, from the seed.
+                let style = PostureStyle::sample(&mut stream(
+                    seed,
+                    StreamPurpose::Appearance,
+                    [u64::from(id), 0, 0],
+                ));
+                let Some(schedule) = PostureSchedule::with_steps(steps, p.transition_s, style)
+                else {
+                    pr.push(
+                        path.key("postures"),
+                        "not a posture sequence",
+                        "start postures in increasing time order",
+                    );
+                    return None;
+                };
+                Motion::Performing {
+                    entry,
+                    position,
+                    yaw_rad,
+                    schedule,
+                }
+            }
+        };
+        let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
+        let stature_m = p.stature_m.unwrap_or(mean_stature);
+        let key = match body {
+            BodyPlan::Import(_) => body_key,
+            BodyPlan::Build(_) => path.key("source"),
+        };
+        Some(PersonPlan {
+            key,
+            id,
+            phenotype: Phenotype {
+                sex: p.sex,
+                age_years: p.age_years,
+                stature_m,
+                mass_kg: p.mass_kg.unwrap_or(mean_bmi * stature_m * stature_m),
+            },
+            body,
+            looks: p.looks,
+            motion,
+            skin: p.skin_reflectance,
+            clothing: p.clothing_reflectance,
+        })
     }
-    Ok(builder.build())
+
+    /// Draws `crowd.count` people from the seed, up to their bodies. Positions are rejection-sampled; a
+    /// crowd that does not fit its area at the requested separation is a problem, not a smaller crowd.
+    fn crowd(
+        &mut self,
+        crowd: &CrowdSpec,
+        first_id: u32,
+        mut placed: Vec<Vec2>,
+        platform_start: Vec2,
+    ) -> Option<Vec<PersonPlan>> {
+        let path = root("crowd");
+        let pr = &mut self.problems;
+        let before = pr.count();
+        pr.range(path.key("count"), crowd.count, 0.0, 10_000.0, "");
+        let corners = pr.finite(path.key("area_min_m"), &crowd.area_min_m)
+            & pr.finite(path.key("area_max_m"), &crowd.area_max_m);
+        if corners
+            && (crowd.area_max_m[0] <= crowd.area_min_m[0]
+                || crowd.area_max_m[1] <= crowd.area_min_m[1])
+        {
+            pr.push(
+                path.key("area_max_m"),
+                "the area is empty",
+                "make area_max_m larger than area_min_m in both x and y",
+            );
+        }
+        pr.range(
+            path.key("female_fraction"),
+            crowd.female_fraction,
+            0.0,
+            1.0,
+            "",
+        );
+        pr.range(
+            path.key("walking_fraction"),
+            crowd.walking_fraction,
+            0.0,
+            1.0,
+            "",
+        );
+        let [slow, fast] = crowd.speed_mps;
+        pr.range(path.key("speed_mps").index(0), slow, 0.1, 4.0, " m/s");
+        pr.range(
+            path.key("speed_mps").index(1),
+            fast,
+            f64::from(slow),
+            4.0,
+            " m/s",
+        );
+        pr.range(
+            path.key("min_separation_m"),
+            crowd.min_separation_m,
+            0.0,
+            100.0,
+            " m",
+        );
+        pr.range(
+            path.key("sensor_clearance_m"),
+            crowd.sensor_clearance_m,
+            0.0,
+            100.0,
+            " m",
+        );
+        if pr.count() > before {
+            return None;
+        }
+        let seed = self.loaded.scenario.seed;
+        let mut rng = stream(seed, StreamPurpose::Crowd, [0, 0, 0]);
+        let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
+        let point = |rng: &mut bodyscan_sim::rng::SimRng| {
+            Vec2::new(rng.random_range(lo.x..=hi.x), rng.random_range(lo.y..=hi.y))
+        };
+        let mut people = Vec::new();
+        for k in 0..crowd.count {
+            let sex = if rng.random::<f32>() < crowd.female_fraction {
+                Sex::Female
+            } else {
+                Sex::Male
+            };
+            let (mean_h, sd_h, mean_bmi, sd_bmi) = ansur(sex);
+            let z_h: f32 = rng.sample(StandardNormal);
+            let z_bmi: f32 = rng.sample(StandardNormal);
+            let stature_m = mean_h + sd_h * z_h.clamp(-2.5, 2.5);
+            let bmi = (mean_bmi + sd_bmi * z_bmi).clamp(17.0, 40.0);
+            let mut phenotype = Phenotype {
+                sex,
+                age_years: rng.random_range(18.0..70.0),
+                stature_m,
+                mass_kg: bmi * stature_m * stature_m,
+            };
+            if let Some(population) = crowd.population {
+                // Its own stream per person, so the crowd's placement draws stay as they are.
+                phenotype = population.sample(
+                    sex,
+                    &mut stream(seed, StreamPurpose::Population, [u64::from(k), 0, 0]),
+                );
+            }
+            let Some(start) = (0..10_000).map(|_| point(&mut rng)).find(|p| {
+                p.distance(platform_start) >= crowd.sensor_clearance_m
+                    && placed
+                        .iter()
+                        .all(|q| q.distance(*p) >= crowd.min_separation_m)
+            }) else {
+                pr.push(
+                    path.key("count"),
+                    format!(
+                        "person {} of {} does not fit in the area at min_separation_m = {}",
+                        k + 1,
+                        crowd.count,
+                        crowd.min_separation_m
+                    ),
+                    "enlarge the area, or lower count or min_separation_m",
+                );
+                return None;
+            };
+            placed.push(start);
+            let walking = rng.random::<f32>() < crowd.walking_fraction;
+            let yaw_rad = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+            let speed = rng.random_range(slow..=fast);
+            let turn = point(&mut rng);
+            let motion = match (walking, PlanarPath::new(vec![start, turn], speed, true)) {
+                (true, Some(path)) => Motion::Walking(path),
+                _ => Motion::Standing {
+                    position: start,
+                    yaw_rad,
+                },
+            };
+            let skin = rng.random_range(0.35..0.65);
+            let clothing = rng.random_range(0.1..0.8);
+            let looks = if crowd.looks {
+                Looks::sample(
+                    &phenotype,
+                    &mut stream(seed, StreamPurpose::Appearance, [u64::from(k), 1, 0]),
+                )
+            } else {
+                Looks::default()
+            };
+            people.push(PersonPlan {
+                key: path.key("source"),
+                id: first_id + k,
+                phenotype,
+                body: BodyPlan::Build(crowd.source),
+                looks,
+                motion,
+                skin,
+                clothing,
+            });
+        }
+        Some(people)
+    }
 }
 
 fn posture_kind(step: &PostureStepSpec) -> PostureKind {
@@ -345,162 +825,6 @@ fn posture_kind(step: &PostureStepSpec) -> PostureKind {
     }
 }
 
-fn listed_person(
-    p: &PersonSpec,
-    id: u32,
-    seed: u64,
-    bodies: &BodyFactory,
-    base_dir: &std::path::Path,
-) -> anyhow::Result<Person> {
-    let (mean_stature, _, mean_bmi, _) = ansur(p.sex);
-    let stature_m = p.stature_m.unwrap_or(mean_stature);
-    let phenotype = Phenotype {
-        sex: p.sex,
-        age_years: p.age_years,
-        stature_m,
-        mass_kg: p.mass_kg.unwrap_or(mean_bmi * stature_m * stature_m),
-    };
-    let motion = match (&p.walk, p.position_m) {
-        (walk, position) if !p.postures.is_empty() => Motion::Performing {
-            entry: walk.as_ref().map(path_of),
-            position: Vec2::from(position.unwrap_or_default()),
-            yaw_rad: p.yaw_deg.to_radians(),
-            schedule: PostureSchedule::with_steps(
-                p.postures
-                    .iter()
-                    .map(|s| ScheduleStep {
-                        start_s: s.at_s,
-                        kind: posture_kind(s),
-                        yaw_rad: s.yaw_deg.map(f32::to_radians),
-                    })
-                    .collect(),
-                p.transition_s,
-                // No two people perform alike: range and timing vary per person, from the seed.
-                PostureStyle::sample(&mut stream(
-                    seed,
-                    StreamPurpose::Appearance,
-                    [u64::from(id), 0, 0],
-                )),
-            )
-            .context("posture starts must increase")?,
-        },
-        (Some(w), _) => Motion::Walking(path_of(w)),
-        (None, Some(pos)) => Motion::Standing {
-            position: Vec2::from(pos),
-            yaw_rad: p.yaw_deg.to_radians(),
-        },
-        (None, None) => anyhow::bail!("a person needs position_m or walk"),
-    };
-    let body = match (p.source, &p.body_file) {
-        (BodySource::Gltf, Some(file)) => bodies.import(&base_dir.join(file), &phenotype)?,
-        _ => bodies.build(p.source, &phenotype)?,
-    };
-    let body = p.looks.dress(&body);
-    Ok(Person::new(
-        id,
-        Arc::new(body),
-        motion,
-        p.skin_reflectance,
-        p.clothing_reflectance,
-    )
-    .with_looks(p.looks))
-}
-
-/// Draws `crowd.count` people from the seed. Positions are rejection-sampled; a crowd that does not fit
-/// its area at the requested separation is an error, not a silently smaller crowd.
-fn crowd_people(
-    crowd: &CrowdSpec,
-    seed: u64,
-    first_id: u32,
-    mut placed: Vec<Vec2>,
-    platform_start: Vec2,
-    bodies: &BodyFactory,
-) -> anyhow::Result<Vec<Person>> {
-    let mut rng = stream(seed, StreamPurpose::Crowd, [0, 0, 0]);
-    let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
-    let point = |rng: &mut bodyscan_sim::rng::SimRng| {
-        Vec2::new(rng.random_range(lo.x..=hi.x), rng.random_range(lo.y..=hi.y))
-    };
-    let mut people = Vec::new();
-    for k in 0..crowd.count {
-        let sex = if rng.random::<f32>() < crowd.female_fraction {
-            Sex::Female
-        } else {
-            Sex::Male
-        };
-        let (mean_h, sd_h, mean_bmi, sd_bmi) = ansur(sex);
-        let z_h: f32 = Normal::new(0.0, 1.0)?.sample(&mut rng);
-        let z_bmi: f32 = Normal::new(0.0, 1.0)?.sample(&mut rng);
-        let stature_m = mean_h + sd_h * z_h.clamp(-2.5, 2.5);
-        let bmi = (mean_bmi + sd_bmi * z_bmi).clamp(17.0, 40.0);
-        let mut phenotype = Phenotype {
-            sex,
-            age_years: rng.random_range(18.0..70.0),
-            stature_m,
-            mass_kg: bmi * stature_m * stature_m,
-        };
-        if let Some(population) = crowd.population {
-            // Its own stream per person, so the crowd's placement draws stay as they are.
-            phenotype = population.sample(
-                sex,
-                &mut stream(seed, StreamPurpose::Population, [u64::from(k), 0, 0]),
-            );
-        }
-        let start = (0..10_000)
-            .map(|_| point(&mut rng))
-            .find(|p| {
-                p.distance(platform_start) >= crowd.sensor_clearance_m
-                    && placed.iter().all(|q| q.distance(*p) >= crowd.min_separation_m)
-            })
-            .with_context(|| {
-                format!(
-                    "crowd: person {} of {} does not fit in the area at min_separation_m = {} (enlarge the area or lower count)",
-                    k + 1,
-                    crowd.count,
-                    crowd.min_separation_m
-                )
-            })?;
-        placed.push(start);
-        let walking = rng.random::<f32>() < crowd.walking_fraction;
-        let yaw_rad = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
-        let speed = rng.random_range(crowd.speed_mps[0]..=crowd.speed_mps[1]);
-        let turn = point(&mut rng);
-        let motion = match (walking, PlanarPath::new(vec![start, turn], speed, true)) {
-            (true, Some(path)) => Motion::Walking(path),
-            _ => Motion::Standing {
-                position: start,
-                yaw_rad,
-            },
-        };
-        let skin = rng.random_range(0.35..0.65);
-        let clothing = rng.random_range(0.1..0.8);
-        let looks = if crowd.looks {
-            Looks::sample(
-                &phenotype,
-                &mut stream(seed, StreamPurpose::Appearance, [u64::from(k), 1, 0]),
-            )
-        } else {
-            Looks::default()
-        };
-        let body = bodies
-            .build(crowd.source, &phenotype)
-            .with_context(|| format!("crowd person {}", k + 1))?;
-        people.push(
-            Person::new(
-                first_id + k,
-                Arc::new(looks.dress(&body)),
-                motion,
-                skin,
-                clothing,
-            )
-            .with_looks(looks),
-        );
-    }
-    Ok(people)
-}
-
-// Cameras.
-
 /// One camera of the run.
 pub struct CameraSetup {
     /// Name: frame id of its body frame (`<name>_optical` is the optical frame) and topic component.
@@ -511,49 +835,4 @@ pub struct CameraSetup {
     pub track: SensorTrack,
     /// What is written, sorted.
     pub streams: Vec<CameraStream>,
-}
-
-fn build_cameras(
-    loaded: &LoadedScenario,
-    platform: &PlatformMotion,
-) -> anyhow::Result<Vec<CameraSetup>> {
-    let s = &loaded.scenario;
-    let mut cameras = Vec::new();
-    for (i, spec) in s.cameras.iter().enumerate() {
-        let mut profile = s
-            .camera_profile(spec, &loaded.base_dir)
-            .map_err(anyhow::Error::msg)?;
-        if let Some(readout) = spec.readout_ms {
-            profile.readout_ms = readout;
-        }
-        let rate_hz = spec
-            .rate_hz
-            .unwrap_or_else(|| profile.rates_hz.iter().cloned().fold(0.0, f64::max));
-        let streams = spec.streams_or_default(&profile);
-        let settings = bodyscan_sensors::CameraSettings {
-            rate_hz,
-            noise: spec.noise,
-            supersampling: spec.supersampling,
-            normals: streams.contains(&CameraStream::Normals),
-            seed: s.seed,
-            camera_index: i as u64,
-            max_pose_error_nanos: nanos_from_seconds(s.output.max_pose_error_ms / 1000.0),
-            keep_work: true,
-        };
-        let camera = bodyscan_sensors::PinholeCamera::new(profile, settings)
-            .with_context(|| format!("cameras[{i}]"))?;
-        cameras.push(CameraSetup {
-            name: spec.name.clone(),
-            camera,
-            track: SensorTrack {
-                platform: platform.clone(),
-                mount: Mount::from_position_rpy_deg(
-                    Vec3::from(spec.position_m),
-                    Vec3::from(spec.rpy_deg),
-                ),
-            },
-            streams,
-        });
-    }
-    Ok(cameras)
 }

@@ -309,7 +309,11 @@ fn bad_scenarios_are_rejected_with_file_line_column_and_key() {
     rejects(
         &format!("{SMALL}\n[[imu_sets]]\nperson = 3\nprofile = \"xsens_mtw\"\nsegments = [\"pelvis\", \"pelvis\"]\n"),
         &[],
-        &["imu_sets[0].name", "`imu_3_pelvis` is already used"],
+        &[
+            "imu_sets[0].segments[1]",
+            "`imu_3_pelvis`",
+            "is already the frame of IMU `imu_3_pelvis` (`imu_sets[0].segments[0]`)",
+        ],
     );
     // Not TOML at all.
     rejects("duration_s = = 2", &[], &["bad.toml:1:", "not valid TOML"]);
@@ -323,6 +327,94 @@ fn bad_scenarios_are_rejected_with_file_line_column_and_key() {
         SMALL,
         &["--set", "people[7].stature_m=1.7"],
         &["people", "[7] does not exist"],
+    );
+}
+
+#[test]
+fn paths_without_length_are_located_errors_not_panics() {
+    // A repeated waypoint: the leg between them has no direction.
+    rejects(
+        &SMALL.replace(
+            "[[1.0, -2.0], [1.0, 2.0]]",
+            "[[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]",
+        ),
+        &[],
+        &[
+            "bad.toml:27:37",
+            "people[2].walk.waypoints_m[1]",
+            "repeats waypoint [0]",
+            "remove the repeated waypoint",
+        ],
+    );
+    // All waypoints at one place.
+    rejects(
+        &SMALL.replace(
+            "[[1.0, -2.0], [1.0, 2.0]]",
+            "[[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]",
+        ),
+        &[],
+        &["people[2].walk.waypoints_m", "all at one place"],
+    );
+    // A closed path whose last waypoint is its first.
+    rejects(
+        &SMALL.replace(
+            "[[1.0, -2.0], [1.0, 2.0]], speed_mps = 1.4",
+            "[[1.0, -2.0], [1.0, 2.0], [1.0, -2.0]], speed_mps = 1.4, closed = true",
+        ),
+        &[],
+        &["people[2].walk.waypoints_m[2]", "set closed = false"],
+    );
+    // The same for a platform path, together with the person's: both listed.
+    rejects(
+        &format!(
+            "{}\n[platform]\npath = {{ waypoints_m = [[0.0, 0.0], [2.0, 0.0], [2.0, 0.0]], speed_mps = 0.5 }}\n",
+            SMALL.replace("[[1.0, -2.0], [1.0, 2.0]]", "[[1.0, 1.0], [1.0, 1.0]]")
+        ),
+        &[],
+        &[
+            "2 problems",
+            "platform.path.waypoints_m[2]",
+            "repeats waypoint [1]",
+            "people[2].walk.waypoints_m",
+        ],
+    );
+}
+
+#[test]
+fn derived_frame_names_that_clash_are_one_problem_naming_both_keys() {
+    // A camera named like another camera's optical frame.
+    let camera = |name: &str| {
+        format!("\n[[cameras]]\nname = \"{name}\"\nprofile = \"realsense_d415_color\"\nposition_m = [0.0, 0.0, 1.0]\n")
+    };
+    rejects(
+        &format!("{SMALL}{}{}", camera("x"), camera("x_optical")),
+        &[],
+        &[
+            "1 problem:",
+            "cameras[1].name",
+            "frame `x_optical`",
+            "the optical frame of camera `x` (`cameras[0].name`)",
+            "rename one of them",
+        ],
+    );
+    // A sensor named like a pan scanner's scanner frame (the pan scanner comes later in the file).
+    rejects(
+        &format!(
+            "{}\n[[pan_scanners]]\nname = \"a\"\nposition_m = [0.0, 0.0, 1.0]\npan = {{ control = \"fixed\" }}\n",
+            SMALL.replace("name = \"front\"", "name = \"a_scanner\"")
+        ),
+        &[],
+        &[
+            "pan_scanners[0].name",
+            "frame `a_scanner`, the scanner frame of pan scanner `a`",
+            "(`sensors[0].name`)",
+        ],
+    );
+    // The built-in frames are taken.
+    rejects(
+        &SMALL.replace("name = \"front\"", "name = \"platform\""),
+        &[],
+        &["sensors[0].name", "the platform frame"],
     );
 }
 
@@ -614,7 +706,11 @@ fn bad_pan_scanners_are_rejected_with_the_key_and_the_fix() {
     rejects(
         &base.replace("name = \"utm_track\"", "name = \"pan_utm\""),
         &[],
-        &["`pan_utm` is used"],
+        &[
+            "pan_scanners[0].name",
+            "frame `pan_utm`",
+            "(`sensors[0].name`)",
+        ],
     );
     rejects(
         &base.replace("tracker_sensor = \"utm_track\", ", ""),

@@ -1,38 +1,23 @@
-//! Scenario files: what a run simulates, as TOML. This module reads and checks them; `build` turns a checked
-//! scenario into a world and sensors.
+//! Scenario files: what a run simulates, as TOML. This module reads them into their keys ([`load`]);
+//! `setup::resolve` builds the world and sensors from them and checks each value where it is used.
 //!
 //! Every problem is reported with the file, line and column and the key path, and all problems of a file
-//! are reported at once. `--set key.path=value` overrides are applied before checking, so they are checked
+//! are reported at once. `--set key.path=value` overrides are applied before reading, so they are checked
 //! exactly like the file.
 
 mod locate;
+pub mod names;
+mod problems;
 mod spec;
 
 use std::path::{Path, PathBuf};
 
 pub use locate::KeyPath;
+pub use names::Names;
+pub use problems::{Problem, Problems};
 pub use spec::*;
 
 use locate::{line_column, span_of, Segment};
-
-/// One thing wrong with a scenario.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Problem {
-    /// Where: the key path, e.g. `people[1].stature_m` (empty for the whole file).
-    pub path: KeyPath,
-    /// What is wrong and how to fix it.
-    pub message: String,
-}
-
-impl Problem {
-    /// A problem at `path`.
-    pub fn new(path: KeyPath, message: impl Into<String>) -> Problem {
-        Problem {
-            path,
-            message: message.into(),
-        }
-    }
-}
 
 /// A scenario that cannot be run, with every problem found and where it is.
 #[derive(Debug)]
@@ -93,7 +78,7 @@ impl Override {
     }
 }
 
-/// A scenario read from a file and checked.
+/// A scenario read from a file (its keys and types; `setup::resolve` checks the values).
 #[derive(Clone, Debug)]
 pub struct LoadedScenario {
     /// The file.
@@ -102,11 +87,59 @@ pub struct LoadedScenario {
     pub base_dir: PathBuf,
     /// The scenario as run (file + overrides), as TOML text; recorded into the output.
     pub effective_toml: String,
-    /// The checked scenario.
+    /// The scenario's keys.
     pub scenario: Scenario,
+    /// The file's text, to locate problems in.
+    text: String,
+    /// The overrides applied, to name problems under them as such.
+    overrides: Vec<Override>,
 }
 
-/// Reads `file`, applies `overrides` (and `seed` if given), and checks everything.
+impl LoadedScenario {
+    /// `problems` with their places: `file:line:col: key: message: fix`, or `--set …` for an override.
+    pub fn error(&self, problems: &[Problem]) -> ScenarioError {
+        let original = toml_edit::ImDocument::parse(self.text.clone()).ok();
+        ScenarioError {
+            file: self.file.clone(),
+            lines: problems
+                .iter()
+                .map(|p| {
+                    render(
+                        &self.file,
+                        &self.text,
+                        original.as_ref(),
+                        &self.overrides,
+                        p,
+                    )
+                })
+                .collect(),
+        }
+    }
+}
+
+/// One problem as a line: under the override that set its key, else at its place in the file.
+fn render(
+    file: &Path,
+    text: &str,
+    original: Option<&toml_edit::ImDocument<String>>,
+    overrides: &[Override],
+    p: &Problem,
+) -> String {
+    if let Some(o) = overrides.iter().find(|o| p.path.starts_with(&o.path)) {
+        return format!("--set {}: `{}`: {p}", o.text, p.path);
+    }
+    let (line, col) = original
+        .and_then(|doc| span_of(doc, &p.path))
+        .map_or((1, 1), |s| line_column(text, s.start));
+    if p.path.0.is_empty() {
+        format!("{}:{line}:{col}: {p}", file.display())
+    } else {
+        format!("{}:{line}:{col}: `{}`: {p}", file.display(), p.path)
+    }
+}
+
+/// Reads `file`, applies `overrides` (and `seed` if given), and reads the keys into a [`Scenario`]; an
+/// unknown key or a wrong type is an error here, values are checked by `setup::resolve`.
 pub fn load(
     file: &Path,
     overrides: &[Override],
@@ -153,24 +186,6 @@ pub fn load(
     }
     let effective_toml = doc.to_string();
 
-    let render = |p: &Problem| -> String {
-        if let Some(o) = overrides.iter().find(|o| p.path.starts_with(&o.path)) {
-            return format!("--set {}: `{}`: {}", o.text, p.path, p.message);
-        }
-        let (line, col) =
-            span_of(&original, &p.path).map_or((1, 1), |s| line_column(&text, s.start));
-        if p.path.0.is_empty() {
-            format!("{}:{line}:{col}: {}", file.display(), p.message)
-        } else {
-            format!(
-                "{}:{line}:{col}: `{}`: {}",
-                file.display(),
-                p.path,
-                p.message
-            )
-        }
-    };
-
     let scenario: Scenario =
         match serde_path_to_error::deserialize(toml::Deserializer::new(&effective_toml)) {
             Ok(s) => s,
@@ -203,15 +218,19 @@ pub fn load(
                         path = path.key(name);
                     }
                 }
-                let hint = if message.starts_with("unknown field") {
-                    " (check the spelling; the scenario reference is in README.md)"
+                let fix = if message.starts_with("unknown field") {
+                    "check the spelling; the scenario reference is in README.md"
                 } else {
                     ""
                 };
-                return Err(fail(vec![render(&Problem::new(
-                    path,
-                    format!("{message}{hint}"),
-                ))]));
+                let problem = Problem::new(path, message, fix);
+                return Err(fail(vec![render(
+                    file,
+                    &text,
+                    Some(&original),
+                    &overrides,
+                    &problem,
+                )]));
             }
         };
 
@@ -219,15 +238,13 @@ pub fn load(
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."));
-    let problems = scenario.check(&base_dir);
-    if !problems.is_empty() {
-        return Err(fail(problems.iter().map(render).collect()));
-    }
     Ok(LoadedScenario {
         file: file.to_path_buf(),
         base_dir,
         effective_toml,
         scenario,
+        text,
+        overrides,
     })
 }
 

@@ -1,0 +1,493 @@
+//! The sensors of a run: rotating and planar LiDARs, pan scanners, cameras and IMUs, each built once
+//! from its scenario entry, its names registered and its problems reported at its keys.
+
+use glam::Vec3;
+
+use bodyscan_sensors::{
+    BuiltInProfile, CameraError, CameraProfile, ImuProfile, LidarSettings, Mount,
+    PanScannerProfile, PinholeCamera, RotatingLidarProfile,
+};
+use bodyscan_sim::human::Joint;
+use bodyscan_sim::time::{nanos_from_seconds, Nanos};
+
+use crate::scenario::names::Entry;
+use crate::scenario::{named_profile, PanControlName, PanTargetName, SEED004_SEGMENTS};
+
+use super::*;
+
+/// Added to a pan scanner's index to key its noise stream apart from the rotating sensors'.
+const PAN_NOISE_KEY: u64 = 1 << 32;
+
+/// One IMU to resolve: where its name and segment come from.
+struct ImuMember {
+    name: String,
+    name_key: KeyPath,
+    segment: String,
+    segment_key: KeyPath,
+}
+
+impl Resolver<'_> {
+    /// A track on the platform at `position_m`, turned by `rpy_deg` (under the key `rpy_key`); a problem
+    /// unless both are finite.
+    fn mount(
+        &mut self,
+        path: &KeyPath,
+        platform: &PlatformMotion,
+        position_m: [f32; 3],
+        rpy_deg: [f32; 3],
+        rpy_key: &str,
+    ) -> SensorTrack {
+        self.problems.finite(path.key("position_m"), &position_m);
+        self.problems.finite(path.key(rpy_key), &rpy_deg);
+        SensorTrack {
+            platform: platform.clone(),
+            mount: Mount::from_position_rpy_deg(Vec3::from(position_m), Vec3::from(rpy_deg)),
+        }
+    }
+
+    /// The rotating and planar LiDARs, in scenario order (`None` where one has problems).
+    pub(super) fn sensors(&mut self, platform: &PlatformMotion) -> Vec<Option<SensorSetup>> {
+        let s = &self.loaded.scenario;
+        let mut sensors = Vec::new();
+        for (i, spec) in s.sensors.iter().enumerate() {
+            let path = root("sensors").index(i);
+            let before = self.problems.count();
+            let profile =
+                named_profile::<RotatingLidarProfile>(&spec.profile, &self.loaded.base_dir);
+            let planar = profile.as_ref().is_ok_and(|p| p.elevation_deg.len() == 1);
+            self.names.register(
+                &mut self.problems,
+                &path.key("name"),
+                &Entry {
+                    kind: "sensor",
+                    name: &spec.name,
+                    derived: &[],
+                    streams: if planar {
+                        &["points", "scan"]
+                    } else {
+                        &["points"]
+                    },
+                },
+            );
+            let track = self.mount(&path, platform, spec.position_m, spec.rpy_deg, "rpy_deg");
+            let lidar = match profile {
+                Err(message) => {
+                    self.problems.push(path.key("profile"), message, "");
+                    None
+                }
+                Ok(profile)
+                    if !profile
+                        .rates_hz
+                        .iter()
+                        .any(|&r| (r - spec.rate_hz).abs() < 1e-9) =>
+                {
+                    self.problems.push(
+                        path.key("rate_hz"),
+                        format!("{} Hz is not a rate of {}", spec.rate_hz, profile.name),
+                        format!("use one of {:?}", profile.rates_hz),
+                    );
+                    None
+                }
+                Ok(profile) => {
+                    let settings = LidarSettings {
+                        rate_hz: spec.rate_hz,
+                        columns: spec.columns,
+                        noise: spec.noise,
+                    };
+                    // The rate is one of the profile's: what else fails is the column count, given or
+                    // the one the rate gives.
+                    let key = if spec.columns.is_some() {
+                        "columns"
+                    } else {
+                        "rate_hz"
+                    };
+                    RotatingLidar::new(profile, &settings)
+                        .map_err(|e| self.problems.push(path.key(key), e.to_string(), ""))
+                        .ok()
+                }
+            };
+            sensors.push(
+                lidar
+                    .filter(|_| self.problems.count() == before)
+                    .map(|lidar| SensorSetup {
+                        name: spec.name.clone(),
+                        index: i as u64,
+                        lidar,
+                        track,
+                    }),
+            );
+        }
+        sensors
+    }
+
+    /// The pan scanners, in scenario order; `sensors` are the resolved LiDARs (a tracker's input).
+    pub(super) fn pan_scanners(
+        &mut self,
+        platform: &PlatformMotion,
+        sensors: &[Option<SensorSetup>],
+        people_count: u64,
+        max_pose_error_nanos: Nanos,
+    ) -> Vec<Option<PanSetup>> {
+        let s = &self.loaded.scenario;
+        let mut pans = Vec::new();
+        for (i, spec) in s.pan_scanners.iter().enumerate() {
+            let path = root("pan_scanners").index(i);
+            let pan_key = path.key("pan");
+            let pan = &spec.pan;
+            let before = self.problems.count();
+            self.names.register(
+                &mut self.problems,
+                &path.key("name"),
+                &Entry {
+                    kind: "pan scanner",
+                    name: &spec.name,
+                    derived: &[("_scanner", "scanner frame")],
+                    streams: &["points", "swing", "scan", "scan_labels"],
+                },
+            );
+            let pr = &mut self.problems;
+            pr.finite(path.key("position_m"), &spec.position_m);
+            pr.finite(path.key("yaw_deg"), &[spec.yaw_deg]);
+            pr.finite(pan_key.key("angle_deg"), &[pan.angle_deg]);
+            let settings = PanScannerSettings {
+                noise: spec.noise,
+                mirrors: spec.mirrors,
+                seed: s.seed,
+                // Noise streams apart from the rotating sensors' (which use their index).
+                sensor_index: PAN_NOISE_KEY + i as u64,
+                max_pose_error_nanos,
+            };
+            let device =
+                match named_profile::<PanScannerProfile>(&spec.device, &self.loaded.base_dir) {
+                    Err(message) => {
+                        pr.push(path.key("device"), message, "");
+                        None
+                    }
+                    Ok(profile) => {
+                        let max = f64::from(profile.pan_max_rate_deg_s);
+                        for (key, value) in [
+                            ("slow_deg_s", pan.slow_deg_s),
+                            ("fast_deg_s", pan.fast_deg_s),
+                        ] {
+                            pr.range(
+                                pan_key.key(key),
+                                value,
+                                0.1,
+                                max,
+                                " °/s (the drive's limit)",
+                            );
+                        }
+                        PanScanner::new(profile, &settings)
+                            .map_err(|e| pr.push(path.key("device"), e.to_string(), ""))
+                            .ok()
+                    }
+                };
+            pr.range(
+                pan_key.key("body_width_m"),
+                pan.body_width_m,
+                0.05,
+                10.0,
+                " m",
+            );
+            pr.range(
+                pan_key.key("target_rate_hz"),
+                pan.target_rate_hz,
+                1.0,
+                1000.0,
+                " Hz",
+            );
+            let tracker_key = pan_key.key("tracker_sensor");
+            let tracker_sensor = match (pan.target, &pan.tracker_sensor) {
+                (PanTargetName::GroundTruth, _) => None,
+                (PanTargetName::Tracker, None) => {
+                    pr.push(
+                        tracker_key,
+                        "target = \"tracker\" needs tracker_sensor",
+                        "set tracker_sensor = the name of a planar [[sensors]] entry",
+                    );
+                    None
+                }
+                (PanTargetName::Tracker, Some(name)) => {
+                    match s.sensors.iter().position(|o| &o.name == name) {
+                        None => pr.push(
+                            tracker_key,
+                            format!("no [[sensors]] entry is named `{name}`"),
+                            "name a planar [[sensors]] entry",
+                        ),
+                        // A sensor that did not resolve has its own problems.
+                        Some(j) => match sensors.get(j).and_then(Option::as_ref) {
+                            Some(t) if t.lidar.profile().elevation_deg.len() != 1 => pr.push(
+                                tracker_key,
+                                format!("`{name}` is not a planar (one-beam) scanner"),
+                                "track on a planar scanner such as hokuyo_utm30lx",
+                            ),
+                            _ => {}
+                        },
+                    }
+                    s.sensors.iter().position(|o| &o.name == name)
+                }
+            };
+            let person = match pan.control {
+                PanControlName::Fixed => None,
+                PanControlName::Swing
+                    if pan.person == 0 || u64::from(pan.person) > people_count =>
+                {
+                    pr.push(
+                        pan_key.key("person"),
+                        format!(
+                            "no person has id {} to follow (ids run 1..={people_count})",
+                            pan.person
+                        ),
+                        "add people or use control = \"fixed\"",
+                    );
+                    None
+                }
+                PanControlName::Swing => Some(pan.person as usize - 1),
+            };
+            let control = match pan.control {
+                PanControlName::Fixed => PanControl::Fixed(pan.angle_deg.to_radians()),
+                PanControlName::Swing => PanControl::Swing {
+                    slow_rad_s: pan.slow_deg_s.to_radians(),
+                    fast_rad_s: pan.fast_deg_s.to_radians(),
+                    body_width_m: pan.body_width_m,
+                },
+            };
+            let track = self.mount(
+                &path,
+                platform,
+                spec.position_m,
+                [0.0, 0.0, spec.yaw_deg],
+                "yaw_deg",
+            );
+            pans.push(
+                device
+                    .filter(|_| self.problems.count() == before)
+                    .map(|device| PanSetup {
+                        name: spec.name.clone(),
+                        device,
+                        track,
+                        control,
+                        start_rad: pan.angle_deg.to_radians(),
+                        person,
+                        tracker_sensor,
+                        target_period: nanos_from_seconds(1.0 / pan.target_rate_hz),
+                        settings,
+                    }),
+            );
+        }
+        pans
+    }
+
+    /// The cameras, in scenario order.
+    pub(super) fn cameras(
+        &mut self,
+        platform: &PlatformMotion,
+        max_pose_error_nanos: Nanos,
+    ) -> Vec<Option<CameraSetup>> {
+        let s = &self.loaded.scenario;
+        let mut cameras = Vec::new();
+        for (i, spec) in s.cameras.iter().enumerate() {
+            let path = root("cameras").index(i);
+            let before = self.problems.count();
+            let profile = named_profile::<CameraProfile>(&spec.profile, &self.loaded.base_dir);
+            let streams = match &profile {
+                Ok(p) => spec.streams_or_default(p),
+                Err(_) => spec.streams.clone().unwrap_or_default(),
+            };
+            let topics: Vec<&str> = streams
+                .iter()
+                .map(|s| s.name())
+                .chain(["calibration", "annotations", "labels"])
+                .collect();
+            self.names.register(
+                &mut self.problems,
+                &path.key("name"),
+                &Entry {
+                    kind: "camera",
+                    name: &spec.name,
+                    derived: &[("_optical", "optical frame")],
+                    streams: &topics,
+                },
+            );
+            let track = self.mount(&path, platform, spec.position_m, spec.rpy_deg, "rpy_deg");
+            let pr = &mut self.problems;
+            if spec.streams.as_ref().is_some_and(|s| s.is_empty()) {
+                pr.push(
+                    path.key("streams"),
+                    "no stream is written",
+                    "list at least one of image, depth, instance, part, normals",
+                );
+            }
+            let mut profile = match profile {
+                Ok(profile) => profile,
+                Err(message) => {
+                    pr.push(path.key("profile"), message, "");
+                    cameras.push(None);
+                    continue;
+                }
+            };
+            let rate_hz = spec
+                .rate_hz
+                .unwrap_or_else(|| profile.rates_hz.iter().cloned().fold(0.0, f64::max));
+            if let Some(readout) = spec.readout_ms {
+                pr.range(
+                    path.key("readout_ms"),
+                    readout,
+                    0.0,
+                    0.999e3 / rate_hz,
+                    " ms (shorter than a frame)",
+                );
+                profile.readout_ms = readout;
+            }
+            let settings = bodyscan_sensors::CameraSettings {
+                rate_hz,
+                noise: spec.noise,
+                supersampling: spec.supersampling,
+                normals: streams.contains(&CameraStream::Normals),
+                seed: s.seed,
+                camera_index: i as u64,
+                max_pose_error_nanos,
+                keep_work: true,
+            };
+            let camera = PinholeCamera::new(profile, settings)
+                .map_err(|e| {
+                    let key = match e {
+                        CameraError::Rate { .. } => "rate_hz",
+                        CameraError::Supersampling(_) => "supersampling",
+                    };
+                    pr.push(path.key(key), e.to_string(), "");
+                })
+                .ok();
+            cameras.push(
+                camera
+                    .filter(|_| pr.count() == before)
+                    .map(|camera| CameraSetup {
+                        name: spec.name.clone(),
+                        camera,
+                        track,
+                        streams,
+                    }),
+            );
+        }
+        cameras
+    }
+
+    /// The IMUs: the listed ones, then each set's, in scenario order.
+    pub(super) fn imus(&mut self, people_count: u64) -> Vec<Option<ImuSetup>> {
+        let s = &self.loaded.scenario;
+        let mut groups = Vec::new();
+        for (i, imu) in s.imus.iter().enumerate() {
+            let path = root("imus").index(i);
+            let member = ImuMember {
+                name: imu.name.clone(),
+                name_key: path.key("name"),
+                segment: imu.segment.clone(),
+                segment_key: path.key("segment"),
+            };
+            groups.push((
+                path,
+                imu.person,
+                &imu.profile,
+                imu.rate_hz,
+                imu.noise,
+                vec![member],
+            ));
+        }
+        for (i, set) in s.imu_sets.iter().enumerate() {
+            let path = root("imu_sets").index(i);
+            let members = match &set.segments {
+                Some(segments) => segments
+                    .iter()
+                    .enumerate()
+                    .map(|(j, segment)| (segment.clone(), path.key("segments").index(j)))
+                    .collect(),
+                None => SEED004_SEGMENTS
+                    .iter()
+                    .map(|segment| (segment.to_string(), path.key("prefix")))
+                    .collect::<Vec<_>>(),
+            };
+            let members = members
+                .into_iter()
+                .map(|(segment, key)| ImuMember {
+                    name: format!("{}_{}_{}", set.prefix, set.person, segment),
+                    name_key: key.clone(),
+                    segment,
+                    segment_key: key,
+                })
+                .collect();
+            if !Names::valid(&mut self.problems, &path.key("prefix"), &set.prefix) {
+                continue;
+            }
+            groups.push((
+                path,
+                set.person,
+                &set.profile,
+                set.rate_hz,
+                set.noise,
+                members,
+            ));
+        }
+        let mut imus = Vec::new();
+        for (path, person, profile, rate_hz, noise, members) in groups {
+            let pr = &mut self.problems;
+            let before = pr.count();
+            if person == 0 || u64::from(person) > people_count {
+                pr.push(
+                    path.key("person"),
+                    format!("no person has id {person} (ids run 1..={people_count})"),
+                    "wear it on a listed or crowd person",
+                );
+            }
+            let profile = ImuProfile::built_in(profile)
+                .map_err(|e| pr.push(path.key("profile"), e.to_string(), ""))
+                .ok();
+            if let Some(rate) = rate_hz {
+                pr.range(path.key("rate_hz"), rate, 1.0, 2000.0, " Hz");
+            }
+            let shared = (pr.count() == before).then_some(()).and(profile);
+            for member in members {
+                // The index keys the IMU's noise stream: every IMU counts, resolved or not.
+                let index = imus.len() as u64;
+                let free = self.names.register(
+                    &mut self.problems,
+                    &member.name_key,
+                    &Entry {
+                        kind: "IMU",
+                        name: &member.name,
+                        derived: &[],
+                        streams: &["imu"],
+                    },
+                );
+                let joint = Joint::ALL.into_iter().find(|j| j.name() == member.segment);
+                if joint.is_none() {
+                    let names: Vec<&str> = Joint::ALL.iter().map(|j| j.name()).collect();
+                    self.problems.push(
+                        member.segment_key,
+                        format!("`{}` is not a joint", member.segment),
+                        format!("use one of {}", names.join(", ")),
+                    );
+                }
+                imus.push(match (&shared, joint, free) {
+                    (Some(profile), Some(joint), true) => {
+                        let rate = rate_hz.unwrap_or(profile.rate_hz);
+                        Some(ImuSetup {
+                            name: member.name,
+                            person_id: person,
+                            imu: SegmentImu::new(
+                                profile.clone(),
+                                person as usize - 1,
+                                joint,
+                                rate,
+                                noise,
+                                s.seed,
+                                index,
+                            ),
+                        })
+                    }
+                    _ => None,
+                });
+            }
+        }
+        imus
+    }
+}
