@@ -165,9 +165,15 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
             "add at least one [[sensors]], [[pan_scanners]] or [[cameras]] entry",
         );
     }
-    let sensors = r.sensors(&platform);
-    let pan_scanners = r.pan_scanners(&platform, &sensors, people_count, max_pose_error_nanos);
-    let cameras = r.cameras(&platform, max_pose_error_nanos);
+    let sensors: Vec<_> = (s.sensors.iter().enumerate())
+        .map(|(i, spec)| r.sensor(i, spec, &platform))
+        .collect();
+    let pan_scanners: Vec<_> = (s.pan_scanners.iter().enumerate())
+        .map(|pan| r.pan_scanner(pan, &platform, &sensors, people_count, max_pose_error_nanos))
+        .collect();
+    let cameras: Vec<_> = (s.cameras.iter().enumerate())
+        .map(|(i, spec)| r.camera(i, spec, &platform, max_pose_error_nanos))
+        .collect();
     let imus = r.imus(people_count);
 
     let mut problems = r.problems;

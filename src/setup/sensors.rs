@@ -11,7 +11,10 @@ use bodyscan_sim::human::Joint;
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 
 use crate::scenario::names::Entry;
-use crate::scenario::{named_profile, PanControlName, PanTargetName, SEED004_SEGMENTS};
+use crate::scenario::{
+    named_profile, CameraSpec, PanControlName, PanScannerSpec, PanTargetName, SensorSpec,
+    SEED004_SEGMENTS,
+};
 
 use super::*;
 
@@ -45,11 +48,14 @@ impl Resolver<'_> {
         }
     }
 
-    /// The rotating and planar LiDARs, in scenario order (`None` where one has problems).
-    pub(super) fn sensors(&mut self, platform: &PlatformMotion) -> Vec<Option<SensorSetup>> {
-        let s = &self.loaded.scenario;
-        let mut sensors = Vec::new();
-        for (i, spec) in s.sensors.iter().enumerate() {
+    /// Rotating or planar LiDAR `i` (`None` where it has problems).
+    pub(super) fn sensor(
+        &mut self,
+        i: usize,
+        spec: &SensorSpec,
+        platform: &PlatformMotion,
+    ) -> Option<SensorSetup> {
+        {
             let path = root("sensors").index(i);
             let before = self.problems.count();
             let profile =
@@ -106,31 +112,28 @@ impl Resolver<'_> {
                         .ok()
                 }
             };
-            sensors.push(
-                lidar
-                    .filter(|_| self.problems.count() == before)
-                    .map(|lidar| SensorSetup {
-                        name: spec.name.clone(),
-                        index: i as u64,
-                        lidar,
-                        track,
-                    }),
-            );
+            lidar
+                .filter(|_| self.problems.count() == before)
+                .map(|lidar| SensorSetup {
+                    name: spec.name.clone(),
+                    index: i as u64,
+                    lidar,
+                    track,
+                })
         }
-        sensors
     }
 
-    /// The pan scanners, in scenario order; `sensors` are the resolved LiDARs (a tracker's input).
-    pub(super) fn pan_scanners(
+    /// Pan scanner `i`; `sensors` are the resolved LiDARs (a tracker's input).
+    pub(super) fn pan_scanner(
         &mut self,
+        (i, spec): (usize, &PanScannerSpec),
         platform: &PlatformMotion,
         sensors: &[Option<SensorSetup>],
         people_count: u64,
         max_pose_error_nanos: Nanos,
-    ) -> Vec<Option<PanSetup>> {
+    ) -> Option<PanSetup> {
         let s = &self.loaded.scenario;
-        let mut pans = Vec::new();
-        for (i, spec) in s.pan_scanners.iter().enumerate() {
+        {
             let path = root("pan_scanners").index(i);
             let pan_key = path.key("pan");
             let pan = &spec.pan;
@@ -259,34 +262,32 @@ impl Resolver<'_> {
                 [0.0, 0.0, spec.yaw_deg],
                 "yaw_deg",
             );
-            pans.push(
-                device
-                    .filter(|_| self.problems.count() == before)
-                    .map(|device| PanSetup {
-                        name: spec.name.clone(),
-                        device,
-                        track,
-                        control,
-                        start_rad: pan.angle_deg.to_radians(),
-                        person,
-                        tracker_sensor,
-                        target_period: nanos_from_seconds(1.0 / pan.target_rate_hz),
-                        settings,
-                    }),
-            );
+            device
+                .filter(|_| self.problems.count() == before)
+                .map(|device| PanSetup {
+                    name: spec.name.clone(),
+                    device,
+                    track,
+                    control,
+                    start_rad: pan.angle_deg.to_radians(),
+                    person,
+                    tracker_sensor,
+                    target_period: nanos_from_seconds(1.0 / pan.target_rate_hz),
+                    settings,
+                })
         }
-        pans
     }
 
-    /// The cameras, in scenario order.
-    pub(super) fn cameras(
+    /// Camera `i`.
+    pub(super) fn camera(
         &mut self,
+        i: usize,
+        spec: &CameraSpec,
         platform: &PlatformMotion,
         max_pose_error_nanos: Nanos,
-    ) -> Vec<Option<CameraSetup>> {
-        let s = &self.loaded.scenario;
-        let mut cameras = Vec::new();
-        for (i, spec) in s.cameras.iter().enumerate() {
+    ) -> Option<CameraSetup> {
+        let seed = self.loaded.scenario.seed;
+        {
             let path = root("cameras").index(i);
             let before = self.problems.count();
             let profile = named_profile::<CameraProfile>(&spec.profile, &self.loaded.base_dir);
@@ -322,8 +323,7 @@ impl Resolver<'_> {
                 Ok(profile) => profile,
                 Err(message) => {
                     pr.push(path.key("profile"), message, "");
-                    cameras.push(None);
-                    continue;
+                    return None;
                 }
             };
             let rate_hz = spec
@@ -344,7 +344,7 @@ impl Resolver<'_> {
                 noise: spec.noise,
                 supersampling: spec.supersampling,
                 normals: streams.contains(&CameraStream::Normals),
-                seed: s.seed,
+                seed,
                 camera_index: i as u64,
                 max_pose_error_nanos,
                 keep_work: true,
@@ -358,18 +358,15 @@ impl Resolver<'_> {
                     pr.push(path.key(key), e.to_string(), "");
                 })
                 .ok();
-            cameras.push(
-                camera
-                    .filter(|_| pr.count() == before)
-                    .map(|camera| CameraSetup {
-                        name: spec.name.clone(),
-                        camera,
-                        track,
-                        streams,
-                    }),
-            );
+            camera
+                .filter(|_| pr.count() == before)
+                .map(|camera| CameraSetup {
+                    name: spec.name.clone(),
+                    camera,
+                    track,
+                    streams,
+                })
         }
-        cameras
     }
 
     /// The IMUs: the listed ones, then each set's, in scenario order.
