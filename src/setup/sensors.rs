@@ -30,6 +30,25 @@ struct ImuMember {
 }
 
 impl Resolver<'_> {
+    /// Registers the frames and topics of the entry at `path` (its `name` key): see [`Entry`].
+    fn name(
+        &mut self,
+        path: &KeyPath,
+        kind: &str,
+        name: &str,
+        derived: &[(&str, &str)],
+        streams: &[&str],
+    ) -> bool {
+        let entry = Entry {
+            kind,
+            name,
+            derived,
+            streams,
+        };
+        self.names
+            .register(&mut self.problems, &path.key("name"), &entry)
+    }
+
     /// A track on the platform at `position_m`, turned by `rpy_deg` (under the key `rpy_key`); a problem
     /// unless both are finite.
     fn mount(
@@ -61,20 +80,12 @@ impl Resolver<'_> {
             let profile =
                 named_profile::<RotatingLidarProfile>(&spec.profile, &self.loaded.base_dir);
             let planar = profile.as_ref().is_ok_and(|p| p.elevation_deg.len() == 1);
-            self.names.register(
-                &mut self.problems,
-                &path.key("name"),
-                &Entry {
-                    kind: "sensor",
-                    name: &spec.name,
-                    derived: &[],
-                    streams: if planar {
-                        &["points", "scan"]
-                    } else {
-                        &["points"]
-                    },
-                },
-            );
+            let streams: &[&str] = if planar {
+                &["points", "scan"]
+            } else {
+                &["points"]
+            };
+            self.name(&path, "sensor", &spec.name, &[], streams);
             let track = self.mount(&path, platform, spec.position_m, spec.rpy_deg, "rpy_deg");
             let lidar = match profile {
                 Err(message) => {
@@ -138,15 +149,12 @@ impl Resolver<'_> {
             let pan_key = path.key("pan");
             let pan = &spec.pan;
             let before = self.problems.count();
-            self.names.register(
-                &mut self.problems,
-                &path.key("name"),
-                &Entry {
-                    kind: "pan scanner",
-                    name: &spec.name,
-                    derived: &[("_scanner", "scanner frame")],
-                    streams: &["points", "swing", "scan", "scan_labels"],
-                },
+            self.name(
+                &path,
+                "pan scanner",
+                &spec.name,
+                &[("_scanner", "scanner frame")],
+                &["points", "swing", "scan", "scan_labels"],
             );
             let pr = &mut self.problems;
             pr.finite(path.key("position_m"), &spec.position_m);
@@ -300,15 +308,12 @@ impl Resolver<'_> {
                 .map(|s| s.name())
                 .chain(["calibration", "annotations", "labels"])
                 .collect();
-            self.names.register(
-                &mut self.problems,
-                &path.key("name"),
-                &Entry {
-                    kind: "camera",
-                    name: &spec.name,
-                    derived: &[("_optical", "optical frame")],
-                    streams: &topics,
-                },
+            self.name(
+                &path,
+                "camera",
+                &spec.name,
+                &[("_optical", "optical frame")],
+                &topics,
             );
             let track = self.mount(&path, platform, spec.position_m, spec.rpy_deg, "rpy_deg");
             let pr = &mut self.problems;
