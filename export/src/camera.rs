@@ -31,6 +31,19 @@ pub enum CameraStream {
     Normals,
 }
 
+impl CameraStream {
+    /// The last component of its topic, `/sensors/<name>/<stream>`.
+    pub fn name(self) -> &'static str {
+        match self {
+            CameraStream::Image => "image",
+            CameraStream::Depth => "depth",
+            CameraStream::Instance => "instance",
+            CameraStream::Part => "part",
+            CameraStream::Normals => "normals",
+        }
+    }
+}
+
 /// Name of the JSON schema of [`CameraLabels`].
 pub const CAMERA_LABELS_SCHEMA_NAME: &str = "bodyscan.CameraLabels";
 

@@ -291,19 +291,17 @@ impl<'w> CaptureWriter<'w> {
                 })
                 .collect(),
         };
-        for stream in streams {
-            let (stream_name, image) = match stream {
-                CameraStream::Image => ("image", CameraImage::Rgb8(&frame.rgb)),
-                CameraStream::Depth if !depth_mm.is_empty() => {
-                    ("depth", CameraImage::Mono16(&depth_mm))
-                }
-                CameraStream::Depth => ("depth", CameraImage::Depth32F(&frame.depth_m)),
-                CameraStream::Instance => ("instance", CameraImage::Mono16(&frame.instance)),
-                CameraStream::Part => ("part", CameraImage::Mono16(&frame.part)),
+        for &stream in streams {
+            let image = match stream {
+                CameraStream::Image => CameraImage::Rgb8(&frame.rgb),
+                CameraStream::Depth if !depth_mm.is_empty() => CameraImage::Mono16(&depth_mm),
+                CameraStream::Depth => CameraImage::Depth32F(&frame.depth_m),
+                CameraStream::Instance => CameraImage::Mono16(&frame.instance),
+                CameraStream::Part => CameraImage::Mono16(&frame.part),
                 CameraStream::Normals => continue,
             };
             self.recorder
-                .log_camera_image(name, stream_name, &optical, t, size, image)?;
+                .log_camera_image(name, stream.name(), &optical, t, size, image)?;
         }
         if let Some(normals) = frame.normals.as_ref() {
             // As a viewer shows a normal map: (n + 1) / 2 per axis as 8-bit RGB, black where nothing is.
@@ -319,7 +317,7 @@ impl<'w> CaptureWriter<'w> {
                 .collect();
             self.recorder.log_camera_image(
                 name,
-                "normals",
+                CameraStream::Normals.name(),
                 &optical,
                 t,
                 size,
