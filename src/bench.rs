@@ -279,8 +279,8 @@ pub fn bench_camera(setup: &Setup) -> anyhow::Result<()> {
 /// parameters, fitting one to a stature and mass, and posing it with a BVH refit — next to the
 /// procedural body's.
 pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
-    use bodyscan_sim::human::makehuman::{MacroParameters, MakeHumanBody};
-    use bodyscan_sim::human::{walking_pose, Phenotype, ProceduralBody, Sex};
+    use bodyscan_human::makehuman::{MacroParameters, MakeHumanBody};
+    use bodyscan_human::{walking_pose, Phenotype, ProceduralBody, Sex};
     use bodyscan_sim::world::{Motion, Person, PosedPerson};
     use rand::Rng as _;
 

@@ -7,8 +7,8 @@ use std::sync::OnceLock;
 use anyhow::Context as _;
 use serde::Deserialize;
 
-use bodyscan_sim::human::makehuman::{AssetCache, MacroParameters, MakeHumanAssets, MakeHumanBody};
-use bodyscan_sim::human::{import_gltf_body, BodyModel, Phenotype, ProceduralBody};
+use bodyscan_human::makehuman::{AssetCache, MacroParameters, MakeHumanAssets, MakeHumanBody};
+use bodyscan_human::{import_gltf_body, BodyModel, Phenotype, ProceduralBody};
 
 /// A body source, as scenarios and the command line name it.
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq, clap::ValueEnum)]

@@ -8,8 +8,8 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use bodyscan_export::{write_skinned_glb, SkinJoint, SkinnedMesh};
-use bodyscan_sim::human::makehuman::{assets, MacroParameters, MakeHumanBody, WATER_DENSITY_KG_M3};
-use bodyscan_sim::human::{
+use bodyscan_human::makehuman::{assets, MacroParameters, MakeHumanBody, WATER_DENSITY_KG_M3};
+use bodyscan_human::{
     bideltoid_breadth_m, measure, posture_pose, standing_pose, walking_pose, AnsurMeans, BodyModel,
     BodyPart, Joint, Looks, Phenotype, Population, Pose, PostureKind, Sex,
 };

@@ -197,11 +197,11 @@ enum SexArg {
     Male,
 }
 
-impl From<SexArg> for bodyscan_sim::human::Sex {
+impl From<SexArg> for bodyscan_human::Sex {
     fn from(s: SexArg) -> Self {
         match s {
-            SexArg::Female => bodyscan_sim::human::Sex::Female,
-            SexArg::Male => bodyscan_sim::human::Sex::Male,
+            SexArg::Female => bodyscan_human::Sex::Female,
+            SexArg::Male => bodyscan_human::Sex::Male,
         }
     }
 }
@@ -488,11 +488,11 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                         stature_m: stature,
                         mass_kg: mass,
                         pose,
-                        looks: bodyscan_sim::human::Looks {
+                        looks: bodyscan_human::Looks {
                             hair: match hair {
-                                HairArg::None => bodyscan_sim::human::Hair::None,
-                                HairArg::Short => bodyscan_sim::human::Hair::Short,
-                                HairArg::Long => bodyscan_sim::human::Hair::Long,
+                                HairArg::None => bodyscan_human::Hair::None,
+                                HairArg::Short => bodyscan_human::Hair::Short,
+                                HairArg::Long => bodyscan_human::Hair::Long,
                             },
                             skirt,
                             coat,
@@ -514,7 +514,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     no_meshes,
                     cache_dir,
                 } => {
-                    let population = bodyscan_sim::human::Population::from_name(&population)
+                    let population = bodyscan_human::Population::from_name(&population)
                         .with_context(|| {
                             format!(
                                 "--population: unknown population `{population}` (choose ansur2, civilian or children)"

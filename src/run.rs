@@ -15,13 +15,13 @@ use bodyscan_export::{
     PersonGeometry, PersonLabel, Recorder, RecorderOptions, ScanLineLabels, ScanLinePerson,
     WORLD_FRAME,
 };
+use bodyscan_human::{Joint, JOINT_ANGLES};
 use bodyscan_sensors::camera::{body_from_optical, DepthKind, Visibility};
 use bodyscan_sensors::{
     observe_people, CameraFrame, CameraRenderer, LidarCaster, PanControl, PanScan, PanScanCaster,
     PanScanner, PanTarget, PanTrajectory, PersonAnnotation, PersonObservation, ScanSettings,
     SensorTrack, Sweep, PAN_STEP_NANOS,
 };
-use bodyscan_sim::human::{Joint, JOINT_ANGLES};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
 use bodyscan_sim::world::{CastScene, World};
 

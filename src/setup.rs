@@ -8,15 +8,15 @@ use glam::{Affine3A, Quat, Vec2, Vec3};
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
+use bodyscan_human::{
+    Arms, Exercise, Joint, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle,
+    ScheduleStep, Sex,
+};
 use bodyscan_sensors::{
     BuiltInProfile, LidarSettings, Mount, PanControl, PanScanner, PanScannerSettings,
     PlatformMotion, RotatingLidar, SegmentImu, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
-use bodyscan_sim::human::{
-    Arms, Exercise, Joint, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle,
-    ScheduleStep, Sex,
-};
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};

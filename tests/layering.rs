@@ -26,11 +26,11 @@ fn bodyscan_deps(crate_dir: &str) -> Vec<String> {
 
 #[test]
 fn crates_depend_only_downwards() {
-    assert_eq!(bodyscan_deps("sim"), Vec::<String>::new());
-    assert_eq!(bodyscan_deps("sensors"), vec!["bodyscan-sim"]);
+    assert_eq!(bodyscan_deps("sim"), vec!["bodyscan-human"]);
+    assert_eq!(bodyscan_deps("sensors"), vec!["bodyscan-human", "bodyscan-sim"]);
     for dep in bodyscan_deps("export") {
         assert!(
-            ["bodyscan-sim", "bodyscan-sensors"].contains(&dep.as_str()),
+            ["bodyscan-human", "bodyscan-sim", "bodyscan-sensors"].contains(&dep.as_str()),
             "export depends on {dep}"
         );
     }

@@ -23,7 +23,7 @@ pub const COCO_FOOT_ON_GROUND: u32 = 2;
 pub const COCO_FOOT_IN_AIR: u32 = 3;
 
 /// COCO-17 keypoint names in order (the simulator's own list, so labels and keypoints cannot disagree).
-pub const COCO17_KEYPOINT_NAMES: [&str; 17] = bodyscan_sim::human::COCO17_NAMES;
+pub const COCO17_KEYPOINT_NAMES: [&str; 17] = bodyscan_human::COCO17_NAMES;
 
 /// COCO's person skeleton: 1-based keypoint index pairs.
 pub const COCO17_SKELETON: [[u32; 2]; 19] = [

@@ -15,7 +15,7 @@ use glam::{Quat, Vec3};
 use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 
-use bodyscan_sim::human::Joint;
+use bodyscan_human::Joint;
 use bodyscan_sim::rng::{stream, SimRng, StreamPurpose};
 use bodyscan_sim::time::{nanos_from_seconds, seconds_from_nanos, Nanos};
 use bodyscan_sim::world::Person;
@@ -238,7 +238,7 @@ impl SegmentImu {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};
+    use bodyscan_human::{Phenotype, ProceduralBody, Sex};
     use bodyscan_sim::motion::PlanarPath;
     use bodyscan_sim::world::Motion;
     use glam::Vec2;

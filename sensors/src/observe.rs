@@ -4,9 +4,9 @@
 
 use glam::Vec3;
 
+use bodyscan_human::PostureKind;
+use bodyscan_human::{foot_contact, joint_angles_deg, segment_yaw_rad, Joint};
 use bodyscan_sim::geometry::wrap_angle;
-use bodyscan_sim::human::PostureKind;
-use bodyscan_sim::human::{foot_contact, joint_angles_deg, segment_yaw_rad, Joint};
 use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::{PersonState, Posture, World};
 
@@ -40,9 +40,9 @@ pub struct PersonObservation {
     pub body_angle_rad: f32,
     /// Points of this sweep on this person.
     pub num_points: u32,
-    /// COCO-17 keypoints, world frame, metres, in `bodyscan_sim::human::COCO17_NAMES` order.
+    /// COCO-17 keypoints, world frame, metres, in `bodyscan_human::COCO17_NAMES` order.
     pub keypoints_coco17: [Vec3; 17],
-    /// Seed 000's joint angles, degrees, in `bodyscan_sim::human::JOINT_ANGLES` order.
+    /// Seed 000's joint angles, degrees, in `bodyscan_human::JOINT_ANGLES` order.
     pub joint_angles_deg: [f32; 8],
     /// Left and right foot on the ground.
     pub foot_contact: [bool; 2],

@@ -4,13 +4,13 @@ use std::sync::Arc;
 
 use glam::{Affine3A, DVec2, Vec2, Vec3};
 
+use bodyscan_human::{Phenotype, ProceduralBody, Sex};
 use bodyscan_sensors::camera::{StereoNoise, Visibility};
 use bodyscan_sensors::{
     BuiltInProfile, CameraProfile, CameraRenderer, CameraSettings, Mount, PinholeCamera,
     PlatformMotion, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
-use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 

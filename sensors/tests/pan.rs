@@ -5,12 +5,12 @@ use std::sync::Arc;
 
 use glam::{Affine3A, Vec2, Vec3};
 
+use bodyscan_human::{Phenotype, ProceduralBody, Sex};
 use bodyscan_sensors::{
     BuiltInProfile, Mount, PanControl, PanLimits, PanScan, PanScanCaster, PanScanner,
     PanScannerProfile, PanScannerSettings, PanTarget, PanTrajectory, PlatformMotion, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
-use bodyscan_sim::human::{Phenotype, ProceduralBody, Sex};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
 const DEVICE_HEIGHT_M: f32 = 1.0;

@@ -5,12 +5,12 @@ use std::sync::Arc;
 
 use glam::{Affine3A, Vec2, Vec3};
 
+use bodyscan_human::{BodyPart, Phenotype, ProceduralBody, Sex};
 use bodyscan_sensors::{
     observe_people, scan_sweep, BuiltInProfile, LidarSettings, Mount, PlatformMotion,
     RotatingLidar, RotatingLidarProfile, ScanSettings, SensorTrack, Sweep,
 };
 use bodyscan_sim::geometry::TriangleMesh;
-use bodyscan_sim::human::{BodyPart, Phenotype, ProceduralBody, Sex};
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 

@@ -6,7 +6,6 @@
 
 pub mod bvh;
 pub mod geometry;
-pub mod human;
 pub mod motion;
 pub mod props;
 pub mod rng;

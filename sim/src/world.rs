@@ -7,12 +7,12 @@ use glam::{Affine3A, Vec2, Vec3};
 
 use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
-use crate::human::{
+use crate::motion::PlanarPath;
+use crate::time::{seconds_from_nanos, Nanos};
+use bodyscan_human::{
     gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, FaceLandmarks, Joint, Looks,
     Pose, PosedSkeleton, PostureKind, PostureSchedule,
 };
-use crate::motion::PlanarPath;
-use crate::time::{seconds_from_nanos, Nanos};
 
 /// Everything that does not move: floor, walls, props. One BVH, built once.
 pub struct StaticScene {

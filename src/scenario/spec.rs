@@ -5,8 +5,8 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use bodyscan_human::{Looks, Population, Sex};
 use bodyscan_sensors::{BuiltInProfile, RotatingLidarProfile};
-use bodyscan_sim::human::{Looks, Population, Sex};
 
 use crate::bodies::BodySource;
 
@@ -1092,11 +1092,11 @@ impl Scenario {
                     ),
                 ));
             }
-            if !bodyscan_sim::human::Joint::ALL
+            if !bodyscan_human::Joint::ALL
                 .iter()
                 .any(|j| j.name() == imu.segment)
             {
-                let names: Vec<&str> = bodyscan_sim::human::Joint::ALL
+                let names: Vec<&str> = bodyscan_human::Joint::ALL
                     .iter()
                     .map(|j| j.name())
                     .collect();

@@ -6,8 +6,8 @@
 
 use glam::{DVec2, Vec3};
 
+use bodyscan_human::{foot_contact, Joint};
 use bodyscan_sim::geometry::Ray;
-use bodyscan_sim::human::{foot_contact, Joint};
 use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::CastScene;
 
@@ -153,8 +153,8 @@ impl CameraRenderer<'_> {
         let mut counts = vec![0u32; max_id + 1];
         let mut foot_boxes: Vec<[Option<PixelBox>; 2]> = vec![[None, None]; max_id + 1];
         let mut foot_counts = vec![[0u32; 2]; max_id + 1];
-        const LEFT_FOOT: u16 = bodyscan_sim::human::BodyPart::LeftFoot.id();
-        const RIGHT_FOOT: u16 = bodyscan_sim::human::BodyPart::RightFoot.id();
+        const LEFT_FOOT: u16 = bodyscan_human::BodyPart::LeftFoot.id();
+        const RIGHT_FOOT: u16 = bodyscan_human::BodyPart::RightFoot.id();
         for v in 0..h {
             for u in 0..w {
                 let id = frame.instance[v * w + u] as usize;

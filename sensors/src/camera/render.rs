@@ -18,8 +18,8 @@ use rand::Rng;
 use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
+use bodyscan_human::BodyPart;
 use bodyscan_sim::geometry::Ray;
-use bodyscan_sim::human::BodyPart;
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::{CastScene, Hit, PersonState, PosedPerson, World};

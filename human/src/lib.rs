@@ -1,4 +1,7 @@
-//! Human bodies: skeleton, skinned mesh, body-part labels, poses.
+//! bodyscan-human is bodyscan's model of people: skeleton, skinned body meshes with body-part labels,
+//! poses, postures, gait, looks, populations, and bodies built procedurally, from MakeHuman or from glTF.
+//!
+//! It knows nothing of sensors, worlds or time stamps: it depends on no other bodyscan crate.
 //!
 //! Body frame: metres, origin on the floor midway between the feet, +x forward (the way the person
 //! faces), +y the person's left, +z up. A [`BodyModel`] is a rest-pose skin in that frame; a [`Pose`]

@@ -117,6 +117,18 @@ impl PostureKind {
     }
 }
 
+/// `angle_rad` wrapped into (−π, π], radians. The same arithmetic as `bodyscan_sim::geometry::wrap_angle`
+/// (this crate sits below the simulator and cannot call it), so a turn reads the same in both.
+fn wrap_angle(angle_rad: f32) -> f32 {
+    use std::f32::consts::PI;
+    let a = (angle_rad + PI).rem_euclid(TAU) - PI;
+    if a <= -PI {
+        a + TAU
+    } else {
+        a
+    }
+}
+
 fn deg(d: f32) -> f32 {
     d.to_radians()
 }
@@ -426,12 +438,12 @@ impl PostureSchedule {
         let x = since / self.transition_s;
         let w = x * x * (3.0 - 2.0 * x);
         let prev_yaw = self.facing_after(i - 1, initial_yaw_rad);
-        let turn = crate::geometry::wrap_angle(yaw - prev_yaw);
+        let turn = wrap_angle(yaw - prev_yaw);
         ScheduledPose {
             kind,
             into_s,
             pose: blend(&from, &target, w),
-            yaw_rad: crate::geometry::wrap_angle(prev_yaw + w * turn),
+            yaw_rad: wrap_angle(prev_yaw + w * turn),
         }
     }
 }
@@ -439,7 +451,7 @@ impl PostureSchedule {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::human::{joint_angles_deg, Phenotype, ProceduralBody, Sex};
+    use crate::{joint_angles_deg, Phenotype, ProceduralBody, Sex};
 
     fn body() -> BodyModel {
         ProceduralBody::build(&Phenotype::average(Sex::Male)).unwrap()

@@ -5,11 +5,11 @@ use glam::{Affine3A, Quat, Vec3};
 
 use super::targets::MacroParameters;
 use super::{MakeHumanAssets, MakeHumanError};
-use crate::human::body::{volume_m3, BodyModel};
-use crate::human::phenotype::{Phenotype, Sex};
-use crate::human::pose::{forward_kinematics, Pose};
-use crate::human::shape::vertex_normals;
-use crate::human::skeleton::Joint;
+use crate::body::{volume_m3, BodyModel};
+use crate::phenotype::{Phenotype, Sex};
+use crate::pose::{forward_kinematics, Pose};
+use crate::shape::vertex_normals;
+use crate::skeleton::Joint;
 
 /// Density used to turn a body's volume into a mass estimate, kg/m³ (whole-body density with normal
 /// breathing is 985 – 1,070; 985 is the value bodyscan reports against).

@@ -504,8 +504,10 @@ impl Fit {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::human::{standing_pose, Phenotype, ProceduralBody};
+    use crate::{standing_pose, Phenotype, ProceduralBody};
     use glam::Affine3A;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
 
     fn everything() -> Looks {
         Looks {
@@ -548,7 +550,7 @@ mod tests {
         // Each piece is closed and outward: positive volume beyond the body's.
         assert!(dressed.volume_m3() > body.volume_m3() + 0.01);
         // The skirt's hem swings forward when sitting.
-        let hem = |b: &BodyModel, pose: &crate::human::Pose| {
+        let hem = |b: &BodyModel, pose: &crate::Pose| {
             let s = b.pose_skeleton(pose);
             let mut skin = Vec::new();
             b.skin_into(&s, &Affine3A::IDENTITY, &mut skin);
@@ -558,8 +560,7 @@ mod tests {
                 .map(|(v, _)| v.x)
                 .fold(f32::MIN, f32::max)
         };
-        let sitting =
-            crate::human::posture_pose(&body, crate::human::PostureKind::SittingChair, 0.0);
+        let sitting = crate::posture_pose(&body, crate::PostureKind::SittingChair, 0.0);
         let (a, b) = (hem(&dressed, &sitting), hem(&dressed, &standing_pose()));
         assert!(a > b + 0.1, "hem {a} sitting vs {b} standing");
         assert_eq!(Looks::default().dress(&body), body);
@@ -568,12 +569,7 @@ mod tests {
     #[test]
     fn looks_are_drawn_per_person_from_the_seed() {
         let p = Phenotype::average(Sex::Female);
-        let draw = |seed| {
-            Looks::sample(
-                &p,
-                &mut crate::rng::stream(seed, crate::rng::StreamPurpose::Appearance, [1, 2, 0]),
-            )
-        };
+        let draw = |seed| Looks::sample(&p, &mut ChaCha8Rng::seed_from_u64(seed));
         assert_eq!(draw(1), draw(1));
         let many: Vec<Looks> = (0..200).map(draw).collect();
         assert!(many.iter().any(|l| l.hair == Hair::Long) && many.iter().any(|l| l.skirt));

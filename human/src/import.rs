@@ -454,7 +454,7 @@ pub fn import_gltf_body(path: &Path, sex: Sex, age_years: f32) -> Result<BodyMod
     let mut vertex_parts = Vec::with_capacity(per_joint.len());
     for w in &per_joint {
         // The part of the joint that moves the vertex most.
-        let (joints, weights) = crate::human::body::strongest_four(w);
+        let (joints, weights) = crate::body::strongest_four(w);
         let part = joint_part(Joint::ALL[usize::from(joints[0])]);
         skin_joints.push(joints);
         skin_weights.push(weights);

@@ -156,7 +156,13 @@ fn clamp_to_valid(p: Phenotype) -> Phenotype {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::{stream, StreamPurpose};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    /// A seeded generator for the draws (the simulator keys its own streams; any seeded one does here).
+    fn seeded(seed: u64) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(seed)
+    }
 
     fn stats(values: &[f32]) -> (f32, f32) {
         let n = values.len() as f32;
@@ -168,7 +174,7 @@ mod tests {
     #[test]
     fn ansur2_reproduces_the_survey_and_draws_are_seeded() {
         for sex in Sex::ALL {
-            let mut rng = stream(3, StreamPurpose::Population, [0, 0, 0]);
+            let mut rng = seeded(3);
             let draws: Vec<Phenotype> = (0..4000)
                 .map(|_| Population::Ansur2.sample(sex, &mut rng))
                 .collect();
@@ -182,20 +188,14 @@ mod tests {
             assert!((sm / sd_m - 1.0).abs() < 0.1, "{sex:?} {sm}");
             assert!(draws.iter().all(|p| p.validate().is_ok()));
         }
-        let a = Population::Civilian.sample(
-            Sex::Male,
-            &mut stream(9, StreamPurpose::Population, [1, 0, 0]),
-        );
-        let b = Population::Civilian.sample(
-            Sex::Male,
-            &mut stream(9, StreamPurpose::Population, [1, 0, 0]),
-        );
+        let a = Population::Civilian.sample(Sex::Male, &mut seeded(9));
+        let b = Population::Civilian.sample(Sex::Male, &mut seeded(9));
         assert_eq!(a, b);
     }
 
     #[test]
     fn children_grow_and_civilians_spread_wider() {
-        let mut rng = stream(4, StreamPurpose::Population, [0, 0, 0]);
+        let mut rng = seeded(4);
         let kids: Vec<Phenotype> = (0..2000)
             .map(|_| Population::Children.sample(Sex::Female, &mut rng))
             .collect();

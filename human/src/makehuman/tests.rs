@@ -6,9 +6,8 @@ use std::sync::OnceLock;
 use glam::{Affine3A, Quat, Vec3};
 
 use super::*;
-use std::collections::BTreeSet;
 
-use crate::human::{measure, BodyModel, BodyPart, Hair, Joint, Looks, Pose, Sex};
+use crate::{measure, BodyModel, BodyPart, Joint, Pose, Sex};
 
 /// The assets, loaded once per test binary.
 pub(crate) fn assets() -> &'static MakeHumanAssets {
@@ -75,8 +74,7 @@ fn men_have_broader_shoulders_and_women_relatively_broader_hips() {
     let ratio = man.biacromial_breadth_m / woman.biacromial_breadth_m;
     // ANSUR II: 416 / 365 mm = 1.14.
     assert!((1.06..1.22).contains(&ratio), "biacromial ratio {ratio}");
-    let hip_to_shoulder =
-        |m: &crate::human::BodyMeasurements| m.hip_breadth_m / m.biacromial_breadth_m;
+    let hip_to_shoulder = |m: &crate::BodyMeasurements| m.hip_breadth_m / m.biacromial_breadth_m;
     assert!(
         hip_to_shoulder(&woman) > hip_to_shoulder(&man) + 0.05,
         "women {} men {}",
@@ -236,75 +234,4 @@ fn a_corrupted_wheel_is_rejected() {
     );
     assert!(err.to_string().contains(&path.display().to_string()));
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-#[test]
-fn rays_at_a_makehuman_person_hit_every_part_and_nothing_inside() {
-    let all: BTreeSet<u16> = BodyPart::ALL.iter().map(|p| p.id()).collect();
-    let plain = fitted(Sex::Female, 35.0, 1.66, Some(64.0)).body;
-    assert_eq!(parts_hit(plain.clone(), Looks::default()), all);
-    // Dressed: the worn pieces are seen, with their own reflectance.
-    let looks = Looks {
-        hair: Hair::Long,
-        skirt: true,
-        coat: true,
-        backpack: true,
-        shoulder_bag: true,
-        bag_reflectance: 0.77,
-        ..Looks::default()
-    };
-    let seen = parts_hit(looks.dress(&plain), looks);
-    for part in BodyPart::WORN {
-        assert!(seen.contains(&part.id()), "{part:?} not seen");
-    }
-}
-
-/// Part ids hit by a dense grid of rays from the front and both sides of a standing person.
-fn parts_hit(body: BodyModel, looks: Looks) -> BTreeSet<u16> {
-    use crate::world::{CastScene, Motion, Person, PosedPerson, StaticSceneBuilder};
-    use std::sync::Arc;
-
-    let person = Person::new(
-        1,
-        Arc::new(body),
-        Motion::Standing {
-            position: glam::Vec2::ZERO,
-            yaw_rad: 0.0,
-        },
-        0.5,
-        0.4,
-    )
-    .with_looks(looks);
-    let posed = PosedPerson::new(0, &person, 0);
-    let statics = StaticSceneBuilder::default().build();
-    let scene = CastScene::new(&statics, [&posed]);
-    // A dense grid of rays from 3 m in front, behind and from each side.
-    let mut parts = BTreeSet::new();
-    for (origin_x, origin_y, dir) in [
-        (3.0, 0.0, Vec3::NEG_X),
-        (-3.0, 0.0, Vec3::X),
-        (0.0, 3.0, Vec3::NEG_Y),
-        (0.0, -3.0, Vec3::Y),
-    ] {
-        for i in 0..200 {
-            for k in 0..90 {
-                let z = 0.005 + i as f32 * 0.0085;
-                let lateral = -0.45 + k as f32 * 0.01;
-                let origin = if dir.x != 0.0 {
-                    Vec3::new(origin_x, lateral, z)
-                } else {
-                    Vec3::new(lateral, origin_y, z)
-                };
-                if let Some(hit) = scene.cast(&crate::Ray::new(origin, dir, 10.0)) {
-                    assert!(hit.t.is_finite() && hit.t > 2.0, "hit at {} m", hit.t);
-                    assert_eq!(hit.instance, 1);
-                    if hit.part == BodyPart::Bag.id() {
-                        assert_eq!(hit.reflectance, looks.bag_reflectance);
-                    }
-                    parts.insert(hit.part);
-                }
-            }
-        }
-    }
-    parts
 }

@@ -16,7 +16,7 @@ use serde::Deserialize;
 
 use super::wheel::{BaseMesh, Wheel};
 use super::MakeHumanError;
-use crate::human::skeleton::{BodyPart, Joint};
+use crate::skeleton::{BodyPart, Joint};
 
 /// Where a bone end sits, resolved to vertex indices.
 #[derive(Clone, Debug, PartialEq)]
@@ -296,7 +296,7 @@ impl Rig {
         }
         let mut skin = CanonicalSkin::default();
         for w in &per_joint {
-            let (joints, weights) = crate::human::body::strongest_four(w);
+            let (joints, weights) = crate::body::strongest_four(w);
             let mut by_part = [0f32; BodyPart::COUNT + 1];
             for joint in Joint::ALL {
                 by_part[usize::from(joint_part(joint).id())] += w[joint.index()];

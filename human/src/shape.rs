@@ -18,7 +18,7 @@ use super::skeleton::{BodyPart, Joint};
 /// The mesh topology (vertex and triangle counts, triangle order) is the same for every phenotype.
 ///
 /// ```
-/// use bodyscan_sim::human::{measure, Phenotype, ProceduralBody, Sex};
+/// use bodyscan_human::{measure, Phenotype, ProceduralBody, Sex};
 ///
 /// let body = ProceduralBody::build(&Phenotype::average(Sex::Female)).unwrap();
 /// let m = measure(&body);

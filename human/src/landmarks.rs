@@ -187,7 +187,7 @@ pub fn segment_yaw_rad(skeleton: &PosedSkeleton, joint: Joint) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::human::{standing_pose, walking_pose, Phenotype, Pose, ProceduralBody, Sex};
+    use crate::{standing_pose, walking_pose, Phenotype, Pose, ProceduralBody, Sex};
     use glam::Quat;
 
     fn body() -> BodyModel {

@@ -168,7 +168,7 @@ impl Joint {
 }
 
 /// A labelled region of a person: ids 1..=16 are the skin's parts, 17..=21 what is worn or carried
-/// (`crate::human::Looks`); 0 is reserved for the background and is not a part.
+/// (`crate::Looks`); 0 is reserved for the background and is not a part.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 #[repr(u16)]
 pub enum BodyPart {
