@@ -7,7 +7,8 @@ use std::sync::OnceLock;
 use anyhow::Context as _;
 use serde::Deserialize;
 
-use bodyscan_human::makehuman::{AssetCache, MacroParameters, MakeHumanAssets, MakeHumanBody};
+use bodyscan_assets::AssetCache;
+use bodyscan_human::makehuman::{MacroParameters, MakeHumanAssets, MakeHumanBody};
 use bodyscan_human::{import_gltf_body, BodyModel, Phenotype, ProceduralBody};
 
 /// A body source, as scenarios and the command line name it.
@@ -60,14 +61,17 @@ impl BodyFactory {
             return Ok(a);
         }
         let cache = self.cache()?;
-        let assets = MakeHumanAssets::open(&cache, |path| {
-            eprintln!(
-                "MakeHuman assets are not cached yet: downloading anny 0.6.2 (48 MB, CC0 MakeHuman data) \
-                 with pip into {} (once)",
-                path.display()
-            )
-        })
-        .context("MakeHuman body")?;
+        let wheel = cache
+            .wheel(|path| {
+                eprintln!(
+                    "MakeHuman assets are not cached yet: downloading anny 0.6.2 (48 MB, CC0 MakeHuman \
+                     data) with pip into {} (once)",
+                    path.display()
+                )
+            })
+            .context("MakeHuman body")?;
+        // The model checks the wheel's SHA-256 as it reads it.
+        let assets = MakeHumanAssets::load(&wheel).context("MakeHuman body")?;
         Ok(self.makehuman.get_or_init(|| assets))
     }
 

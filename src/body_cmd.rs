@@ -7,8 +7,9 @@ use anyhow::Context as _;
 use rayon::prelude::*;
 use serde_json::json;
 
+use bodyscan_assets::{WHEEL_REQUIREMENT, WHEEL_SHA256};
 use bodyscan_export::{write_skinned_glb, SkinJoint, SkinnedMesh};
-use bodyscan_human::makehuman::{assets, MacroParameters, MakeHumanBody, WATER_DENSITY_KG_M3};
+use bodyscan_human::makehuman::{MacroParameters, MakeHumanBody, WATER_DENSITY_KG_M3};
 use bodyscan_human::{
     bideltoid_breadth_m, measure, posture_pose, standing_pose, walking_pose, AnsurMeans, BodyModel,
     BodyPart, Joint, Looks, Phenotype, Population, Pose, PostureKind, Sex,
@@ -350,17 +351,13 @@ pub fn fetch(factory: &BodyFactory, force: bool) -> anyhow::Result<()> {
     let path = if force || !cache.has_wheel() {
         eprintln!(
             "downloading {} with pip into {}",
-            assets::WHEEL_REQUIREMENT,
+            WHEEL_REQUIREMENT,
             cache.dir().display()
         );
         cache.fetch()?
     } else {
-        cache.wheel(|_| {})?
+        cache.checked_wheel()?
     };
-    println!(
-        "{}: SHA-256 {} (checked)",
-        path.display(),
-        assets::WHEEL_SHA256
-    );
+    println!("{}: SHA-256 {} (checked)", path.display(), WHEEL_SHA256);
     Ok(())
 }

@@ -1,7 +1,9 @@
 //! bodyscan-human is bodyscan's model of people: skeleton, skinned body meshes with body-part labels,
 //! poses, postures, gait, looks, populations, and bodies built procedurally, from MakeHuman or from glTF.
 //!
-//! It knows nothing of sensors, worlds or time stamps: it depends on no other bodyscan crate.
+//! It knows nothing of sensors, worlds or time stamps (it depends on no other bodyscan crate) and fetches
+//! nothing: a MakeHuman body is read from a wheel file the caller names (`bodyscan-assets` finds or
+//! downloads it).
 //!
 //! Body frame: metres, origin on the floor midway between the feet, +x forward (the way the person
 //! faces), +y the person's left, +z up. A [`BodyModel`] is a rest-pose skin in that frame; a [`Pose`]

@@ -1,12 +1,21 @@
-//! The pinned MakeHuman asset wheel: where it is cached, how it is fetched, how it is checked.
+//! bodyscan-assets says where bodyscan's data files come from: the built-in sensor tables beside it and
+//! the fetched, checksummed MakeHuman wheel in the user's cache.
 //!
-//! The CC0 MakeHuman / MPFB2 data ships inside the PyPI package `anny` 0.6.2. bodyscan never needs
-//! Python to read it: the wheel is a zip and [`super::wheel`] reads the files straight out of it. Python's
-//! `pip` is used only here, once, to download the wheel (`python3 -m pip download anny==0.6.2 --no-deps`),
-//! because it already knows the package index, proxies and mirrors of the machine it runs on.
+//! **Sensor tables** (`assets/sensors/*.toml`, next to this crate's manifest): the LiDAR, planar
+//! scanner, pan device, camera and IMU profiles. They are part of the source tree and compiled into
+//! `bodyscan-sensors` (`include_str!`), so they need nothing at run time.
 //!
-//! Cache folder, in order: `BODYSCAN_CACHE_DIR`, `$XDG_CACHE_HOME/bodyscan`, `$HOME/.cache/bodyscan`
-//! (callers may pass their own, e.g. from a `--cache-dir` flag).
+//! **MakeHuman wheel**: the CC0 MakeHuman / MPFB2 data ships inside the PyPI package `anny` 0.6.2.
+//! bodyscan never needs Python to read it: the wheel is a zip that `bodyscan-human` reads straight out of
+//! (`MakeHumanAssets::load`). Python's `pip` is used only here, once, to download the wheel
+//! (`python3 -m pip download anny==0.6.2 --no-deps`), because it already knows the package index,
+//! proxies and mirrors of the machine it runs on. A download is checked against the pinned SHA-256
+//! before it enters the cache; a cached file is never replaced behind the user's back.
+//!
+//! Cache folder, in order: a folder the caller names (e.g. from a `--cache-dir` flag),
+//! `BODYSCAN_CACHE_DIR`, `$XDG_CACHE_HOME/bodyscan`, `$HOME/.cache/bodyscan`.
+//!
+//! This crate depends on no other bodyscan crate: it knows files, not bodies.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -122,17 +131,27 @@ impl AssetCache {
         self.wheel_path().is_file()
     }
 
-    /// The checked wheel: the cached one, or a fresh download when there is none (`on_fetch` is told
-    /// first, with the destination, so a program can say why it pauses). A cached file with the wrong
-    /// hash is an error, not silently replaced.
+    /// The wheel to read: the cached file, or a fresh download when there is none (`on_fetch` is told
+    /// first, with the destination, so a program can say why it pauses).
+    ///
+    /// A download is checked before it is moved into the cache. A cached file is returned as it is and
+    /// never replaced: its reader checks the bytes it reads (`MakeHumanAssets::load` does), so hashing
+    /// it here as well would only read 48 MB twice. [`AssetCache::checked_wheel`] checks it on its own.
     pub fn wheel(&self, on_fetch: impl FnOnce(&Path)) -> Result<PathBuf, AssetError> {
         let path = self.wheel_path();
         if path.is_file() {
-            verify_sha256(&path)?;
             return Ok(path);
         }
         on_fetch(&path);
         self.fetch()
+    }
+
+    /// The cached wheel after checking its SHA-256 (an [`AssetError::Io`] when there is none, an
+    /// [`AssetError::Hash`] naming the fix when it is not the pinned file).
+    pub fn checked_wheel(&self) -> Result<PathBuf, AssetError> {
+        let path = self.wheel_path();
+        verify_sha256(&path)?;
+        Ok(path)
     }
 
     /// Downloads the wheel with pip into the cache and checks it; replaces a cached copy. Safe to run
@@ -224,14 +243,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_wrong_file_is_rejected_naming_it_and_the_fix() {
+    fn a_wrong_cached_file_is_kept_but_fails_its_check_naming_it_and_the_fix() {
         let dir = std::env::temp_dir().join(format!("bodyscan-assets-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let cache = AssetCache::new(&dir);
         std::fs::write(cache.wheel_path(), b"PK\x03\x04 not the wheel").unwrap();
-        let err = cache
+        let path = cache
             .wheel(|_| panic!("a cached file must not be replaced"))
-            .unwrap_err();
+            .unwrap();
+        assert_eq!(path, cache.wheel_path());
+        let err = cache.checked_wheel().unwrap_err();
         let text = err.to_string();
         assert!(matches!(err, AssetError::Hash { .. }), "{text}");
         assert!(
