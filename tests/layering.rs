@@ -1,5 +1,5 @@
-//! The crate layering of DESIGN.md (sim ← sensors ← export ← CLI) and the one-glam rule, checked from the
-//! manifests and the lock file.
+//! The crate layering (assets and human at the bottom, human ← sim ← sensors ← export ← CLI, estimators
+//! alone) and the one-glam rule, checked from the manifests and the lock file.
 
 use std::path::PathBuf;
 
@@ -10,10 +10,11 @@ fn manifest(crate_dir: &str) -> toml::Table {
     std::fs::read_to_string(&path).unwrap().parse().unwrap()
 }
 
-/// The bodyscan crates a crate depends on (normal, dev and build dependencies alike).
-fn bodyscan_deps(crate_dir: &str) -> Vec<String> {
+/// The bodyscan crates a crate depends on in the manifest tables `kinds` (`dependencies`,
+/// `dev-dependencies`, `build-dependencies`), sorted.
+fn bodyscan_deps_of(crate_dir: &str, kinds: &[&str]) -> Vec<String> {
     let m = manifest(crate_dir);
-    let mut deps: Vec<String> = ["dependencies", "dev-dependencies", "build-dependencies"]
+    let mut deps: Vec<String> = kinds
         .iter()
         .filter_map(|k| m.get(*k).and_then(|v| v.as_table()))
         .flat_map(|t| t.keys().cloned())
@@ -24,25 +25,60 @@ fn bodyscan_deps(crate_dir: &str) -> Vec<String> {
     deps
 }
 
+/// The bodyscan crates a crate's code depends on (normal and build dependencies).
+fn bodyscan_deps(crate_dir: &str) -> Vec<String> {
+    bodyscan_deps_of(crate_dir, &["dependencies", "build-dependencies"])
+}
+
+/// The bodyscan crates only a crate's tests depend on.
+fn bodyscan_dev_deps(crate_dir: &str) -> Vec<String> {
+    bodyscan_deps_of(crate_dir, &["dev-dependencies"])
+}
+
+const NONE: &[&str] = &[];
+
 #[test]
 fn crates_depend_only_downwards() {
-    assert_eq!(bodyscan_deps("sim"), vec!["bodyscan-human"]);
-    assert_eq!(bodyscan_deps("sensors"), vec!["bodyscan-human", "bodyscan-sim"]);
-    for dep in bodyscan_deps("export") {
-        assert!(
-            ["bodyscan-human", "bodyscan-sim", "bodyscan-sensors"].contains(&dep.as_str()),
-            "export depends on {dep}"
+    // (crate folder, its bodyscan dependencies, the ones its tests add)
+    let layers: [(&str, &[&str], &[&str]); 6] = [
+        // Where data files come from: files, not bodies.
+        ("assets", NONE, NONE),
+        // The human model reads a wheel it is given; its tests fetch one through assets.
+        ("human", NONE, &["bodyscan-assets"]),
+        // The world poses people; its MakeHuman ray test fetches the wheel through assets.
+        ("sim", &["bodyscan-human"], &["bodyscan-assets"]),
+        ("sensors", &["bodyscan-human", "bodyscan-sim"], NONE),
+        // Writers: of the sensors they need only the data types sim and human define.
+        ("export", &["bodyscan-human", "bodyscan-sim"], NONE),
+        // Estimators see data, not the simulator: no bodyscan crate at all.
+        ("estimators", NONE, NONE),
+    ];
+    for (dir, deps, dev_deps) in layers {
+        assert_eq!(bodyscan_deps(dir), deps, "{dir}'s bodyscan dependencies");
+        assert_eq!(
+            bodyscan_dev_deps(dir),
+            dev_deps,
+            "{dir}'s bodyscan dev-dependencies"
         );
-    }
-    // Estimators see data, not the simulator: no bodyscan crate at all.
-    assert_eq!(bodyscan_deps("estimators"), Vec::<String>::new());
-    // Nothing depends on the CLI package.
-    for dir in ["sim", "sensors", "export", "estimators"] {
+        // Nothing depends on the CLI package.
+        let all = [bodyscan_deps(dir), bodyscan_dev_deps(dir)].concat();
         assert!(
-            !bodyscan_deps(dir).contains(&"bodyscan".to_string()),
+            !all.contains(&"bodyscan".to_string()),
             "{dir} depends on the CLI"
         );
     }
+    // Every workspace member is listed above (a new crate gets its place in the layering).
+    let root = manifest(".");
+    let mut members: Vec<&str> = root["workspace"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    members.sort();
+    let mut listed: Vec<&str> = layers.iter().map(|(dir, _, _)| *dir).collect();
+    listed.sort();
+    assert_eq!(members, listed);
 }
 
 #[test]
