@@ -1,5 +1,5 @@
-//! The crate layering of DESIGN.md (sim ← sensors ← export ← CLI) and the one-glam rule, checked from the
-//! manifests and the lock file.
+//! The crate layering (assets and human at the bottom, human ← sim ← sensors ← export ← CLI, estimators
+//! alone), ARCHITECTURE.md's crate table and the one-glam rule, checked from the manifests and the lock file.
 
 use std::path::PathBuf;
 
@@ -10,10 +10,11 @@ fn manifest(crate_dir: &str) -> toml::Table {
     std::fs::read_to_string(&path).unwrap().parse().unwrap()
 }
 
-/// The bodyscan crates a crate depends on (normal, dev and build dependencies alike).
-fn bodyscan_deps(crate_dir: &str) -> Vec<String> {
+/// The bodyscan crates a crate depends on in the manifest tables `kinds` (`dependencies`,
+/// `dev-dependencies`, `build-dependencies`), sorted.
+fn bodyscan_deps_of(crate_dir: &str, kinds: &[&str]) -> Vec<String> {
     let m = manifest(crate_dir);
-    let mut deps: Vec<String> = ["dependencies", "dev-dependencies", "build-dependencies"]
+    let mut deps: Vec<String> = kinds
         .iter()
         .filter_map(|k| m.get(*k).and_then(|v| v.as_table()))
         .flat_map(|t| t.keys().cloned())
@@ -24,25 +25,136 @@ fn bodyscan_deps(crate_dir: &str) -> Vec<String> {
     deps
 }
 
+/// The bodyscan crates a crate's code depends on (normal and build dependencies).
+fn bodyscan_deps(crate_dir: &str) -> Vec<String> {
+    bodyscan_deps_of(crate_dir, &["dependencies", "build-dependencies"])
+}
+
+/// The bodyscan crates only a crate's tests depend on.
+fn bodyscan_dev_deps(crate_dir: &str) -> Vec<String> {
+    bodyscan_deps_of(crate_dir, &["dev-dependencies"])
+}
+
+const NONE: &[&str] = &[];
+
 #[test]
 fn crates_depend_only_downwards() {
-    assert_eq!(bodyscan_deps("sim"), Vec::<String>::new());
-    assert_eq!(bodyscan_deps("sensors"), vec!["bodyscan-sim"]);
-    for dep in bodyscan_deps("export") {
-        assert!(
-            ["bodyscan-sim", "bodyscan-sensors"].contains(&dep.as_str()),
-            "export depends on {dep}"
+    // (crate folder, its bodyscan dependencies, the ones its tests add)
+    let layers: [(&str, &[&str], &[&str]); 6] = [
+        // Where data files come from: files, not bodies.
+        ("assets", NONE, NONE),
+        // The human model reads a wheel it is given; its tests fetch one through assets.
+        ("human", NONE, &["bodyscan-assets"]),
+        // The world poses people; its MakeHuman ray test fetches the wheel through assets.
+        ("sim", &["bodyscan-human"], &["bodyscan-assets"]),
+        // Seed 002's pan head is steered by the hip tracker: the tracker is part of that device.
+        (
+            "sensors",
+            &["bodyscan-estimators", "bodyscan-human", "bodyscan-sim"],
+            NONE,
+        ),
+        // Writers: each sensor product becomes its records here.
+        (
+            "export",
+            &["bodyscan-human", "bodyscan-sensors", "bodyscan-sim"],
+            NONE,
+        ),
+        // Estimators see data, not the simulator: no bodyscan crate at all.
+        ("estimators", NONE, NONE),
+    ];
+    for (dir, deps, dev_deps) in layers {
+        assert_eq!(bodyscan_deps(dir), deps, "{dir}'s bodyscan dependencies");
+        assert_eq!(
+            bodyscan_dev_deps(dir),
+            dev_deps,
+            "{dir}'s bodyscan dev-dependencies"
         );
-    }
-    // Estimators see data, not the simulator: no bodyscan crate at all.
-    assert_eq!(bodyscan_deps("estimators"), Vec::<String>::new());
-    // Nothing depends on the CLI package.
-    for dir in ["sim", "sensors", "export", "estimators"] {
+        // Nothing depends on the CLI package.
+        let all = [bodyscan_deps(dir), bodyscan_dev_deps(dir)].concat();
         assert!(
-            !bodyscan_deps(dir).contains(&"bodyscan".to_string()),
+            !all.contains(&"bodyscan".to_string()),
             "{dir} depends on the CLI"
         );
     }
+    // Every workspace member is listed above (a new crate gets its place in the layering).
+    let root = manifest(".");
+    let mut members: Vec<&str> = root["workspace"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    members.sort();
+    let mut listed: Vec<&str> = layers.iter().map(|(dir, _, _)| *dir).collect();
+    listed.sort();
+    assert_eq!(members, listed);
+}
+
+/// ARCHITECTURE.md's crate table: `| \`name\` | \`folder/\` | what it is | bodyscan deps (short names) |`.
+fn architecture_crates() -> Vec<(String, String, Vec<String>)> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("ARCHITECTURE.md");
+    let text = std::fs::read_to_string(path).unwrap();
+    let section = text
+        .split("\n## Crates")
+        .nth(1)
+        .and_then(|s| s.split("\n## ").next())
+        .expect("ARCHITECTURE.md has a `## Crates` section");
+    section
+        .lines()
+        .filter(|l| l.starts_with("| `"))
+        .map(|l| {
+            let cells: Vec<&str> = l.trim_matches('|').split('|').map(str::trim).collect();
+            let unquote = |c: &str| c.trim_matches('`').trim_end_matches('/').to_string();
+            let deps = match cells.last().copied() {
+                Some("—") | None => Vec::new(),
+                Some(c) => {
+                    let mut deps: Vec<String> =
+                        c.split(',').map(|d| d.trim().to_string()).collect();
+                    deps.sort();
+                    deps
+                }
+            };
+            (unquote(cells[0]), unquote(cells[1]), deps)
+        })
+        .collect()
+}
+
+#[test]
+fn architecture_lists_every_crate_with_its_dependencies() {
+    let mut rows = architecture_crates();
+    rows.sort();
+    // Every workspace member and the CLI package, with the bodyscan crates its code depends on.
+    let root = manifest(".");
+    let mut expected: Vec<(String, String, Vec<String>)> = root["workspace"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m.as_str().unwrap())
+        .chain(["."])
+        .map(|dir| {
+            let name = manifest(dir)["package"]["name"]
+                .as_str()
+                .unwrap()
+                .to_string();
+            let deps = bodyscan_deps(dir)
+                .iter()
+                .map(|d| d.trim_start_matches("bodyscan-").to_string())
+                .collect();
+            let folder = if dir == "." { "src" } else { dir };
+            (name, folder.to_string(), deps)
+        })
+        .collect();
+    expected.sort();
+    // The CLI depends on everything; the table says so in one word.
+    for row in rows.iter_mut().chain(expected.iter_mut()) {
+        if row.0 == "bodyscan" {
+            row.2 = vec!["all".to_string()];
+        }
+    }
+    assert_eq!(
+        rows, expected,
+        "ARCHITECTURE.md's crate table is out of date"
+    );
 }
 
 #[test]

@@ -16,12 +16,12 @@ use std::path::{Path, PathBuf};
 
 use glam::{Quat, Vec3};
 
+use bodyscan_human::Joint;
 use bodyscan_sensors::camera::{body_from_optical, DepthKind};
 use bodyscan_sensors::{
     Capture, FrameCapture, PanCapture, PanScanner, PersonObservation, SensorTrack, SweepCapture,
     SwingCapture,
 };
-use bodyscan_sim::human::Joint;
 use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::World;
 

@@ -11,8 +11,8 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
+use bodyscan_human::{Joint, Phenotype, JOINT_ANGLES};
 use bodyscan_sensors::{PersonObservation, SweepCapture};
-use bodyscan_sim::human::{Joint, Phenotype, JOINT_ANGLES};
 use bodyscan_sim::world::World;
 
 /// Version of the label schema. Bump it when a field is added, removed or changes meaning; it is

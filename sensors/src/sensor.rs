@@ -10,7 +10,7 @@
 //! Adding a sensor kind: its module (the model and its caster), a variant here and in [`Capture`], the
 //! scenario keys that build it, and its records in export.
 
-use bodyscan_sim::human::Joint;
+use bodyscan_human::Joint;
 use bodyscan_sim::time::Nanos;
 use bodyscan_sim::world::{Person, World};
 

@@ -5,8 +5,8 @@ use std::path::Path;
 
 use serde::Deserialize;
 
+use bodyscan_human::{Looks, Population, Sex};
 use bodyscan_sensors::BuiltInProfile;
-use bodyscan_sim::human::{Looks, Population, Sex};
 
 use crate::bodies::BodySource;
 

@@ -3,11 +3,11 @@
 
 use glam::Vec3;
 
+use bodyscan_human::Joint;
 use bodyscan_sensors::{
     BuiltInProfile, CameraError, CameraProfile, ImuProfile, LidarSettings, Mount,
     PanScannerProfile, PinholeCamera, RotatingLidarProfile,
 };
-use bodyscan_sim::human::Joint;
 use bodyscan_sim::time::{nanos_from_seconds, Nanos};
 
 use crate::scenario::names::Entry;
