@@ -104,14 +104,20 @@ impl PostureKind {
         }
     }
 
-    /// The commanded exercise angle `t_s` into the posture, degrees: 0 → range → 0 along half a cosine.
-    pub fn exercise_angle_deg(self, t_s: f32) -> Option<f32> {
+    /// The commanded exercise angle `t_s` seconds into the posture, degrees: 0 → range → 0 along half a
+    /// cosine.
+    pub fn exercise_angle_deg(self, t_s: f64) -> Option<f32> {
         match self {
             PostureKind::Exercise {
                 range_deg,
                 period_s,
                 ..
-            } => Some(range_deg * 0.5 * (1.0 - (TAU * t_s / period_s.max(1e-3)).cos())),
+            } => {
+                // The phase is taken in f64 before narrowing: an exercise held for hours has an f32 time
+                // of several milliseconds' resolution, coarser than the pose-error bound.
+                let phase = (t_s / f64::from(period_s.max(1e-3))).fract() as f32;
+                Some(range_deg * 0.5 * (1.0 - (TAU * phase).cos()))
+            }
             _ => None,
         }
     }
@@ -161,7 +167,7 @@ fn legs(pose: &mut Pose, hip: f32, knee: f32, ankle: f32) {
 
 /// The pose of `kind`, `t_s` seconds into it, for `body`, resting on the floor (its lowest skin point at
 /// z = 0 of the body frame).
-pub fn posture_pose(body: &BodyModel, kind: PostureKind, t_s: f32) -> Pose {
+pub fn posture_pose(body: &BodyModel, kind: PostureKind, t_s: f64) -> Pose {
     let mut pose = standing_pose();
     match kind {
         PostureKind::Standing => {}
@@ -315,8 +321,9 @@ impl PostureStyle {
 /// One step of a [`PostureSchedule`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScheduleStep {
-    /// When it starts, seconds from the scenario start.
-    pub start_s: f32,
+    /// When it starts, seconds from the scenario start (f64: a day's worth of seconds in f32 has 7.8 ms
+    /// steps, above the 5 ms pose-error bound).
+    pub start_s: f64,
     /// The posture.
     pub kind: PostureKind,
     /// The facing to turn to (radians counter-clockwise from world +x); `None` keeps the current one.
@@ -330,7 +337,7 @@ pub struct ScheduledPose {
     /// performed).
     pub kind: PostureKind,
     /// Time into its movement (after the style's delay), seconds.
-    pub into_s: f32,
+    pub into_s: f64,
     /// The pose.
     pub pose: Pose,
     /// The facing, radians counter-clockwise from world +x.
@@ -351,7 +358,7 @@ impl PostureSchedule {
     pub const DEFAULT_TRANSITION_S: f32 = 0.8;
 
     /// A schedule from `(start_s, posture)` steps; `None` if empty or starts are not increasing.
-    pub fn new(steps: Vec<(f32, PostureKind)>, transition_s: f32) -> Option<PostureSchedule> {
+    pub fn new(steps: Vec<(f64, PostureKind)>, transition_s: f32) -> Option<PostureSchedule> {
         PostureSchedule::with_steps(
             steps
                 .into_iter()
@@ -380,7 +387,7 @@ impl PostureSchedule {
         })
     }
 
-    fn step_at(&self, t_s: f32) -> usize {
+    fn step_at(&self, t_s: f64) -> usize {
         self.steps
             .iter()
             .rposition(|s| s.start_s <= t_s)
@@ -388,7 +395,7 @@ impl PostureSchedule {
     }
 
     /// Step `i` as this person performs it, `into_s` after it began.
-    fn performed(&self, i: usize, into_s: f32) -> (PostureKind, f32) {
+    fn performed(&self, i: usize, into_s: f64) -> (PostureKind, f64) {
         let kind = match self.steps[i].kind {
             PostureKind::Exercise {
                 movement,
@@ -405,7 +412,7 @@ impl PostureSchedule {
             },
             other => other,
         };
-        (kind, (into_s - self.style.delay_s).max(0.0))
+        (kind, (into_s - f64::from(self.style.delay_s)).max(0.0))
     }
 
     /// The facing after step `i`'s turn, starting from `initial_yaw_rad`.
@@ -417,14 +424,16 @@ impl PostureSchedule {
             .unwrap_or(initial_yaw_rad)
     }
 
-    /// Everything about the schedule at `t_s` for `body`, starting from the facing `initial_yaw_rad`.
-    pub fn at(&self, body: &BodyModel, t_s: f32, initial_yaw_rad: f32) -> ScheduledPose {
+    /// Everything about the schedule at `t_s` seconds from the scenario start for `body`, starting from
+    /// the facing `initial_yaw_rad` (radians counter-clockwise from world +x).
+    pub fn at(&self, body: &BodyModel, t_s: f64, initial_yaw_rad: f32) -> ScheduledPose {
         let i = self.step_at(t_s);
         let since = (t_s - self.steps[i].start_s).max(0.0);
         let (kind, into_s) = self.performed(i, since);
         let target = posture_pose(body, kind, into_s);
         let yaw = self.facing_after(i, initial_yaw_rad);
-        if i == 0 || since >= self.transition_s {
+        let transition_s = f64::from(self.transition_s);
+        if i == 0 || since >= transition_s {
             return ScheduledPose {
                 kind,
                 into_s,
@@ -435,7 +444,8 @@ impl PostureSchedule {
         let (prev_kind, prev_into) =
             self.performed(i - 1, self.steps[i].start_s - self.steps[i - 1].start_s);
         let from = posture_pose(body, prev_kind, prev_into);
-        let x = since / self.transition_s;
+        // Within the transition `since` is under a few seconds, so the blend weight is exact in f32.
+        let x = (since / transition_s) as f32;
         let w = x * x * (3.0 - 2.0 * x);
         let prev_yaw = self.facing_after(i - 1, initial_yaw_rad);
         let turn = wrap_angle(yaw - prev_yaw);
@@ -502,7 +512,7 @@ mod tests {
             period_s: 4.0,
             asymmetry: 0.0,
         };
-        for t in [0.0f32, 0.5, 1.0, 2.0, 3.0] {
+        for t in [0.0f64, 0.5, 1.0, 2.0, 3.0] {
             let commanded = elbow.exercise_angle_deg(t).unwrap();
             let angles = joint_angles_deg(&b.pose_skeleton(&posture_pose(&b, elbow, t)).joints);
             // Seed 000's elbow angle is 180° with the arm straight.
@@ -537,12 +547,12 @@ mod tests {
                 period_s: 4.0,
                 asymmetry: 0.0,
             };
-            let z = |t: f32| {
+            let z = |t: f64| {
                 b.pose_skeleton(&posture_pose(&b, k, t)).joints[Joint::LeftElbow.index()].z
             };
             assert!(z(0.0) < z(1.0) && z(1.0) < z(2.0), "{movement:?}");
             let shoulder =
-                |t: f32| joint_angles_deg(&b.pose_skeleton(&posture_pose(&b, k, t)).joints)[0];
+                |t: f64| joint_angles_deg(&b.pose_skeleton(&posture_pose(&b, k, t)).joints)[0];
             assert!(
                 shoulder(2.0) > 150.0 && shoulder(0.0) < 20.0,
                 "{movement:?}"
@@ -571,7 +581,7 @@ mod tests {
             posture_pose(&b, PostureKind::SittingChair, 1.0)
         );
         // Mid-change the pelvis is between its standing and sitting heights.
-        let z = |t: f32| s.at(&b, t, 0.0).pose.root_offset.z;
+        let z = |t: f64| s.at(&b, t, 0.0).pose.root_offset.z;
         assert!(z(2.4) < z(1.0) && z(2.4) > z(3.0));
         assert!(PostureSchedule::new(
             vec![(1.0, PostureKind::Lying), (0.5, PostureKind::Standing)],
@@ -620,5 +630,40 @@ mod tests {
         assert!((peak.kind.exercise_angle_deg(peak.into_s).unwrap() - 144.0).abs() < 1e-3);
         let right_shoulder = joint_angles_deg(&b.pose_skeleton(&peak.pose).joints)[1];
         assert!((right_shoulder - 144.0).abs() < 0.5, "{right_shoulder}");
+    }
+
+    #[test]
+    fn a_schedule_a_day_in_resolves_milliseconds() {
+        // Near 86 000 s an f32 time moves in 7.8 ms steps, above the 5 ms pose-error bound; starts and
+        // instants are f64, so 1 ms apart is 1 ms apart.
+        let b = body();
+        let exercise = PostureKind::Exercise {
+            movement: Exercise::ShoulderAbduction,
+            arms: Arms::Both,
+            range_deg: 170.0,
+            period_s: 4.0,
+            asymmetry: 0.0,
+        };
+        // A start between two f32 values: 10.9995 s before 86 000 s, three quarters into a period there
+        // (where the arms move fastest).
+        let start_s = 85_989.000_5;
+        let s = PostureSchedule::new(vec![(0.0, PostureKind::Standing), (start_s, exercise)], 0.8)
+            .unwrap();
+        assert_eq!(s.at(&b, 85_989.000, 0.0).kind, PostureKind::Standing);
+        assert_eq!(s.at(&b, 85_989.001, 0.0).kind, exercise);
+        let mut previous: Option<(f32, Pose)> = None;
+        for k in 0..10 {
+            let t_s = 86_000.0 + f64::from(k) * 0.001;
+            let p = s.at(&b, t_s, 0.0);
+            assert!((p.into_s - (t_s - start_s)).abs() < 1e-9, "{}", p.into_s);
+            let angle = p.kind.exercise_angle_deg(p.into_s).unwrap();
+            if let Some((last_angle, last_pose)) = &previous {
+                // 170° · π/4 s⁻¹ ≈ 0.134° a millisecond, lowering.
+                let step = last_angle - angle;
+                assert!((step - 0.1335).abs() < 0.01, "{t_s} s: {step}° in 1 ms");
+                assert_ne!(&p.pose, last_pose, "{t_s} s: the same pose as 1 ms before");
+            }
+            previous = Some((angle, p.pose));
+        }
     }
 }

@@ -88,8 +88,9 @@ pub enum Posture {
     Standing,
     /// Walking gait.
     Walking,
-    /// A posture of a schedule, with the time since it began, seconds.
-    Held(PostureKind, f32),
+    /// A posture of a schedule, with the time since its movement began, seconds (f64, as the schedule's
+    /// own times).
+    Held(PostureKind, f64),
 }
 
 impl Posture {
@@ -219,7 +220,7 @@ impl Person {
                     }
                     None => (*position, *yaw_rad),
                 };
-                let s = schedule.at(&self.body, seconds_from_nanos(t_nanos) as f32, yaw_rad);
+                let s = schedule.at(&self.body, seconds_from_nanos(t_nanos), yaw_rad);
                 PersonState {
                     position: position.extend(0.0),
                     yaw_rad: s.yaw_rad,

@@ -266,8 +266,8 @@ pub enum PostureName {
 pub struct PostureStepSpec {
     /// The posture.
     pub posture: PostureName,
-    /// When it starts, seconds from the scenario start.
-    pub at_s: f32,
+    /// When it starts, seconds from the scenario start (f64, as the posture schedule keeps it).
+    pub at_s: f64,
     /// Exercises: full range, degrees (default 170 for the shoulder, 140 for the elbow).
     #[serde(default)]
     pub range_deg: Option<f32>,
