@@ -8,15 +8,12 @@ use std::time::Instant;
 
 use anyhow::Context as _;
 
-use bodyscan_export::{CaptureOptions, CaptureWriter, Recorder, RecorderOptions};
-use bodyscan_sensors::{
-    CameraSensor, Capture, ImuSensor, LidarSensor, PanAim, PanSensor, ScanSettings, Scheduler,
-    Sensor,
-};
+use bodyscan_export::{CaptureWriter, Recorder, RecorderOptions};
+use bodyscan_sensors::{Capture, Scheduler};
 use bodyscan_sim::time::{seconds_from_nanos, Nanos};
 
 use crate::scenario::LoadedScenario;
-use crate::setup::{SensorSetup, Setup};
+use crate::setup::Setup;
 
 /// What a run did.
 #[derive(Debug, Default)]
@@ -61,83 +58,6 @@ pub struct TrackingScore {
     pub max_error_m: f32,
 }
 
-/// The scenario's sensors in scheduling order — LiDARs, pan scanners (each with the LiDAR its tracker
-/// uses, if any), IMUs, cameras — which breaks ties between captures that start at the same instant.
-fn sensors<'w>(setup: &'w Setup) -> anyhow::Result<Vec<Sensor<'w>>> {
-    let lidar = |sensor: &'w SensorSetup, keep_rays: bool| {
-        let settings = ScanSettings {
-            max_pose_error_nanos: setup.max_pose_error_nanos,
-            keep_rays,
-            ..ScanSettings::new(setup.seed, sensor.index)
-        };
-        LidarSensor::new(
-            &sensor.name,
-            &sensor.lidar,
-            &sensor.track,
-            &setup.world,
-            settings,
-            setup.duration,
-        )
-    };
-    let mut steering: BTreeMap<usize, &str> = BTreeMap::new();
-    for pan in &setup.pan_scanners {
-        if let Some(i) = pan.tracker_sensor {
-            if let Some(other) = steering.insert(i, &pan.name) {
-                anyhow::bail!(
-                    "sensor {} feeds the trackers of two pan scanners ({other} and {}); give each its \
-                     own tracking sensor",
-                    setup.sensors[i].name,
-                    pan.name
-                );
-            }
-        }
-    }
-    let mut out: Vec<Sensor> = setup
-        .sensors
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| !steering.contains_key(i))
-        .map(|(_, s)| Sensor::Lidar(lidar(s, false)))
-        .collect();
-    out.extend(setup.pan_scanners.iter().map(|pan| {
-        let aim = PanAim {
-            control: pan.control,
-            start_rad: pan.start_rad,
-            person: pan.person,
-            target_period_nanos: pan.target_period,
-            // A tracker needs its sensor's rays, to know the empty room's range along each.
-            tracker_lidar: pan.tracker_sensor.map(|i| lidar(&setup.sensors[i], true)),
-        };
-        Sensor::Pan(Box::new(PanSensor::new(
-            &pan.name,
-            &pan.device,
-            &pan.track,
-            &setup.world,
-            pan.settings.clone(),
-            aim,
-            setup.duration,
-        )))
-    }));
-    out.extend(setup.imus.iter().map(|imu| {
-        Sensor::Imu(Box::new(ImuSensor::new(
-            &imu.name,
-            imu.imu.clone(),
-            &setup.world,
-            setup.duration,
-        )))
-    }));
-    out.extend(setup.cameras.iter().map(|c| {
-        Sensor::Camera(CameraSensor::new(
-            &c.name,
-            &c.camera,
-            &c.track,
-            &setup.world,
-            setup.duration,
-        ))
-    }));
-    Ok(out)
-}
-
 /// Runs the scenario into `output`; `stop` (set by Ctrl-C) ends it after the current capture with a
 /// finished file. On an error nothing is left at `output` (the recorder removes its `.partial`).
 pub fn run(
@@ -160,23 +80,8 @@ pub fn run(
         env!("CARGO_PKG_VERSION").to_string(),
     );
     recorder.write_metadata("bodyscan.scenario", meta)?;
-    let options = CaptureOptions {
-        // `/scene` follows the first LiDAR's sweeps.
-        scene_sensor: setup
-            .sensors
-            .first()
-            .filter(|_| setup.scene)
-            .map(|s| s.name.clone()),
-        camera_streams: setup
-            .cameras
-            .iter()
-            .map(|c| (c.name.clone(), c.streams.clone()))
-            .collect(),
-        camera_files: setup.camera_files,
-    };
-    let mut writer = CaptureWriter::new(recorder, &setup.world, options)?;
-
-    let mut scheduler = Scheduler::new(&setup.world, sensors(setup)?);
+    let mut writer = CaptureWriter::new(recorder, &setup.world, setup.capture_options())?;
+    let mut scheduler = Scheduler::new(&setup.world, setup.sensors());
     let bar = progress_bar(
         progress,
         scheduler.progress_units(),

@@ -4,6 +4,7 @@
 //! registers every frame id and topic in one [`Names`] registry.
 
 mod sensors;
+mod wiring;
 
 use std::path::PathBuf;
 use std::sync::Arc;

@@ -219,6 +219,22 @@ impl Resolver<'_> {
                     None
                 }
                 (PanTargetName::Tracker, Some(name)) => {
+                    // The tracking LiDAR is part of the device it steers (one composite sensor).
+                    let earlier = s.pan_scanners[..i].iter().position(|o| {
+                        o.pan.target == PanTargetName::Tracker
+                            && o.pan.tracker_sensor.as_ref() == Some(name)
+                    });
+                    if let Some(k) = earlier {
+                        pr.push(
+                            tracker_key.clone(),
+                            format!(
+                                "`{name}` already feeds the tracker of pan scanner `{}` \
+                                 (pan_scanners[{k}].pan.tracker_sensor)",
+                                s.pan_scanners[k].name
+                            ),
+                            "give each pan scanner its own planar tracking sensor",
+                        );
+                    }
                     match s.sensors.iter().position(|o| &o.name == name) {
                         None => pr.push(
                             tracker_key,
