@@ -725,6 +725,17 @@ fn bad_pan_scanners_are_rejected_with_the_key_and_the_fix() {
         &[],
         &["pan_scanners[0].pan.tracker_sensor", "not a planar"],
     );
+    // The tracking LiDAR is part of the device it steers: one LiDAR cannot feed two trackers.
+    let second = "\n[[pan_scanners]]\nname = \"pan_b\"\nposition_m = [0.5, 0.0, 1.1]\n\
+        pan = { control = \"swing\", target = \"tracker\", tracker_sensor = \"utm_track\", person = 1 }\n";
+    rejects(
+        &format!("{base}{second}"),
+        &[],
+        &[
+            "pan_scanners[1].pan.tracker_sensor",
+            "already feeds the tracker of pan scanner `pan_utm`",
+        ],
+    );
 }
 
 #[test]
