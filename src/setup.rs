@@ -378,13 +378,13 @@ impl Resolver<'_> {
                 p.range(path.key("size_m").index(k), *v, 0.01, 100.0, " m");
             }
             p.finite(path.key("position_m"), &b.position_m);
-            p.finite(path.key("yaw_deg"), &[b.yaw_deg]);
+            p.yaw(path.key("yaw_deg"), b.yaw_deg);
             p.range(path.key("reflectance"), b.reflectance, 0.0, 1.0, "");
         }
         for (i, prop) in e.props.iter().enumerate() {
             let path = env.key("props").index(i);
             p.finite(path.key("position_m"), &prop.position_m);
-            p.finite(path.key("yaw_deg"), &[prop.yaw_deg]);
+            p.yaw(path.key("yaw_deg"), prop.yaw_deg);
             p.range(path.key("scale"), prop.scale, 1e-4, 1e4, "");
             p.range(path.key("reflectance"), prop.reflectance, 0.0, 1.0, "");
         }
@@ -453,7 +453,7 @@ impl Resolver<'_> {
         let key = root("platform");
         self.problems
             .finite(key.key("position_m"), &spec.position_m);
-        self.problems.finite(key.key("yaw_deg"), &[spec.yaw_deg]);
+        self.problems.yaw(key.key("yaw_deg"), spec.yaw_deg);
         let path = spec
             .path
             .as_ref()
@@ -534,7 +534,7 @@ impl Resolver<'_> {
             1.0,
             "",
         );
-        pr.finite(path.key("yaw_deg"), &[p.yaw_deg]);
+        pr.yaw(path.key("yaw_deg"), p.yaw_deg);
         for (k, step) in p.postures.iter().enumerate() {
             let at = path.key("postures").index(k);
             pr.range(at.key("at_s"), step.at_s, 0.0, 86_400.0, " s");
@@ -550,7 +550,7 @@ impl Resolver<'_> {
             }
             pr.range(at.key("period_s"), step.period_s, 0.2, 600.0, " s");
             if let Some(y) = step.yaw_deg {
-                pr.range(at.key("yaw_deg"), y, -720.0, 720.0, "°");
+                pr.yaw(at.key("yaw_deg"), y);
             }
         }
         pr.range(path.key("transition_s"), p.transition_s, 0.0, 10.0, " s");

@@ -381,6 +381,29 @@ fn paths_without_length_are_located_errors_not_panics() {
 }
 
 #[test]
+fn non_finite_or_huge_headings_are_located_errors() {
+    // A NaN box heading used to panic inside the BVH builder; NaN / inf / 1e12 headings of people and the
+    // platform used to pass and fail only while writing, with no key.
+    let scene = "duration_s = 0.2\n\
+        [[sensors]]\nname = \"v\"\nprofile = \"velodyne_vlp16\"\nposition_m = [0, 0, 1]\n\
+        [[environment.boxes]]\nsize_m = [0.5, 0.5, 0.5]\nposition_m = [1, 1]\nyaw_deg = nan\n\
+        [[people]]\nsex = \"female\"\nposition_m = [2, 0]\nyaw_deg = 1e12\n\
+        [[people]]\nsex = \"male\"\nposition_m = [3, 0]\nyaw_deg = -inf\n\
+        [platform]\nyaw_deg = inf\n";
+    rejects(
+        scene,
+        &[],
+        &[
+            "4 problems",
+            "bad.toml:9:1: `environment.boxes[0].yaw_deg`: NaN is out of range: use -720 to 720°",
+            "`people[0].yaw_deg`: 1000000000000 is out of range",
+            "`people[1].yaw_deg`: -inf is out of range",
+            "`platform.yaw_deg`: inf is out of range",
+        ],
+    );
+}
+
+#[test]
 fn derived_frame_names_that_clash_are_one_problem_naming_both_keys() {
     // A camera named like another camera's optical frame.
     let camera = |name: &str| {

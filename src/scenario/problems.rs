@@ -70,6 +70,11 @@ impl Problems {
         ok
     }
 
+    /// A heading, degrees: finite and within ±720° (two turns either way, as a posture's turn).
+    pub fn yaw(&mut self, path: KeyPath, yaw_deg: f32) -> bool {
+        self.range(path, yaw_deg, -720.0, 720.0, "°")
+    }
+
     /// Coordinates must be finite and within ±100 km.
     pub fn finite(&mut self, path: KeyPath, values: &[f32]) -> bool {
         let ok = values.iter().all(|v| v.is_finite() && v.abs() <= 1e5);

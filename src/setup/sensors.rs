@@ -158,7 +158,7 @@ impl Resolver<'_> {
             );
             let pr = &mut self.problems;
             pr.finite(path.key("position_m"), &spec.position_m);
-            pr.finite(path.key("yaw_deg"), &[spec.yaw_deg]);
+            pr.yaw(path.key("yaw_deg"), spec.yaw_deg);
             pr.finite(pan_key.key("angle_deg"), &[pan.angle_deg]);
             let settings = PanScannerSettings {
                 noise: spec.noise,
