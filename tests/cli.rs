@@ -404,6 +404,48 @@ fn non_finite_or_huge_headings_are_located_errors() {
 }
 
 #[test]
+fn errors_name_the_override_that_stands_the_bad_byte_and_each_cause_once() {
+    // Of two --set for one key, the last is the value that stands and the one to blame.
+    let quickstart = repo().join("scenes/quickstart.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("q.mcap");
+    let o = run_scenario(
+        &quickstart,
+        &out,
+        &["--set", "duration_s=1", "--set", "duration_s=nan"],
+        None,
+    );
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--set duration_s=nan: `duration_s`"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !stderr(&o).contains("--set duration_s=1:"),
+        "{}",
+        stderr(&o)
+    );
+    // A scenario that is not UTF-8: the line and column of the first bad byte, and no hint about paths.
+    let bad = dir.path().join("latin1.toml");
+    std::fs::write(&bad, b"duration_s = 1.0\n# caf\xe9\n").unwrap();
+    let o = run_scenario(&bad, &out, &[], None);
+    let err = stderr(&o);
+    assert!(
+        err.contains("latin1.toml:2:6: byte 0xe9 is not UTF-8 text"),
+        "{err}"
+    );
+    assert!(!err.contains("scenarios live in"), "{err}");
+    // An OS error is printed once, not once per layer that quotes it.
+    let o = run(
+        &["inspect", dir.path().join("none.mcap").to_str().unwrap()],
+        None,
+    );
+    let err = stderr(&o);
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+}
+
+#[test]
 fn derived_frame_names_that_clash_are_one_problem_naming_both_keys() {
     // A camera named like another camera's optical frame.
     let camera = |name: &str| {

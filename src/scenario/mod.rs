@@ -125,7 +125,8 @@ fn render(
     overrides: &[Override],
     p: &Problem,
 ) -> String {
-    if let Some(o) = overrides.iter().find(|o| p.path.starts_with(&o.path)) {
+    // The last override of a key is the one whose value stands.
+    if let Some(o) = overrides.iter().rev().find(|o| p.path.starts_with(&o.path)) {
         return format!("--set {}: `{}`: {p}", o.text, p.path);
     }
     let (line, col) = original
@@ -149,9 +150,25 @@ pub fn load(
         file: file.to_path_buf(),
         lines,
     };
-    let text = std::fs::read_to_string(file).map_err(|e| {
+    let bytes = std::fs::read(file).map_err(|e| {
+        let hint = if e.kind() == std::io::ErrorKind::NotFound {
+            " (check the path; scenarios live in scenes/)"
+        } else {
+            ""
+        };
         fail(vec![format!(
-            "{}: cannot read the scenario file: {e} (check the path; scenarios live in scenes/)",
+            "{}: cannot read the scenario file: {e}{hint}",
+            file.display()
+        )])
+    })?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        let valid = e.utf8_error().valid_up_to();
+        let bad = e.as_bytes()[valid];
+        // The prefix up to the first bad byte is valid UTF-8, so it can be counted in lines and columns.
+        let prefix = String::from_utf8_lossy(&e.as_bytes()[..valid]);
+        let (line, col) = line_column(&prefix, valid);
+        fail(vec![format!(
+            "{}:{line}:{col}: byte 0x{bad:02x} is not UTF-8 text: save the scenario as UTF-8",
             file.display()
         )])
     })?;
