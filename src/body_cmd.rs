@@ -121,6 +121,8 @@ pub fn write_body_glb(path: &Path, body: &BodyModel, pose: &Pose) -> anyhow::Res
 /// What `body export` was asked for.
 pub struct ExportRequest {
     pub source: BodySource,
+    /// The skinned human to read, with `source = gltf`.
+    pub body_file: Option<PathBuf>,
     pub sex: Sex,
     pub age_years: f32,
     pub stature_m: Option<f32>,
@@ -165,7 +167,14 @@ pub fn export(factory: &BodyFactory, r: &ExportRequest) -> anyhow::Result<()> {
         stature_m,
         mass_kg: r.mass_kg.unwrap_or(means.bmi() * stature_m * stature_m),
     };
-    let undressed = factory.build(r.source, &phenotype)?;
+    let undressed = match (r.source, &r.body_file) {
+        (BodySource::Gltf, Some(file)) => factory.import(file, &phenotype)?,
+        (BodySource::Gltf, None) => anyhow::bail!(
+            "--source gltf reads a skinned human from a file: add --body-file PERSON.glb"
+        ),
+        (_, Some(_)) => anyhow::bail!("--body-file goes with --source gltf"),
+        (source, None) => factory.build(source, &phenotype)?,
+    };
     let body = r.looks.dress(&undressed);
     let pose = named_pose(&body, &r.pose)?;
     if r.bake {
@@ -187,6 +196,9 @@ pub fn export(factory: &BodyFactory, r: &ExportRequest) -> anyhow::Result<()> {
     );
     Ok(())
 }
+
+/// Most bodies one `body sample` draws (every one is held until `bodies.json` is written).
+pub const MAX_SAMPLE: usize = 100_000;
 
 /// What `body sample` was asked for.
 pub struct SampleRequest {
@@ -214,6 +226,11 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
         r.source != BodySource::Gltf,
         "--source gltf: a sample is drawn from parameters; use procedural or makehuman"
     );
+    anyhow::ensure!(
+        (1..=MAX_SAMPLE).contains(&r.count),
+        "-n {}: draw 1 to {MAX_SAMPLE} bodies (more: several runs with other --seed values)",
+        r.count
+    );
     std::fs::create_dir_all(&r.out_dir)
         .with_context(|| format!("cannot create {}", r.out_dir.display()))?;
     if r.source == BodySource::Makehuman {
@@ -223,6 +240,14 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
         Sex::Female => 0,
         Sex::Male => 1,
     };
+    // Drawn on stderr when it is a terminal (MakeHuman bodies take ~15 ms each).
+    let bar = indicatif::ProgressBar::new(r.count as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} bodies, {per_sec}, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     let entries = (0..r.count)
         .into_par_iter()
         .map(|i| -> anyhow::Result<serde_json::Value> {
@@ -286,7 +311,9 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
                 },
             }))
         })
+        .inspect(|_| bar.inc(1))
         .collect::<anyhow::Result<Vec<_>>>()?;
+    bar.finish_and_clear();
     let column = |key: &str| -> Vec<f64> {
         entries
             .iter()

@@ -97,6 +97,9 @@ enum BodyCommand {
         /// Body source.
         #[arg(long, value_enum, default_value = "makehuman")]
         source: bodies::BodySource,
+        /// With `--source gltf`: the skinned human to read (.glb / .gltf), e.g. to re-export it posed.
+        #[arg(long)]
+        body_file: Option<PathBuf>,
         /// Sex.
         #[arg(long, value_enum, default_value = "female")]
         sex: SexArg,
@@ -493,6 +496,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             match command {
                 BodyCommand::Export {
                     source,
+                    body_file,
                     sex,
                     age,
                     stature,
@@ -510,6 +514,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     &bodies::BodyFactory::new(cache_dir.as_deref()),
                     &body_cmd::ExportRequest {
                         source,
+                        body_file,
                         sex: sex.into(),
                         age_years: age,
                         stature_m: stature,

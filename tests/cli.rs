@@ -446,6 +446,89 @@ fn errors_name_the_override_that_stands_the_bad_byte_and_each_cause_once() {
 }
 
 #[test]
+fn body_commands_refuse_impossible_counts_and_export_a_gltf_body_from_its_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("sample");
+    for n in ["0", "4294967296"] {
+        let o = run(
+            &[
+                "body",
+                "sample",
+                "--sex",
+                "male",
+                "--source",
+                "procedural",
+                "-n",
+                n,
+                "--out-dir",
+            ]
+            .into_iter()
+            .chain([out_dir.to_str().unwrap()])
+            .collect::<Vec<_>>(),
+            None,
+        );
+        assert!(!o.status.success());
+        assert!(
+            stderr(&o).contains(&format!("-n {n}: draw 1 to 100000 bodies")),
+            "{}",
+            stderr(&o)
+        );
+        assert!(!stderr(&o).contains("NaN"), "{}", stderr(&o));
+        assert!(!out_dir.exists());
+    }
+    // `--source gltf` needs its file; with it, a T-pose export reads back as a body and re-exports posed.
+    let t_pose = dir.path().join("t.glb");
+    let posed = dir.path().join("posed.glb");
+    let o = run(
+        &[
+            "body",
+            "export",
+            "--source",
+            "gltf",
+            "-o",
+            posed.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("add --body-file"), "{}", stderr(&o));
+    let o = run(
+        &[
+            "body",
+            "export",
+            "--source",
+            "procedural",
+            "--pose",
+            "t_pose",
+            "--bake",
+            "-o",
+        ]
+        .into_iter()
+        .chain([t_pose.to_str().unwrap()])
+        .collect::<Vec<_>>(),
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(
+        &[
+            "body",
+            "export",
+            "--source",
+            "gltf",
+            "--body-file",
+            t_pose.to_str().unwrap(),
+        ]
+        .into_iter()
+        .chain(["--pose", "sitting_chair", "-o", posed.to_str().unwrap()])
+        .collect::<Vec<_>>(),
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (doc, ..) = gltf::import(&posed).unwrap();
+    assert_eq!(doc.skins().count(), 1);
+}
+
+#[test]
 fn derived_frame_names_that_clash_are_one_problem_naming_both_keys() {
     // A camera named like another camera's optical frame.
     let camera = |name: &str| {
