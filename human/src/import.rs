@@ -1,7 +1,8 @@
 //! A user-supplied skinned human from glTF (`.glb`/`.gltf` from Blender, MakeHuman, Mixamo…) as a
 //! [`BodyModel`].
 //!
-//! The file's first mesh with a skin is taken in its bind pose. Its joints are matched to bodyscan's
+//! The file's skinned mesh that spans the largest box (the body, not joint markers or accessories) is
+//! taken in its bind pose. Its joints are matched to bodyscan's
 //! canonical skeleton by name ([`canonical_joint_for`]: Mixamo, MakeHuman, Blender/Rigify, Unreal and
 //! bodyscan's own names); every other joint's weights go to its nearest matched ancestor. Then, as for
 //! MakeHuman bodies, the arms are turned down to hang vertically (whatever the bind pose: T, A…), the
@@ -229,9 +230,35 @@ pub fn import_gltf_body(path: &Path, sex: Sex, age_years: f32) -> Result<BodyMod
         m
     };
 
+    // A rig may skin several meshes (Mixamo's first is `Beta_Joints`, the joint markers): the body is the
+    // one whose vertices span the largest box — markers, eyes and accessories sit inside it — and of
+    // equal boxes the first.
+    let extent = |node: &gltf::Node| -> f32 {
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for prim in node.mesh().iter().flat_map(|m| m.primitives()) {
+            for p in prim.reader(get).read_positions().into_iter().flatten() {
+                let p = Vec3::from(p);
+                if p.is_finite() {
+                    lo = lo.min(p);
+                    hi = hi.max(p);
+                }
+            }
+        }
+        if lo.x <= hi.x {
+            (hi - lo).length()
+        } else {
+            0.0
+        }
+    };
     let node = doc
         .nodes()
-        .find(|n| n.mesh().is_some() && n.skin().is_some())
+        .filter(|n| n.mesh().is_some() && n.skin().is_some())
+        .map(|n| (extent(&n), n))
+        .fold(None::<(f32, gltf::Node)>, |best, (e, n)| match best {
+            Some((b, _)) if b >= e => best,
+            _ => Some((e, n)),
+        })
+        .map(|(_, n)| n)
         .ok_or_else(|| {
             cannot(
                 "no skinned mesh: bodyscan needs a mesh bound to an armature (in Blender: parent the \
@@ -501,6 +528,21 @@ pub fn import_gltf_body(path: &Path, sex: Sex, age_years: f32) -> Result<BodyMod
     } else {
         bmi_mass
     };
+    // Whatever a rig's oddities, no NaN leaves here: labels and files could not carry it.
+    let finite = body
+        .positions
+        .iter()
+        .chain(&body.rest_joints)
+        .all(|p| p.is_finite())
+        && body.normals.iter().all(|n| n.is_finite())
+        && body.phenotype.mass_kg.is_finite();
+    if !finite {
+        return Err(cannot(
+            "the skinned body's bind pose gives non-finite geometry (joints on top of each other, or \
+             zero-length bones?): check the armature's rest pose"
+                .into(),
+        ));
+    }
     if !Phenotype::STATURE_RANGE_M.contains(&stature) {
         return Err(cannot(format!(
             "the body is {stature:.2} m tall after import, outside {:?} m",
@@ -516,6 +558,150 @@ mod tests {
 
     fn names(list: &[&str]) -> Vec<String> {
         list.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// A Mixamo-like rig written to `dir`: a T-pose skeleton with Mixamo's joint names, and two meshes
+    /// skinned to it — first small joint markers at the head (as Mixamo's `Beta_Joints`), then the body,
+    /// a 0.4 × 0.3 × `stature` box standing on the floor. glTF axes (+Y up, facing +Z, left +X), metres.
+    fn write_two_mesh_rig(dir: &Path, stature: f32) -> std::path::PathBuf {
+        let joints: [(&str, [f32; 3]); 21] = [
+            ("Hips", [0.0, 0.95, 0.0]),
+            ("Spine", [0.0, 1.1, 0.0]),
+            ("Spine2", [0.0, 1.3, 0.0]),
+            ("Neck", [0.0, 1.5, 0.0]),
+            ("Head", [0.0, 1.6, 0.0]),
+            ("LeftArm", [0.18, 1.45, 0.0]),
+            ("LeftForeArm", [0.45, 1.45, 0.0]),
+            ("LeftHand", [0.7, 1.45, 0.0]),
+            ("RightArm", [-0.18, 1.45, 0.0]),
+            ("RightForeArm", [-0.45, 1.45, 0.0]),
+            ("RightHand", [-0.7, 1.45, 0.0]),
+            ("LeftUpLeg", [0.1, 0.9, 0.0]),
+            ("LeftLeg", [0.1, 0.5, 0.0]),
+            ("LeftFoot", [0.1, 0.08, 0.0]),
+            ("LeftToeBase", [0.1, 0.02, 0.12]),
+            ("RightUpLeg", [-0.1, 0.9, 0.0]),
+            ("RightLeg", [-0.1, 0.5, 0.0]),
+            ("RightFoot", [-0.1, 0.08, 0.0]),
+            ("RightToeBase", [-0.1, 0.02, 0.12]),
+            ("LeftHandMiddle1", [0.78, 1.45, 0.0]),
+            ("RightHandMiddle1", [-0.78, 1.45, 0.0]),
+        ];
+        let boxed = |lo: [f32; 3], hi: [f32; 3]| -> Vec<[f32; 3]> {
+            (0..8)
+                .map(|i| {
+                    [
+                        if i & 1 == 0 { lo[0] } else { hi[0] },
+                        if i & 2 == 0 { lo[1] } else { hi[1] },
+                        if i & 4 == 0 { lo[2] } else { hi[2] },
+                    ]
+                })
+                .collect()
+        };
+        let markers = boxed([-0.03, 1.57, -0.03], [0.03, 1.63, 0.03]);
+        let body = boxed([-0.2, 0.0, -0.15], [0.2, stature, 0.15]);
+        // The 12 outward triangles of a box whose corner i has x, y, z from bits 0, 1, 2.
+        let faces: [u16; 36] = [
+            0, 2, 1, 1, 2, 3, 4, 5, 6, 5, 7, 6, 0, 1, 4, 1, 5, 4, 2, 6, 3, 3, 6, 7, 0, 4, 2, 2, 4,
+            6, 1, 3, 5, 3, 7, 5,
+        ];
+        let mut bin: Vec<u8> = Vec::new();
+        let mut views = Vec::new();
+        let mut accessors = Vec::new();
+        let mut push = |bytes: Vec<u8>, accessor: serde_json::Value, bin: &mut Vec<u8>| {
+            while bin.len() % 4 != 0 {
+                bin.push(0);
+            }
+            views.push(serde_json::json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }));
+            bin.extend(bytes);
+            let mut a = accessor;
+            a["bufferView"] = serde_json::json!(views.len() - 1);
+            accessors.push(a);
+            accessors.len() - 1
+        };
+        let mut primitive = |corners: &[[f32; 3]], bin: &mut Vec<u8>| -> serde_json::Value {
+            let (lo, hi) = corners
+                .iter()
+                .fold(([f32::MAX; 3], [f32::MIN; 3]), |(lo, hi), c| {
+                    (
+                        [lo[0].min(c[0]), lo[1].min(c[1]), lo[2].min(c[2])],
+                        [hi[0].max(c[0]), hi[1].max(c[1]), hi[2].max(c[2])],
+                    )
+                });
+            let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+            let position = push(
+                f32s(&corners.concat()),
+                serde_json::json!({ "componentType": 5126, "count": 8, "type": "VEC3", "min": lo, "max": hi }),
+                bin,
+            );
+            let joints = push(
+                vec![0u8; 8 * 4 * 2],
+                serde_json::json!({ "componentType": 5123, "count": 8, "type": "VEC4" }),
+                bin,
+            );
+            let weights = push(
+                f32s(&[1.0, 0.0, 0.0, 0.0].repeat(8)),
+                serde_json::json!({ "componentType": 5126, "count": 8, "type": "VEC4" }),
+                bin,
+            );
+            let indices = push(
+                faces.iter().flat_map(|i| i.to_le_bytes()).collect(),
+                serde_json::json!({ "componentType": 5123, "count": 36, "type": "SCALAR" }),
+                bin,
+            );
+            serde_json::json!({
+                "attributes": { "POSITION": position, "JOINTS_0": joints, "WEIGHTS_0": weights },
+                "indices": indices
+            })
+        };
+        let marker_primitive = primitive(&markers, &mut bin);
+        let body_primitive = primitive(&body, &mut bin);
+        let mut nodes = vec![
+            serde_json::json!({ "name": "Beta_Joints", "mesh": 0, "skin": 0 }),
+            serde_json::json!({ "name": "Beta_Surface", "mesh": 1, "skin": 0 }),
+        ];
+        nodes.extend(
+            joints
+                .iter()
+                .map(|(name, t)| serde_json::json!({ "name": name, "translation": t })),
+        );
+        let doc = serde_json::json!({
+            "asset": { "version": "2.0" },
+            "scene": 0,
+            "scenes": [{ "nodes": (0..nodes.len()).collect::<Vec<_>>() }],
+            "nodes": nodes,
+            "meshes": [{ "primitives": [marker_primitive] }, { "primitives": [body_primitive] }],
+            "skins": [{ "joints": (2..2 + joints.len()).collect::<Vec<_>>() }],
+            "accessors": accessors,
+            "bufferViews": views,
+            "buffers": [{ "uri": "rig.bin", "byteLength": bin.len() }],
+        });
+        std::fs::write(dir.join("rig.bin"), &bin).unwrap();
+        let path = dir.join("rig.gltf");
+        std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+        path
+    }
+
+    #[test]
+    fn of_several_skinned_meshes_the_body_is_read_not_the_joint_markers() {
+        let dir = std::env::temp_dir().join(format!("bodyscan-rig-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = write_two_mesh_rig(&dir, 1.7);
+        let body = import_gltf_body(&path, Sex::Male, 40.0).unwrap();
+        // The 1.7 m box, not the 6 cm markers that come first in the file.
+        assert_eq!(body.positions.len(), 8);
+        assert!(
+            (body.phenotype.stature_m - 1.7).abs() < 1e-4,
+            "{}",
+            body.phenotype.stature_m
+        );
+        assert!(body
+            .positions
+            .iter()
+            .chain(&body.rest_joints)
+            .all(|p| p.is_finite()));
+        assert!(body.phenotype.mass_kg.is_finite() && body.phenotype.mass_kg > 0.0);
+        std::fs::remove_dir_all(&dir).ok();
     }
 
     #[test]
