@@ -609,7 +609,7 @@ mod tests {
         let mut views = Vec::new();
         let mut accessors = Vec::new();
         let mut push = |bytes: Vec<u8>, accessor: serde_json::Value, bin: &mut Vec<u8>| {
-            while bin.len() % 4 != 0 {
+            while !bin.len().is_multiple_of(4) {
                 bin.push(0);
             }
             views.push(serde_json::json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }));
