@@ -139,6 +139,16 @@ fn render(
     }
 }
 
+/// A parser's message on one line (toml's span several: "invalid string\nexpected `\"`").
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 /// Reads `file`, applies `overrides` (and `seed` if given), and reads the keys into a [`Scenario`]; an
 /// unknown key or a wrong type is an error here, values are checked by `setup::resolve`.
 pub fn load(
@@ -177,7 +187,7 @@ pub fn load(
         fail(vec![format!(
             "{}:{line}:{col}: not valid TOML: {}",
             file.display(),
-            e.message()
+            one_line(e.message())
         )])
     })?;
 
@@ -190,7 +200,11 @@ pub fn load(
         });
     }
     let mut doc: toml_edit::DocumentMut = text.parse().map_err(|e: toml_edit::TomlError| {
-        fail(vec![format!("{}: {}", file.display(), e.message())])
+        fail(vec![format!(
+            "{}: {}",
+            file.display(),
+            one_line(e.message())
+        )])
     })?;
     let mut problems = Vec::new();
     for o in &overrides {
