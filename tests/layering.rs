@@ -43,8 +43,8 @@ fn crates_depend_only_downwards() {
     let layers: [(&str, &[&str], &[&str]); 6] = [
         // Where data files come from: files, not bodies.
         ("assets", NONE, NONE),
-        // The human model reads a wheel it is given; its tests fetch one through assets.
-        ("human", NONE, &["bodyscan-assets"]),
+        // The human model reads a wheel it is given, checked against the one pin in assets.
+        ("human", &["bodyscan-assets"], NONE),
         // The world poses people; its MakeHuman ray test fetches the wheel through assets.
         ("sim", &["bodyscan-human"], &["bodyscan-assets"]),
         // Seed 002's pan head is steered by the hip tracker: the tracker is part of that device.

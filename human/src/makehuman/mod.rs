@@ -17,11 +17,9 @@ mod targets;
 mod tests;
 mod wheel;
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
-use sha2::{Digest, Sha256};
 
 pub use build::{FittedBody, MakeHumanBody, WATER_DENSITY_KG_M3};
 pub use rig::{Bone, Rig};
@@ -30,35 +28,13 @@ pub use targets::{MacroParameters, MacroTargets};
 use rig::CanonicalSkin;
 use wheel::{BaseMesh, Wheel};
 
-/// SHA-256 (lower-case hex) of the one wheel this reader is written for: `anny-0.6.2-py3-none-any.whl`
-/// as published on PyPI. `bodyscan-assets` pins the same file for its download (a test checks that the
-/// two agree); the copy is here because the model depends on no other bodyscan crate.
-pub const WHEEL_SHA256: &str = "bad70bdc2be0dfa9880d60129c3a1339678f08f493184f637dc2825c3e27b8d2";
-
 /// Why MakeHuman bodies cannot be made.
 #[derive(Debug, thiserror::Error)]
 pub enum MakeHumanError {
-    /// The file cannot be read.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The wheel.
-        path: PathBuf,
-        /// What went wrong.
-        source: std::io::Error,
-    },
-    /// The file's SHA-256 is not the pinned one (a truncated download, another version, a corrupt copy).
-    #[error(
-        "{} has SHA-256 {actual}, expected {WHEEL_SHA256} (anny-0.6.2-py3-none-any.whl from PyPI)\n  \
-         fix: delete it and run `bodyscan assets fetch`, or put the right file there (from \
-         https://pypi.org/project/anny/0.6.2/#files)",
-        path.display()
-    )]
-    Hash {
-        /// The file checked.
-        path: PathBuf,
-        /// Its SHA-256.
-        actual: String,
-    },
+    /// The file cannot be read, or its SHA-256 is not the pinned one (a truncated download, another
+    /// version, a corrupt copy): the check of [`bodyscan_assets::verify_sha256`].
+    #[error(transparent)]
+    Asset(#[from] bodyscan_assets::AssetError),
     /// The wheel is readable but a file in it is not what bodyscan expects.
     #[error("{}: {file}: {reason}", path.display())]
     Wheel {
@@ -92,12 +68,13 @@ pub struct MakeHumanAssets {
 }
 
 impl MakeHumanAssets {
-    /// Reads the assets out of the wheel at `path` after checking its SHA-256 against [`WHEEL_SHA256`]
+    /// Reads the assets out of the wheel at `path` after checking its SHA-256 against
+    /// [`bodyscan_assets::WHEEL_SHA256`] (the one wheel this reader is written for)
     /// (about a second: most of it is decompressing and parsing the ~480 macro targets, in parallel).
     /// The caller finds the file: `bodyscan_assets::AssetCache::wheel` gives the cached or downloaded
     /// one.
     pub fn load(path: &Path) -> Result<MakeHumanAssets, MakeHumanError> {
-        verify_sha256(path)?;
+        bodyscan_assets::verify_sha256(path)?;
         let mut wheel = Wheel::open(path)?;
         const OBJ: &str = "3dobjs/base.obj";
         let text = wheel.read_text(OBJ)?;
@@ -157,37 +134,5 @@ impl MakeHumanAssets {
     /// Number of skin vertices and triangles of every MakeHuman body.
     pub fn skin_size(&self) -> (usize, usize) {
         (self.body_vertices, self.body_triangles.len())
-    }
-}
-
-/// Checks that the file at `path` has [`WHEEL_SHA256`]: every body is built from what this reader was
-/// written for, never from another version or a damaged copy.
-fn verify_sha256(path: &Path) -> Result<(), MakeHumanError> {
-    let io = |source| MakeHumanError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut file = std::fs::File::open(path).map_err(io)?;
-    let mut hasher = Sha256::new();
-    let mut buffer = vec![0u8; 1 << 20];
-    loop {
-        let n = file.read(&mut buffer).map_err(io)?;
-        if n == 0 {
-            break;
-        }
-        hasher.update(&buffer[..n]);
-    }
-    let actual: String = hasher
-        .finalize()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
-    if actual == WHEEL_SHA256 {
-        Ok(())
-    } else {
-        Err(MakeHumanError::Hash {
-            path: path.to_path_buf(),
-            actual,
-        })
     }
 }

@@ -233,12 +233,13 @@ fn a_corrupted_wheel_is_rejected() {
     let err = MakeHumanAssets::load(&path)
         .err()
         .expect("a corrupt wheel is rejected");
-    assert!(matches!(err, MakeHumanError::Hash { .. }), "{err}");
+    assert!(
+        matches!(
+            err,
+            MakeHumanError::Asset(bodyscan_assets::AssetError::Hash { .. })
+        ),
+        "{err}"
+    );
     assert!(err.to_string().contains(&path.display().to_string()));
     std::fs::remove_dir_all(&dir).unwrap();
-}
-
-#[test]
-fn the_reader_and_the_download_pin_the_same_wheel() {
-    assert_eq!(WHEEL_SHA256, bodyscan_assets::WHEEL_SHA256);
 }
