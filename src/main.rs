@@ -6,11 +6,10 @@ mod body_cmd;
 mod run;
 mod scenario;
 mod setup;
+mod signals;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
@@ -243,6 +242,8 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             quiet,
             cache_dir,
         } => {
+            // First of all: a signal during set-up must stop the process, not be swallowed.
+            let stop = signals::Stop::install()?;
             let overrides = set
                 .iter()
                 .map(|s| scenario::Override::parse(s))
@@ -264,6 +265,17 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             };
             let factory = bodies::BodyFactory::new(cache_dir.as_deref());
             let (loaded, setup) = resolve(&scenario, &overrides, seed, &factory)?;
+            let not_started = |signal: i32| {
+                eprintln!(
+                    "bodyscan: {} before the run started: {} was not written",
+                    signals::signal_name(signal),
+                    output.display()
+                );
+                ExitCode::from(signals::exit_status(signal))
+            };
+            if let Err(signal) = stop.begin_writing() {
+                return Ok(not_started(signal));
+            }
             if let Some((t, path)) = &dump_world {
                 let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
                 bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
@@ -273,13 +285,11 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     mesh.triangle_count()
                 );
             }
-            let stop = Arc::new(AtomicBool::new(false));
-            {
-                let stop = Arc::clone(&stop);
-                ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-                    .context("cannot install the Ctrl-C handler")?;
+            if let Some(signal) = stop.signal() {
+                return Ok(not_started(signal));
             }
-            let report = run::run(&loaded, &setup, &output, &stop, !quiet)?;
+            let report = run::run(&loaded, &setup, &output, &stop.requested, !quiet)?;
+            let stopped_by = stop.signal().filter(|_| report.interrupted);
             println!(
                 "{}: {} sweeps, {} camera frames, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
                 output.display(),
@@ -293,10 +303,12 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 report.wall_s,
                 report.rays as f64 / report.wall_s.max(1e-9) / 1e6,
                 report.bytes as f64 / 1e6,
-                if report.interrupted {
-                    " — interrupted by Ctrl-C: the file holds the sweeps done so far"
-                } else {
-                    ""
+                match stopped_by {
+                    Some(signal) => format!(
+                        " — stopped by {}: the file is finished and holds the captures done so far",
+                        signals::signal_name(signal)
+                    ),
+                    None => String::new(),
                 }
             );
             for ((scanner, posture), (by_path, lines)) in &report.pan_points {
@@ -326,10 +338,9 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     score.max_error_m
                 );
             }
-            Ok(if report.interrupted {
-                ExitCode::from(130)
-            } else {
-                ExitCode::SUCCESS
+            Ok(match stopped_by {
+                Some(signal) => ExitCode::from(signals::exit_status(signal)),
+                None => ExitCode::SUCCESS,
             })
         }
         Command::Profiles => {

@@ -28,7 +28,7 @@ pub struct RunReport {
     pub person_points: u64,
     /// Wall time of the casting loop, seconds.
     pub wall_s: f64,
-    /// Whether Ctrl-C stopped it early.
+    /// Whether a signal (SIGINT, SIGTERM, SIGHUP) stopped it early.
     pub interrupted: bool,
     /// Bytes written.
     pub bytes: u64,
@@ -58,7 +58,7 @@ pub struct TrackingScore {
     pub max_error_m: f32,
 }
 
-/// Runs the scenario into `output`; `stop` (set by Ctrl-C) ends it after the current capture with a
+/// Runs the scenario into `output`; `stop` (set by SIGINT, SIGTERM or SIGHUP) ends it after the current capture with a
 /// finished file. On an error nothing is left at `output` (the recorder removes its `.partial`).
 pub fn run(
     loaded: &LoadedScenario,

@@ -470,17 +470,20 @@ fn dump_world_writes_the_posed_world_as_gltf() {
     assert!((1.5..3.5).contains(&top), "top {top}");
 }
 
+/// Sends `signal` (`INT`, `TERM`, `KILL`…) to a child with `kill`.
 #[cfg(unix)]
-#[test]
-fn ctrl_c_leaves_a_finished_readable_file() {
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = write(
-        dir.path(),
-        "long.toml",
-        &SMALL.replace("duration_s = 0.3", "duration_s = 60.0"),
-    );
-    let out = dir.path().join("long.mcap");
-    let mut child = bodyscan()
+fn send_signal(child: &std::process::Child, signal: &str) {
+    let sent = Command::new("kill")
+        .args([&format!("-{signal}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+}
+
+/// `bodyscan run SCENARIO -o OUT --quiet EXTRA...` in the background, stdout captured.
+#[cfg(unix)]
+fn spawn_run(scenario: &Path, out: &Path, extra: &[&str]) -> std::process::Child {
+    bodyscan()
         .args([
             "run",
             scenario.to_str().unwrap(),
@@ -488,24 +491,78 @@ fn ctrl_c_leaves_a_finished_readable_file() {
             out.to_str().unwrap(),
             "--quiet",
         ])
-        .stdout(std::process::Stdio::null())
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
         .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(2500));
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130));
-    let counts = topic_counts(&out);
-    let sweeps = counts["/sensors/front/points"];
-    assert!((1..600).contains(&sweeps), "{sweeps} sweeps");
-    assert_eq!(counts["/labels/people"], sweeps);
-    // The summary is there: the file was finished, not cut.
-    let bytes = std::fs::read(&out).unwrap();
-    assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+        .unwrap()
+}
+
+#[cfg(unix)]
+#[test]
+fn sigint_and_sigterm_leave_a_finished_readable_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(
+        dir.path(),
+        "long.toml",
+        &SMALL.replace("duration_s = 0.3", "duration_s = 60.0"),
+    );
+    for (signal, status, name) in [("INT", 130, "SIGINT"), ("TERM", 143, "SIGTERM")] {
+        let out = dir.path().join(format!("long_{signal}.mcap"));
+        let child = spawn_run(&scenario, &out, &[]);
+        std::thread::sleep(std::time::Duration::from_millis(2500));
+        send_signal(&child, signal);
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(status), "{}", stderr(&o));
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(stdout.contains(&format!("stopped by {name}")), "{stdout}");
+        let counts = topic_counts(&out);
+        let sweeps = counts["/sensors/front/points"];
+        assert!((1..600).contains(&sweeps), "{sweeps} sweeps");
+        assert_eq!(counts["/labels/people"], sweeps);
+        // The summary is there: the file was finished, not cut.
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+        assert!(!dir
+            .path()
+            .join(format!("long_{signal}.mcap.partial"))
+            .exists());
+        let inspected = bodyscan()
+            .args(["inspect", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(inspected.status.success(), "{}", stderr(&inspected));
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn a_signal_during_set_up_stops_at_once_and_leaves_nothing() {
+    // 40 MakeHuman bodies take seconds to build: the signals come while they are built.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenes/makehuman_room.toml");
+    let extra = ["--set", "duration_s=10", "--set", "crowd.count=40"];
+    for (signal, status, name) in [("INT", 130, "SIGINT"), ("TERM", 143, "SIGTERM")] {
+        let out = dir.path().join("w.mcap");
+        let child = spawn_run(&scenario, &out, &extra);
+        std::thread::sleep(std::time::Duration::from_millis(400));
+        let sent = std::time::Instant::now();
+        send_signal(&child, signal);
+        let o = child.wait_with_output().unwrap();
+        assert!(
+            sent.elapsed().as_secs_f64() < 1.0,
+            "took {:?}",
+            sent.elapsed()
+        );
+        assert_eq!(o.status.code(), Some(status), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains(name) && err.contains("set-up") && err.contains("nothing was written"),
+            "{err}"
+        );
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert!(left.is_empty(), "{left:?}");
+    }
 }
 
 #[test]
