@@ -244,6 +244,8 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         } => {
             // First of all: a signal during set-up must stop the process, not be swallowed.
             let stop = signals::Stop::install()?;
+            // A path that cannot be written is an error now, not after the set-up.
+            bodyscan_export::resolve_output(&output)?;
             let overrides = set
                 .iter()
                 .map(|s| scenario::Override::parse(s))
@@ -259,7 +261,15 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                         .with_context(|| {
                             format!("--dump-world: `{t}` is not a time in seconds ≥ 0")
                         })?;
-                    Some((t, PathBuf::from(path)))
+                    let path = PathBuf::from(path);
+                    if bodyscan_export::same_output(&path, &output) {
+                        anyhow::bail!(
+                            "--dump-world {} is the same file as -o {}: give the world dump its own path, e.g. world.glb",
+                            path.display(),
+                            output.display()
+                        );
+                    }
+                    Some((t, path))
                 }
                 _ => anyhow::bail!("--dump-world takes a time in seconds and a .glb path"),
             };
@@ -288,9 +298,19 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             if let Some(signal) = stop.signal() {
                 return Ok(not_started(signal));
             }
+            // With -o /dev/stdout the summary must not end up in the MCAP stream.
+            let summary_to_stderr = cfg!(unix)
+                && bodyscan_export::same_output(&output, std::path::Path::new("/dev/stdout"));
+            let say = |line: String| {
+                if summary_to_stderr {
+                    eprintln!("{line}");
+                } else {
+                    println!("{line}");
+                }
+            };
             let report = run::run(&loaded, &setup, &output, &stop.requested, !quiet)?;
             let stopped_by = stop.signal().filter(|_| report.interrupted);
-            println!(
+            say(format!(
                 "{}: {} sweeps, {} camera frames, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
                 output.display(),
                 report.sweeps,
@@ -310,11 +330,11 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     ),
                     None => String::new(),
                 }
-            );
+            ));
             for ((scanner, posture), (by_path, lines)) in &report.pan_points {
                 let direct = by_path.first().copied().unwrap_or(0);
                 let all: u64 = by_path.iter().sum();
-                println!(
+                say(format!(
                     "{scanner}: {posture}: {lines} scan lines, {all} points on people ({direct} direct{}); with/without mirrors {}",
                     by_path
                         .iter()
@@ -327,16 +347,16 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     } else {
                         "n/a".to_string()
                     }
-                );
+                ));
             }
             for (scanner, score) in &report.tracking {
-                println!(
+                say(format!(
                     "{scanner}: tracker found the person in {} of {} scans; error from the true position mean {:.3} m, max {:.3} m",
                     score.found,
                     score.scans,
                     score.sum_error_m / score.found.max(1) as f64,
                     score.max_error_m
-                );
+                ));
             }
             Ok(match stopped_by {
                 Some(signal) => ExitCode::from(signals::exit_status(signal)),

@@ -565,6 +565,114 @@ fn a_signal_during_set_up_stops_at_once_and_leaves_nothing() {
     }
 }
 
+#[cfg(unix)]
+#[test]
+fn character_devices_and_fifos_are_written_through_and_links_followed() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+
+    // /dev/null stays a character device; no /dev/null.partial.
+    let o = run_scenario(&scenario, Path::new("/dev/null"), &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta = std::fs::symlink_metadata("/dev/null").unwrap();
+    assert!(meta.file_type().is_char_device());
+    assert!(!Path::new("/dev/null.partial").exists());
+
+    // So does a pipe on stdout: the MCAP alone, the run's summary on stderr.
+    let o = run_scenario(&scenario, Path::new("/dev/stdout"), &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(mcap::Summary::read(&o.stdout).unwrap().is_some());
+    assert!(stderr(&o).contains("3 sweeps"), "{}", stderr(&o));
+
+    // A FIFO gets the whole, finished MCAP, read by another thread as it is written.
+    let fifo = dir.path().join("pipe.mcap");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read(fifo).unwrap())
+    };
+    let o = run_scenario(&scenario, &fifo, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = reader.join().unwrap();
+    assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+    let sweeps = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/sensors/front/points")
+        .count();
+    assert_eq!(sweeps, 3);
+    assert!(std::fs::symlink_metadata(&fifo)
+        .unwrap()
+        .file_type()
+        .is_fifo());
+    assert!(!dir.path().join("pipe.mcap.partial").exists());
+
+    // A symbolic link stays a link; its target (in another folder) is written.
+    let real = dir.path().join("real");
+    std::fs::create_dir(&real).unwrap();
+    let link = dir.path().join("link.mcap");
+    std::os::unix::fs::symlink("real/target.mcap", &link).unwrap();
+    let o = run_scenario(&scenario, &link, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert_eq!(
+        topic_counts(&real.join("target.mcap"))["/sensors/front/points"],
+        3
+    );
+    assert!(!real.join("target.mcap.partial").exists());
+}
+
+#[test]
+fn unwritable_output_paths_are_refused_with_the_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let folder = dir.path().join("folder");
+    std::fs::create_dir(&folder).unwrap();
+    let missing = dir.path().join("no_such_folder/out.mcap");
+    let glb = dir.path().join("out.mcap");
+    for (out, extra, needles) in [
+        (&folder, vec![], vec!["is a folder", "run.mcap"]),
+        (&missing, vec![], vec!["does not exist", "mkdir -p"]),
+        (
+            &glb,
+            vec!["--dump-world", "0.1", glb.to_str().unwrap()],
+            vec!["--dump-world", "same file as -o"],
+        ),
+    ] {
+        let o = run_scenario(&scenario, out, &extra, None);
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains(out.to_str().unwrap()), "{err}");
+        for n in needles {
+            assert!(err.contains(n), "{n}: {err}");
+        }
+    }
+    // The same dump path through a link to the output is the same file too.
+    #[cfg(unix)]
+    {
+        let link = dir.path().join("alias.glb");
+        std::os::unix::fs::symlink("out.mcap", &link).unwrap();
+        let o = run_scenario(
+            &scenario,
+            &glb,
+            &["--dump-world", "0.1", link.to_str().unwrap()],
+            None,
+        );
+        assert!(stderr(&o).contains("same file as -o"), "{}", stderr(&o));
+    }
+    let mut left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["alias.glb", "folder", "small.toml"]);
+    assert_eq!(std::fs::read_dir(&folder).unwrap().count(), 0);
+}
+
 #[test]
 fn profiles_lists_the_built_in_sensors() {
     let o = run(&["profiles"], None);

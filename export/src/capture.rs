@@ -72,7 +72,10 @@ impl<'w> CaptureWriter<'w> {
             .map_or_else(|| "run".to_string(), |s| s.to_string_lossy().into_owned());
         let folder = output.parent().unwrap_or(Path::new(""));
         let frames_rel = format!("{stem}_frames");
-        let has_cameras = !options.camera_streams.is_empty();
+        // Files beside a stream output (`/dev/null.coco.json`) would land in /dev or beside a FIFO:
+        // a stream gets the MCAP only.
+        let has_cameras =
+            !options.camera_streams.is_empty() && recorder.output_kind() == crate::OutputKind::File;
         let frames_dir = (options.camera_files && has_cameras).then(|| folder.join(&frames_rel));
         if let Some(dir) = &frames_dir {
             for camera in options.camera_streams.keys() {

@@ -47,6 +47,15 @@ pub enum ExportError {
         /// Which part of the summary is missing.
         detail: &'static str,
     },
+    /// The output path cannot be written safely (a folder, a missing folder, a block device…); `reason` says
+    /// why and what to do instead. Nothing was written.
+    #[error("cannot write {}: {reason}", path.display())]
+    Output {
+        /// The output path as given.
+        path: PathBuf,
+        /// What is wrong and the fix.
+        reason: String,
+    },
     /// Serialising labels to JSON failed.
     #[error("could not encode JSON for {}: {source}", path.display())]
     Json {

@@ -37,6 +37,7 @@ pub mod image;
 mod imu;
 mod inspect;
 pub mod labels;
+mod output;
 mod pan;
 mod recorder;
 mod skinned;
@@ -52,6 +53,7 @@ pub use glb::{world_to_gltf, write_glb};
 pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};
 pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
+pub use output::{resolve_output, same_output, OutputKind, OutputTarget};
 pub use pan::{
     scan_line_labels_json_schema, ScanLineLabels, ScanLinePerson, PAN_POINT_FIELDS,
     PAN_POINT_STRIDE_BYTES, SCAN_LINE_LABELS_SCHEMA_NAME,

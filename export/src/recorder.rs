@@ -43,6 +43,7 @@ use crate::labels::{
     people_labels_json_schema, PeopleLabels, PEOPLE_LABELS_SCHEMA_NAME,
     PEOPLE_LABELS_SCHEMA_VERSION,
 };
+use crate::output::{resolve_output, OutputKind, OutputTarget};
 use crate::ExportError;
 
 /// Topic of the transform tree.
@@ -155,6 +156,9 @@ fn lock(slot: &IoErrorSlot) -> MutexGuard<'_, Option<(io::ErrorKind, String)>> {
 struct TrackedFile {
     inner: BufWriter<File>,
     error: IoErrorSlot,
+    /// For a stream (a FIFO, a character device): the bytes written so far, the only position the
+    /// MCAP writer asks for when it does not seek.
+    stream_position: Option<u64>,
 }
 
 impl TrackedFile {
@@ -172,6 +176,9 @@ impl TrackedFile {
 impl Write for TrackedFile {
     fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
         let r = self.inner.write(buf);
+        if let (Some(position), Ok(n)) = (self.stream_position.as_mut(), &r) {
+            *position += *n as u64;
+        }
         self.note(r)
     }
     fn flush(&mut self) -> io::Result<()> {
@@ -182,7 +189,14 @@ impl Write for TrackedFile {
 
 impl Seek for TrackedFile {
     fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
-        let r = self.inner.seek(pos);
+        let r = match (self.stream_position, pos) {
+            (None, _) => self.inner.seek(pos),
+            (Some(position), SeekFrom::Current(0)) => Ok(position),
+            (Some(_), _) => Err(io::Error::new(
+                io::ErrorKind::Unsupported,
+                "cannot seek in a stream output",
+            )),
+        };
         self.note(r)
     }
 }
@@ -213,7 +227,9 @@ impl Seek for TrackedFile {
 /// ```
 pub struct Recorder {
     path: PathBuf,
+    /// The file written: `<target>.partial` renamed to the target at finish, or a stream written through.
     partial_path: PartialFile,
+    kind: OutputKind,
     writer: McapWriterHandle<TrackedFile>,
     io_error: IoErrorSlot,
     tf: Channel<FrameTransforms>,
@@ -280,6 +296,11 @@ fn partial_path_of(path: &Path) -> Result<PathBuf, ExportError> {
     let mut partial = name.to_os_string();
     partial.push(".partial");
     Ok(path.with_file_name(partial))
+}
+
+/// The final path of `<target>.partial`.
+fn partial_path_target(partial: &Path) -> PathBuf {
+    partial.with_extension("")
 }
 
 /// A time in nanoseconds as a foxglove timestamp (u32 seconds: good until the year 2106).
@@ -396,14 +417,45 @@ impl Recorder {
     /// always complete; a recorder dropped without finishing (an error on the way) removes its
     /// `.partial`. A stale `.partial` from an earlier crash is overwritten; an existing
     /// `path` is replaced only at finish.
+    ///
+    /// A symbolic link at `path` is followed: its target is written (atomically) and the link stays. A
+    /// character device or FIFO is written straight through (no `.partial`, no rename, no seeking); a
+    /// folder, a missing folder or another special file is refused ([`resolve_output`]).
     pub fn create(path: &Path, options: &RecorderOptions) -> Result<Recorder, ExportError> {
-        let partial_path = partial_path_of(path)?;
-        let file =
-            File::create(&partial_path).map_err(|e| ExportError::io(&partial_path, "create", e))?;
+        let OutputTarget { target, kind } = resolve_output(path)?;
+        let (file, partial_path) = match kind {
+            OutputKind::File => {
+                let partial_path = partial_path_of(&target)?;
+                let file = File::create(&partial_path)
+                    .map_err(|e| ExportError::io(&partial_path, "create", e))?;
+                (
+                    file,
+                    PartialFile {
+                        path: partial_path,
+                        keep: false,
+                    },
+                )
+            }
+            OutputKind::Stream => {
+                // Opening a FIFO for writing waits for its reader, as any writer to it does.
+                let file = std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(&target)
+                    .map_err(|e| ExportError::io(&target, "open", e))?;
+                (
+                    file,
+                    PartialFile {
+                        path: target,
+                        keep: true,
+                    },
+                )
+            }
+        };
         let io_error = IoErrorSlot::default();
         let tracked = TrackedFile {
             inner: BufWriter::new(file),
             error: io_error.clone(),
+            stream_position: (kind == OutputKind::Stream).then_some(0),
         };
 
         let mut mcap_options = McapWriteOptions::new()
@@ -412,7 +464,9 @@ impl Recorder {
                     .chunk_size_bytes
                     .unwrap_or(McapWriteOptions::DEFAULT_CHUNK_SIZE),
             ))
-            .compression_threads(options.compression_threads);
+            .compression_threads(options.compression_threads)
+            // A stream cannot seek back to patch chunk headers: chunks are buffered in memory instead.
+            .disable_seeking(kind == OutputKind::Stream);
         mcap_options = match options.compression {
             ChunkCompression::Zstd { level } => mcap_options
                 .compression(Some(McapCompression::Zstd))
@@ -450,10 +504,8 @@ impl Recorder {
 
         Ok(Recorder {
             path: path.to_path_buf(),
-            partial_path: PartialFile {
-                path: partial_path,
-                keep: false,
-            },
+            partial_path,
+            kind,
             writer,
             io_error,
             tf,
@@ -473,6 +525,11 @@ impl Recorder {
     /// The final path of the recording (it exists only after [`Recorder::finish`]).
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Whether the recording goes to a regular file or straight into a stream (a FIFO, a device).
+    pub fn output_kind(&self) -> OutputKind {
+        self.kind
     }
 
     /// Messages written so far, per topic.
@@ -827,6 +884,7 @@ impl Recorder {
         let Recorder {
             path,
             mut partial_path,
+            kind,
             writer,
             io_error,
             counts,
@@ -843,10 +901,21 @@ impl Recorder {
                 io::Error::new(*kind, msg.clone()),
             ));
         }
+        let stream_bytes = tracked.stream_position;
         let file = tracked
             .inner
             .into_inner()
             .map_err(|e| ExportError::io(&*partial_path, "flush", e.into_error()))?;
+        let total_messages = counts.values().sum();
+        if let (OutputKind::Stream, Some(bytes)) = (kind, stream_bytes) {
+            // Written through: nothing to sync (a FIFO or /dev/null cannot) or rename.
+            return Ok(RecordingSummary {
+                path,
+                bytes,
+                messages_per_topic: counts,
+                total_messages,
+            });
+        }
         // Durable before the rename: a file at `path` must be complete even after a power cut.
         file.sync_all()
             .map_err(|e| ExportError::io(&*partial_path, "sync", e))?;
@@ -855,9 +924,11 @@ impl Recorder {
             .map_err(|e| ExportError::io(&*partial_path, "stat", e))?
             .len();
         drop(file);
-        std::fs::rename(&*partial_path, &path).map_err(|e| ExportError::io(&path, "rename", e))?;
+        // The target: `path` itself, or the file a symbolic link at `path` leads to (the link stays).
+        let target = partial_path_target(&partial_path);
+        std::fs::rename(&*partial_path, &target)
+            .map_err(|e| ExportError::io(&target, "rename", e))?;
         partial_path.keep();
-        let total_messages = counts.values().sum();
         Ok(RecordingSummary {
             path,
             bytes,
