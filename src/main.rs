@@ -57,6 +57,14 @@ enum Command {
         /// The MCAP file.
         file: PathBuf,
     },
+    /// Copies what an unfinished MCAP (`OUT.mcap.partial` of a killed run) holds into a finished file.
+    Recover {
+        /// The unfinished MCAP file.
+        file: PathBuf,
+        /// The finished MCAP file to write.
+        #[arg(short, long)]
+        output: PathBuf,
+    },
     /// Casting speed on scenes/bench_hall.toml; --dump DIR writes one sweep for the Embree comparison.
     Bench {
         /// Folder for world.glb, rays.bin, hits.bin, time.txt.
@@ -474,6 +482,48 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             if !info.metadata_names.is_empty() {
                 println!("metadata: {}", info.metadata_names.join(", "));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Recover { file, output } => {
+            let r = bodyscan_export::recover(&file, &output)?;
+            let (t0, t1) = r.time_range_ns.unwrap_or((0, 0));
+            println!(
+                "{}: {} messages in {} chunks, time {:.3} .. {:.3} s, {} metadata records, {} attachments, {} bytes",
+                r.path.display(),
+                r.total_messages(),
+                r.chunks_kept,
+                t0 as f64 / 1e9,
+                t1 as f64 / 1e9,
+                r.metadata_kept,
+                r.attachments_kept,
+                r.bytes
+            );
+            println!("{:<28} {:>9}", "topic", "messages");
+            for (topic, n) in &r.messages_per_topic {
+                println!("{topic:<28} {n:>9}");
+            }
+            match &r.stopped {
+                Some(why) => println!(
+                    "dropped: the last {} bytes of {} ({} of {} bytes read), an unfinished record: {why}",
+                    r.input_bytes - r.bytes_read,
+                    file.display(),
+                    r.bytes_read,
+                    r.input_bytes
+                ),
+                None => println!("dropped: nothing at the end of {}", file.display()),
+            }
+            if r.chunks_dropped > 0 {
+                println!(
+                    "dropped: {} damaged chunks (bad compressed data or CRC)",
+                    r.chunks_dropped
+                );
+            }
+            if r.orphan_messages > 0 {
+                println!(
+                    "dropped: {} messages whose channel record is missing",
+                    r.orphan_messages
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

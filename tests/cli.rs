@@ -673,6 +673,97 @@ fn unwritable_output_paths_are_refused_with_the_fix() {
     assert_eq!(std::fs::read_dir(&folder).unwrap().count(), 0);
 }
 
+/// `bodyscan recover IN -o OUT`, checked to succeed; `bodyscan inspect OUT` must read the result.
+fn recover(input: &Path, out: &Path) -> String {
+    let o = run(
+        &[
+            "recover",
+            input.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let inspected = run(&["inspect", out.to_str().unwrap()], None);
+    assert!(inspected.status.success(), "{}", stderr(&inspected));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn a_truncated_recording_is_recovered_into_a_finished_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let whole = dir.path().join("whole.mcap");
+    let o = run_scenario(&scenario, &whole, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let original = topic_counts(&whole);
+    let bytes = std::fs::read(&whole).unwrap();
+    let cut = dir.path().join("cut.mcap.partial");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    // The cut file is what a killed run leaves: no reader takes it as it is.
+    assert!(!run(&["inspect", cut.to_str().unwrap()], None)
+        .status
+        .success());
+    let out = dir.path().join("recovered.mcap");
+    let said = recover(&cut, &out);
+    assert!(said.contains("dropped: the last"), "{said}");
+    let recovered = topic_counts(&out);
+    let sweeps = recovered["/sensors/front/points"];
+    assert!(
+        sweeps > 0 && sweeps < original["/sensors/front/points"],
+        "{sweeps}"
+    );
+    for (topic, n) in &recovered {
+        assert!(*n <= original[topic], "{topic}: {n}");
+        assert!(said.contains(topic.as_str()), "{said}");
+    }
+    let summary = mcap::Summary::read(&std::fs::read(&out).unwrap()).unwrap();
+    assert!(summary.is_some_and(|s| !s.chunk_indexes.is_empty()));
+    // Never onto the file being recovered.
+    let o = run(
+        &[
+            "recover",
+            cut.to_str().unwrap(),
+            "-o",
+            cut.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!o.status.success() && stderr(&o).contains("being recovered"));
+}
+
+#[cfg(unix)]
+#[test]
+fn a_killed_run_leaves_a_partial_file_that_recover_reads_and_run_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(
+        dir.path(),
+        "long.toml",
+        &SMALL.replace("duration_s = 0.3", "duration_s = 60.0"),
+    );
+    let out = dir.path().join("long.mcap");
+    let partial = dir.path().join("long.mcap.partial");
+    let child = spawn_run(&scenario, &out, &[]);
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    send_signal(&child, "KILL");
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), None);
+    assert!(partial.exists() && !out.exists());
+    // A new run to the same file does not overwrite what the killed one left, and says how to recover it.
+    let o = run_scenario(&scenario, &out, &[], None);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("bodyscan recover") && err.contains(partial.to_str().unwrap()),
+        "{err}"
+    );
+    let recovered = dir.path().join("recovered.mcap");
+    recover(&partial, &recovered);
+    let counts = topic_counts(&recovered);
+    assert!(counts["/sensors/front/points"] > 0, "{counts:?}");
+}
+
 #[test]
 fn profiles_lists_the_built_in_sensors() {
     let o = run(&["profiles"], None);

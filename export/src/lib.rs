@@ -40,6 +40,7 @@ pub mod labels;
 mod output;
 mod pan;
 mod recorder;
+mod recover;
 mod skinned;
 
 pub use camera::{
@@ -63,4 +64,5 @@ pub use recorder::{
     FrameTransformRecord, PersonGeometry, Recorder, RecorderOptions, RecordingSummary,
     PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
+pub use recover::{recover, Recovery};
 pub use skinned::{body_to_gltf, write_skinned_glb, SkinJoint, SkinnedMesh};

@@ -298,6 +298,25 @@ fn partial_path_of(path: &Path) -> Result<PathBuf, ExportError> {
     Ok(path.with_file_name(partial))
 }
 
+/// The error for a `.partial` file already at `partial`, naming the recover command.
+fn stale_partial(partial: &Path) -> ExportError {
+    let stem = partial
+        .with_extension("")
+        .with_extension("")
+        .file_name()
+        .map_or_else(|| "run".into(), |s| s.to_string_lossy().into_owned());
+    let recovered = partial.with_file_name(format!("{stem}.recovered.mcap"));
+    ExportError::Output {
+        path: partial.to_path_buf(),
+        reason: format!(
+            "it is left from an earlier run that did not finish (killed or crashed), or another run is writing \
+             it now. Recover what it holds with `bodyscan recover {} -o {}`, or delete it; then run again",
+            partial.display(),
+            recovered.display()
+        ),
+    }
+}
+
 /// The final path of `<target>.partial`.
 fn partial_path_target(partial: &Path) -> PathBuf {
     partial.with_extension("")
@@ -415,8 +434,8 @@ fn channel_for<'c, T: foxglove::Encode>(
 impl Recorder {
     /// Writes to `<path>.partial` and renames to `path` in `finish()`, so a file at `path` is
     /// always complete; a recorder dropped without finishing (an error on the way) removes its
-    /// `.partial`. A stale `.partial` from an earlier crash is overwritten; an existing
-    /// `path` is replaced only at finish.
+    /// `.partial`. A `.partial` already there (an earlier run killed, or one writing now) is an error
+    /// naming `bodyscan recover`; an existing `path` is replaced only at finish.
     ///
     /// A symbolic link at `path` is followed: its target is written (atomically) and the link stays. A
     /// character device or FIFO is written straight through (no `.partial`, no rename, no seeking); a
@@ -426,8 +445,15 @@ impl Recorder {
         let (file, partial_path) = match kind {
             OutputKind::File => {
                 let partial_path = partial_path_of(&target)?;
-                let file = File::create(&partial_path)
-                    .map_err(|e| ExportError::io(&partial_path, "create", e))?;
+                // Never over a `.partial` already there: it is an earlier run's unfinished file (killed,
+                // crashed) that `bodyscan recover` can still read, or a run writing the same file now.
+                let file = File::create_new(&partial_path).map_err(|e| {
+                    if e.kind() == io::ErrorKind::AlreadyExists {
+                        stale_partial(&partial_path)
+                    } else {
+                        ExportError::io(&partial_path, "create", e)
+                    }
+                })?;
                 (
                     file,
                     PartialFile {
