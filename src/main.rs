@@ -6,11 +6,10 @@ mod body_cmd;
 mod run;
 mod scenario;
 mod setup;
+mod signals;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
 
 use anyhow::Context as _;
 use clap::{Parser, Subcommand};
@@ -57,6 +56,14 @@ enum Command {
     Inspect {
         /// The MCAP file.
         file: PathBuf,
+    },
+    /// Copies what an unfinished MCAP (`OUT.mcap.partial` of a killed run) holds into a finished file.
+    Recover {
+        /// The unfinished MCAP file.
+        file: PathBuf,
+        /// The finished MCAP file to write.
+        #[arg(short, long)]
+        output: PathBuf,
     },
     /// Casting speed on scenes/bench_hall.toml; --dump DIR writes one sweep for the Embree comparison.
     Bench {
@@ -262,6 +269,10 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             quiet,
             cache_dir,
         } => {
+            // First of all: a signal during set-up must stop the process, not be swallowed.
+            let stop = signals::Stop::install()?;
+            // A path that cannot be written is an error now, not after the set-up.
+            bodyscan_export::resolve_output(&output)?;
             let overrides = set
                 .iter()
                 .map(|s| scenario::Override::parse(s))
@@ -277,12 +288,31 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                         .with_context(|| {
                             format!("--dump-world: `{t}` is not a time in seconds ≥ 0")
                         })?;
-                    Some((t, PathBuf::from(path)))
+                    let path = PathBuf::from(path);
+                    if bodyscan_export::same_output(&path, &output) {
+                        anyhow::bail!(
+                            "--dump-world {} is the same file as -o {}: give the world dump its own path, e.g. world.glb",
+                            path.display(),
+                            output.display()
+                        );
+                    }
+                    Some((t, path))
                 }
                 _ => anyhow::bail!("--dump-world takes a time in seconds and a .glb path"),
             };
             let factory = bodies::BodyFactory::new(cache_dir.as_deref());
             let (loaded, setup) = resolve(&scenario, &overrides, seed, &factory)?;
+            let not_started = |signal: i32| {
+                eprintln!(
+                    "bodyscan: {} before the run started: {} was not written",
+                    signals::signal_name(signal),
+                    output.display()
+                );
+                ExitCode::from(signals::exit_status(signal))
+            };
+            if let Err(signal) = stop.begin_writing() {
+                return Ok(not_started(signal));
+            }
             if let Some((t, path)) = &dump_world {
                 let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
                 bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
@@ -292,14 +322,22 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     mesh.triangle_count()
                 );
             }
-            let stop = Arc::new(AtomicBool::new(false));
-            {
-                let stop = Arc::clone(&stop);
-                ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-                    .context("cannot install the Ctrl-C handler")?;
+            if let Some(signal) = stop.signal() {
+                return Ok(not_started(signal));
             }
-            let report = run::run(&loaded, &setup, &output, &stop, !quiet)?;
-            println!(
+            // With -o /dev/stdout the summary must not end up in the MCAP stream.
+            let summary_to_stderr = cfg!(unix)
+                && bodyscan_export::same_output(&output, std::path::Path::new("/dev/stdout"));
+            let say = |line: String| {
+                if summary_to_stderr {
+                    eprintln!("{line}");
+                } else {
+                    println!("{line}");
+                }
+            };
+            let report = run::run(&loaded, &setup, &output, &stop.requested, !quiet)?;
+            let stopped_by = stop.signal().filter(|_| report.interrupted);
+            say(format!(
                 "{}: {} sweeps, {} camera frames, {} people, {} rays, {} returns ({} on people), {} IMU samples, {:.1} s wall, {:.2} Mrays/s, {:.1} MB{}",
                 output.display(),
                 report.sweeps,
@@ -312,16 +350,18 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 report.wall_s,
                 report.rays as f64 / report.wall_s.max(1e-9) / 1e6,
                 report.bytes as f64 / 1e6,
-                if report.interrupted {
-                    " — interrupted by Ctrl-C: the file holds the sweeps done so far"
-                } else {
-                    ""
+                match stopped_by {
+                    Some(signal) => format!(
+                        " — stopped by {}: the file is finished and holds the captures done so far",
+                        signals::signal_name(signal)
+                    ),
+                    None => String::new(),
                 }
-            );
+            ));
             for ((scanner, posture), (by_path, lines)) in &report.pan_points {
                 let direct = by_path.first().copied().unwrap_or(0);
                 let all: u64 = by_path.iter().sum();
-                println!(
+                say(format!(
                     "{scanner}: {posture}: {lines} scan lines, {all} points on people ({direct} direct{}); with/without mirrors {}",
                     by_path
                         .iter()
@@ -334,21 +374,20 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     } else {
                         "n/a".to_string()
                     }
-                );
+                ));
             }
             for (scanner, score) in &report.tracking {
-                println!(
+                say(format!(
                     "{scanner}: tracker found the person in {} of {} scans; error from the true position mean {:.3} m, max {:.3} m",
                     score.found,
                     score.scans,
                     score.sum_error_m / score.found.max(1) as f64,
                     score.max_error_m
-                );
+                ));
             }
-            Ok(if report.interrupted {
-                ExitCode::from(130)
-            } else {
-                ExitCode::SUCCESS
+            Ok(match stopped_by {
+                Some(signal) => ExitCode::from(signals::exit_status(signal)),
+                None => ExitCode::SUCCESS,
             })
         }
         Command::Profiles => {
@@ -462,6 +501,48 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             }
             if !info.metadata_names.is_empty() {
                 println!("metadata: {}", info.metadata_names.join(", "));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Recover { file, output } => {
+            let r = bodyscan_export::recover(&file, &output)?;
+            let (t0, t1) = r.time_range_ns.unwrap_or((0, 0));
+            println!(
+                "{}: {} messages in {} chunks, time {:.3} .. {:.3} s, {} metadata records, {} attachments, {} bytes",
+                r.path.display(),
+                r.total_messages(),
+                r.chunks_kept,
+                t0 as f64 / 1e9,
+                t1 as f64 / 1e9,
+                r.metadata_kept,
+                r.attachments_kept,
+                r.bytes
+            );
+            println!("{:<28} {:>9}", "topic", "messages");
+            for (topic, n) in &r.messages_per_topic {
+                println!("{topic:<28} {n:>9}");
+            }
+            match &r.stopped {
+                Some(why) => println!(
+                    "dropped: the last {} bytes of {} ({} of {} bytes read), an unfinished record: {why}",
+                    r.input_bytes - r.bytes_read,
+                    file.display(),
+                    r.bytes_read,
+                    r.input_bytes
+                ),
+                None => println!("dropped: nothing at the end of {}", file.display()),
+            }
+            if r.chunks_dropped > 0 {
+                println!(
+                    "dropped: {} damaged chunks (bad compressed data or CRC)",
+                    r.chunks_dropped
+                );
+            }
+            if r.orphan_messages > 0 {
+                println!(
+                    "dropped: {} messages whose channel record is missing",
+                    r.orphan_messages
+                );
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -618,17 +618,20 @@ fn dump_world_writes_the_posed_world_as_gltf() {
     assert!((1.5..3.5).contains(&top), "top {top}");
 }
 
+/// Sends `signal` (`INT`, `TERM`, `KILL`…) to a child with `kill`.
 #[cfg(unix)]
-#[test]
-fn ctrl_c_leaves_a_finished_readable_file() {
-    let dir = tempfile::tempdir().unwrap();
-    let scenario = write(
-        dir.path(),
-        "long.toml",
-        &SMALL.replace("duration_s = 0.3", "duration_s = 60.0"),
-    );
-    let out = dir.path().join("long.mcap");
-    let mut child = bodyscan()
+fn send_signal(child: &std::process::Child, signal: &str) {
+    let sent = Command::new("kill")
+        .args([&format!("-{signal}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+}
+
+/// `bodyscan run SCENARIO -o OUT --quiet EXTRA...` in the background, stdout captured.
+#[cfg(unix)]
+fn spawn_run(scenario: &Path, out: &Path, extra: &[&str]) -> std::process::Child {
+    bodyscan()
         .args([
             "run",
             scenario.to_str().unwrap(),
@@ -636,24 +639,277 @@ fn ctrl_c_leaves_a_finished_readable_file() {
             out.to_str().unwrap(),
             "--quiet",
         ])
-        .stdout(std::process::Stdio::null())
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
         .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(2500));
-    let killed = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let status = child.wait().unwrap();
-    assert_eq!(status.code(), Some(130));
-    let counts = topic_counts(&out);
-    let sweeps = counts["/sensors/front/points"];
-    assert!((1..600).contains(&sweeps), "{sweeps} sweeps");
-    assert_eq!(counts["/labels/people"], sweeps);
-    // The summary is there: the file was finished, not cut.
-    let bytes = std::fs::read(&out).unwrap();
+        .unwrap()
+}
+
+#[cfg(unix)]
+#[test]
+fn sigint_and_sigterm_leave_a_finished_readable_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(
+        dir.path(),
+        "long.toml",
+        &SMALL.replace("duration_s = 0.3", "duration_s = 60.0"),
+    );
+    for (signal, status, name) in [("INT", 130, "SIGINT"), ("TERM", 143, "SIGTERM")] {
+        let out = dir.path().join(format!("long_{signal}.mcap"));
+        let child = spawn_run(&scenario, &out, &[]);
+        std::thread::sleep(std::time::Duration::from_millis(2500));
+        send_signal(&child, signal);
+        let o = child.wait_with_output().unwrap();
+        assert_eq!(o.status.code(), Some(status), "{}", stderr(&o));
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert!(stdout.contains(&format!("stopped by {name}")), "{stdout}");
+        let counts = topic_counts(&out);
+        let sweeps = counts["/sensors/front/points"];
+        assert!((1..600).contains(&sweeps), "{sweeps} sweeps");
+        assert_eq!(counts["/labels/people"], sweeps);
+        // The summary is there: the file was finished, not cut.
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+        assert!(!dir
+            .path()
+            .join(format!("long_{signal}.mcap.partial"))
+            .exists());
+        let inspected = bodyscan()
+            .args(["inspect", out.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(inspected.status.success(), "{}", stderr(&inspected));
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn a_signal_during_set_up_stops_at_once_and_leaves_nothing() {
+    // 40 MakeHuman bodies take seconds to build: the signals come while they are built.
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = repo().join("scenes/makehuman_room.toml");
+    let extra = ["--set", "duration_s=10", "--set", "crowd.count=40"];
+    for (signal, status, name) in [("INT", 130, "SIGINT"), ("TERM", 143, "SIGTERM")] {
+        let out = dir.path().join("w.mcap");
+        let child = spawn_run(&scenario, &out, &extra);
+        std::thread::sleep(std::time::Duration::from_millis(400));
+        let sent = std::time::Instant::now();
+        send_signal(&child, signal);
+        let o = child.wait_with_output().unwrap();
+        assert!(
+            sent.elapsed().as_secs_f64() < 1.0,
+            "took {:?}",
+            sent.elapsed()
+        );
+        assert_eq!(o.status.code(), Some(status), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains(name) && err.contains("set-up") && err.contains("nothing was written"),
+            "{err}"
+        );
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert!(left.is_empty(), "{left:?}");
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn character_devices_and_fifos_are_written_through_and_links_followed() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+
+    // /dev/null stays a character device; no /dev/null.partial.
+    let o = run_scenario(&scenario, Path::new("/dev/null"), &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let meta = std::fs::symlink_metadata("/dev/null").unwrap();
+    assert!(meta.file_type().is_char_device());
+    assert!(!Path::new("/dev/null.partial").exists());
+
+    // So does a pipe on stdout: the MCAP alone, the run's summary on stderr.
+    let o = run_scenario(&scenario, Path::new("/dev/stdout"), &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(mcap::Summary::read(&o.stdout).unwrap().is_some());
+    assert!(stderr(&o).contains("3 sweeps"), "{}", stderr(&o));
+
+    // A FIFO gets the whole, finished MCAP, read by another thread as it is written.
+    let fifo = dir.path().join("pipe.mcap");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read(fifo).unwrap())
+    };
+    let o = run_scenario(&scenario, &fifo, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = reader.join().unwrap();
     assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+    let sweeps = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .filter(|m| m.as_ref().unwrap().channel.topic == "/sensors/front/points")
+        .count();
+    assert_eq!(sweeps, 3);
+    assert!(std::fs::symlink_metadata(&fifo)
+        .unwrap()
+        .file_type()
+        .is_fifo());
+    assert!(!dir.path().join("pipe.mcap.partial").exists());
+
+    // A symbolic link stays a link; its target (in another folder) is written.
+    let real = dir.path().join("real");
+    std::fs::create_dir(&real).unwrap();
+    let link = dir.path().join("link.mcap");
+    std::os::unix::fs::symlink("real/target.mcap", &link).unwrap();
+    let o = run_scenario(&scenario, &link, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(std::fs::symlink_metadata(&link)
+        .unwrap()
+        .file_type()
+        .is_symlink());
+    assert_eq!(
+        topic_counts(&real.join("target.mcap"))["/sensors/front/points"],
+        3
+    );
+    assert!(!real.join("target.mcap.partial").exists());
+}
+
+#[test]
+fn unwritable_output_paths_are_refused_with_the_fix() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let folder = dir.path().join("folder");
+    std::fs::create_dir(&folder).unwrap();
+    let missing = dir.path().join("no_such_folder/out.mcap");
+    let glb = dir.path().join("out.mcap");
+    for (out, extra, needles) in [
+        (&folder, vec![], vec!["is a folder", "run.mcap"]),
+        (&missing, vec![], vec!["does not exist", "mkdir -p"]),
+        (
+            &glb,
+            vec!["--dump-world", "0.1", glb.to_str().unwrap()],
+            vec!["--dump-world", "same file as -o"],
+        ),
+    ] {
+        let o = run_scenario(&scenario, out, &extra, None);
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        let err = stderr(&o);
+        assert!(err.contains(out.to_str().unwrap()), "{err}");
+        for n in needles {
+            assert!(err.contains(n), "{n}: {err}");
+        }
+    }
+    // The same dump path through a link to the output is the same file too.
+    #[cfg(unix)]
+    {
+        let link = dir.path().join("alias.glb");
+        std::os::unix::fs::symlink("out.mcap", &link).unwrap();
+        let o = run_scenario(
+            &scenario,
+            &glb,
+            &["--dump-world", "0.1", link.to_str().unwrap()],
+            None,
+        );
+        assert!(stderr(&o).contains("same file as -o"), "{}", stderr(&o));
+    }
+    let mut left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["alias.glb", "folder", "small.toml"]);
+    assert_eq!(std::fs::read_dir(&folder).unwrap().count(), 0);
+}
+
+/// `bodyscan recover IN -o OUT`, checked to succeed; `bodyscan inspect OUT` must read the result.
+fn recover(input: &Path, out: &Path) -> String {
+    let o = run(
+        &[
+            "recover",
+            input.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let inspected = run(&["inspect", out.to_str().unwrap()], None);
+    assert!(inspected.status.success(), "{}", stderr(&inspected));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn a_truncated_recording_is_recovered_into_a_finished_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let whole = dir.path().join("whole.mcap");
+    let o = run_scenario(&scenario, &whole, &[], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let original = topic_counts(&whole);
+    let bytes = std::fs::read(&whole).unwrap();
+    let cut = dir.path().join("cut.mcap.partial");
+    std::fs::write(&cut, &bytes[..bytes.len() * 6 / 10]).unwrap();
+    // The cut file is what a killed run leaves: no reader takes it as it is.
+    assert!(!run(&["inspect", cut.to_str().unwrap()], None)
+        .status
+        .success());
+    let out = dir.path().join("recovered.mcap");
+    let said = recover(&cut, &out);
+    assert!(said.contains("dropped: the last"), "{said}");
+    let recovered = topic_counts(&out);
+    let sweeps = recovered["/sensors/front/points"];
+    assert!(
+        sweeps > 0 && sweeps < original["/sensors/front/points"],
+        "{sweeps}"
+    );
+    for (topic, n) in &recovered {
+        assert!(*n <= original[topic], "{topic}: {n}");
+        assert!(said.contains(topic.as_str()), "{said}");
+    }
+    let summary = mcap::Summary::read(&std::fs::read(&out).unwrap()).unwrap();
+    assert!(summary.is_some_and(|s| !s.chunk_indexes.is_empty()));
+    // Never onto the file being recovered.
+    let o = run(
+        &[
+            "recover",
+            cut.to_str().unwrap(),
+            "-o",
+            cut.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!o.status.success() && stderr(&o).contains("being recovered"));
+}
+
+#[cfg(unix)]
+#[test]
+fn a_killed_run_leaves_a_partial_file_that_recover_reads_and_run_names() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(
+        dir.path(),
+        "long.toml",
+        &SMALL.replace("duration_s = 0.3", "duration_s = 60.0"),
+    );
+    let out = dir.path().join("long.mcap");
+    let partial = dir.path().join("long.mcap.partial");
+    let child = spawn_run(&scenario, &out, &[]);
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    send_signal(&child, "KILL");
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), None);
+    assert!(partial.exists() && !out.exists());
+    // A new run to the same file does not overwrite what the killed one left, and says how to recover it.
+    let o = run_scenario(&scenario, &out, &[], None);
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("bodyscan recover") && err.contains(partial.to_str().unwrap()),
+        "{err}"
+    );
+    let recovered = dir.path().join("recovered.mcap");
+    recover(&partial, &recovered);
+    let counts = topic_counts(&recovered);
+    assert!(counts["/sensors/front/points"] > 0, "{counts:?}");
 }
 
 #[test]

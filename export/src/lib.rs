@@ -37,8 +37,10 @@ pub mod image;
 mod imu;
 mod inspect;
 pub mod labels;
+mod output;
 mod pan;
 mod recorder;
+mod recover;
 mod skinned;
 
 pub use camera::{
@@ -52,6 +54,7 @@ pub use glb::{world_to_gltf, write_glb};
 pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};
 pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
+pub use output::{resolve_output, same_output, OutputKind, OutputTarget};
 pub use pan::{
     scan_line_labels_json_schema, ScanLineLabels, ScanLinePerson, PAN_POINT_FIELDS,
     PAN_POINT_STRIDE_BYTES, SCAN_LINE_LABELS_SCHEMA_NAME,
@@ -61,4 +64,5 @@ pub use recorder::{
     FrameTransformRecord, PersonGeometry, Recorder, RecorderOptions, RecordingSummary,
     PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
+pub use recover::{recover, Recovery};
 pub use skinned::{body_to_gltf, write_skinned_glb, SkinJoint, SkinnedMesh};
