@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context as _;
 
 use bodyscan_sensors::{LidarCaster, ScanSettings, Sweep};
-use bodyscan_sim::time::seconds_from_nanos;
+use bodyscan_sim::time::SimTime;
 
 use crate::bodies::BodyFactory;
 use crate::setup::Setup;
@@ -53,7 +53,11 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     let mut posed = 0;
     for _ in 0..5 {
         for (i, p) in setup.world.people.iter().enumerate() {
-            std::hint::black_box(bodyscan_sim::world::PosedPerson::new(i, p, 1_000_000_000));
+            std::hint::black_box(bodyscan_sim::world::PosedPerson::new(
+                i,
+                p,
+                SimTime::from_nanos(1_000_000_000),
+            ));
             posed += 1;
         }
     }
@@ -78,7 +82,7 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     let wall = started.elapsed().as_secs_f64();
     println!(
         "moving people (pose error ≤ {:.1} ms): {n} sweeps in {wall:.3} s = {:.1} sweeps/s, {:.2} Mrays/s, {:.1} poses built per sweep",
-        setup.max_pose_error_nanos as f64 / 1e6,
+        setup.max_pose_error_nanos.as_millis_f64(),
         n as f64 / wall,
         rays as f64 / wall / 1e6,
         poses as f64 / n as f64,
@@ -188,7 +192,7 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     write_file(&dir.join("time.txt"), format!("{best:.6}\n").as_bytes())?;
     println!(
         "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays ({} near people), {} triangles, {} poses built, best of {DUMP_REPEATS}: {best:.4} s = {:.2} Mrays/s -> {}",
-        seconds_from_nanos(sweep.t_start),
+        sweep.t_start.as_secs_f64(),
         sweep.rays.len(),
         sweep.stats.rays_near_people,
         world.triangle_count(),
@@ -354,9 +358,9 @@ pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
             let n = 200;
             let t = Instant::now();
             for k in 0..n {
-                let mut state = person.state_at(0);
+                let mut state = person.state_at(SimTime::START);
                 state.pose = walking_pose(k as f32 / n as f32, 1.4, stature);
-                let posed = PosedPerson::from_state_reusing(0, &person, 0, state, spare.take());
+                let posed = PosedPerson::from_state_reusing(0, &person, SimTime::START, state, spare.take());
                 spare = Some(std::hint::black_box(posed));
             }
             println!(

@@ -16,7 +16,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 
 use bodyscan_sensors::{BuiltInProfile, LidarSettings, RotatingLidar, RotatingLidarProfile};
-use bodyscan_sim::time::nanos_from_seconds;
+use bodyscan_sim::time::SimTime;
 
 /// Sensor simulator and synthetic-data generator for people seen by LiDARs and cameras.
 #[derive(Parser)]
@@ -265,7 +265,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             let factory = bodies::BodyFactory::new(cache_dir.as_deref());
             let (loaded, setup) = resolve(&scenario, &overrides, seed, &factory)?;
             if let Some((t, path)) = &dump_world {
-                let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
+                let mesh = setup.world.triangles_at(SimTime::from_secs_f64(*t));
                 bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
                 eprintln!(
                     "wrote {} ({} triangles at t = {t} s)",

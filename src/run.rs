@@ -10,7 +10,7 @@ use anyhow::Context as _;
 
 use bodyscan_export::{CaptureWriter, Recorder, RecorderOptions};
 use bodyscan_sensors::{Capture, Scheduler};
-use bodyscan_sim::time::{seconds_from_nanos, Nanos};
+use bodyscan_sim::time::{SimDuration, SimTime};
 
 use crate::scenario::LoadedScenario;
 use crate::setup::Setup;
@@ -33,7 +33,7 @@ pub struct RunReport {
     /// Bytes written.
     pub bytes: u64,
     /// Largest pose-time error seen on a person hit, ns.
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
     /// IMU samples written.
     pub imu_samples: u64,
     /// Points on people seen by each pan scanner in each posture: `(scanner, posture)` → points per
@@ -104,7 +104,7 @@ pub fn run(
         write(&mut writer, &capture)?;
         report.add(&capture);
         if let Some(t_end) = report_progress(&capture) {
-            bar.set_message(format!("t = {:.2} s", seconds_from_nanos(t_end)));
+            bar.set_message(format!("t = {:.2} s", t_end.as_secs_f64()));
             bar.inc(1);
         }
     }
@@ -138,7 +138,7 @@ fn progress_bar(shown: bool, total: u64, cameras: bool) -> indicatif::ProgressBa
 }
 
 /// For the captures the progress bar counts: the simulated time they reach, ns.
-fn report_progress(capture: &Capture) -> Option<Nanos> {
+fn report_progress(capture: &Capture) -> Option<SimTime> {
     match capture {
         Capture::Sweep(c) => Some(c.sweep.t_end),
         Capture::PanScan(c) => Some(c.scan.t_end),

@@ -23,7 +23,7 @@ use bodyscan_sensors::{
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
-use bodyscan_sim::time::{nanos_from_seconds, Nanos};
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{Motion, Person, StaticScene, StaticSceneBuilder, World};
 
 use crate::bodies::{BodyFactory, BodySource};
@@ -61,7 +61,7 @@ pub struct PanSetup {
     /// With a tracker: the index in [`Setup::sensors`] of the planar sensor it tracks on.
     pub tracker_sensor: Option<usize>,
     /// Target update period, ns.
-    pub target_period: Nanos,
+    pub target_period: SimDuration,
     /// Its settings (noise stream key, pose-time bound).
     pub settings: PanScannerSettings,
 }
@@ -90,11 +90,11 @@ pub struct Setup {
     /// Write camera frames as files beside the MCAP.
     pub camera_files: bool,
     /// Simulated time, ns.
-    pub duration: Nanos,
+    pub duration: SimDuration,
     /// The seed.
     pub seed: u64,
     /// Pose-time bound, ns.
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
     /// Write `/scene`.
     pub scene: bool,
 }
@@ -132,7 +132,10 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         .range(root("duration_s"), s.duration_s, 0.001, 86_400.0, " s");
     let statics = r.statics();
     let platform = r.platform();
-    let platform_start = platform.world_from_platform(0).translation.truncate();
+    let platform_start = platform
+        .world_from_platform(SimTime::START)
+        .translation
+        .truncate();
 
     let mut plans: Vec<PersonPlan> = Vec::new();
     for (i, p) in s.people.iter().enumerate() {
@@ -156,7 +159,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         1000.0,
         " ms",
     );
-    let max_pose_error_nanos = nanos_from_seconds(s.output.max_pose_error_ms / 1000.0);
+    let max_pose_error_nanos = SimDuration::from_secs_f64(s.output.max_pose_error_ms / 1000.0);
     if s.sensors.is_empty() && s.pan_scanners.is_empty() && s.cameras.is_empty() {
         r.problems.push(
             root("sensors"),
@@ -208,7 +211,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         imus,
         cameras,
         camera_files: s.output.camera_files,
-        duration: nanos_from_seconds(s.duration_s),
+        duration: SimDuration::from_secs_f64(s.duration_s),
         seed: s.seed,
         max_pose_error_nanos,
         scene: s.output.scene,

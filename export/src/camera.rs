@@ -145,7 +145,7 @@ impl CameraLabels {
         CameraLabels {
             camera: capture.sensor.to_string(),
             frame: frame.index,
-            t_ns: frame.t_nanos,
+            t_ns: frame.t_nanos.as_nanos(),
             camera_height_m: frame.world_from_optical.translation.z,
             people: capture
                 .people
@@ -153,7 +153,7 @@ impl CameraLabels {
                 .filter(|p| p.in_view())
                 .map(|p| CameraPersonLabel {
                     id: p.id,
-                    t_ns: p.t_nanos,
+                    t_ns: p.t_nanos.as_nanos(),
                     bbox_xywh: p.bbox.map(|b| b.coco_xywh()),
                     visible_pixels: p.visible_pixels,
                     keypoints: p

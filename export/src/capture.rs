@@ -22,7 +22,7 @@ use bodyscan_sensors::{
     Capture, FrameCapture, PanCapture, PanScanner, PersonObservation, SensorTrack, SweepCapture,
     SwingCapture,
 };
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::SimTime;
 use bodyscan_sim::world::World;
 
 use crate::camera::{CameraLabels, CameraStream, CocoDataset};
@@ -125,7 +125,7 @@ impl<'w> CaptureWriter<'w> {
         let t = sweep.t_start;
         log_mount(&mut self.recorder, c.track, c.sensor, t, None)?;
         self.recorder
-            .log_point_cloud(c.sensor, c.sensor, t, &sweep.points)?;
+            .log_point_cloud(c.sensor, c.sensor, t.as_nanos(), &sweep.points)?;
         if sweep.rings == 1 {
             // A planar scanner: its scan line too, as Foxglove and ROS tools expect one.
             let ranges: Vec<f32> = sweep.points.iter().map(|p| p.range_m).collect();
@@ -133,14 +133,14 @@ impl<'w> CaptureWriter<'w> {
             self.recorder.log_laser_scan(
                 c.sensor,
                 c.sensor,
-                t,
+                t.as_nanos(),
                 sweep.angle_span_rad,
                 &ranges,
                 &intensities,
             )?;
         }
         self.recorder
-            .log_people(t, &PeopleLabels::new(self.world, c))?;
+            .log_people(t.as_nanos(), &PeopleLabels::new(self.world, c))?;
         if self.options.scene_sensor.as_deref() == Some(c.sensor) {
             self.write_scene(t, &c.seen)?;
         }
@@ -148,7 +148,7 @@ impl<'w> CaptureWriter<'w> {
     }
 
     /// `/scene`: each person's skeleton and a box around them, as the sweep saw them.
-    fn write_scene(&mut self, t: Nanos, seen: &[PersonObservation]) -> Result<(), ExportError> {
+    fn write_scene(&mut self, t: SimTime, seen: &[PersonObservation]) -> Result<(), ExportError> {
         let bones: Vec<(usize, usize)> = Joint::ALL
             .iter()
             .filter_map(|j| j.parent().map(|p| (p.index(), j.index())))
@@ -178,7 +178,7 @@ impl<'w> CaptureWriter<'w> {
                 }
             })
             .collect();
-        self.recorder.log_scene(t, &geometry)
+        self.recorder.log_scene(t.as_nanos(), &geometry)
     }
 
     fn write_pan_scan(&mut self, c: &PanCapture) -> Result<(), ExportError> {
@@ -198,7 +198,8 @@ impl<'w> CaptureWriter<'w> {
                 rotation: Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
             }),
         )?;
-        self.recorder.log_pan_points(name, name, t, &scan.points)?;
+        self.recorder
+            .log_pan_points(name, name, t.as_nanos(), &scan.points)?;
         // The raw scan line as the scanner reports it: path lengths, folds not undone (in the scanner frame
         // at the scan's middle pan).
         let ranges: Vec<f32> = scan.points.iter().map(|p| p.range_m).collect();
@@ -206,7 +207,7 @@ impl<'w> CaptureWriter<'w> {
         self.recorder.log_laser_scan(
             name,
             &scanner_frame,
-            t,
+            t.as_nanos(),
             (
                 device.step_angle_rad(0),
                 device.step_angle_rad(device.steps() - 1),
@@ -215,12 +216,12 @@ impl<'w> CaptureWriter<'w> {
             &intensities,
         )?;
         self.recorder.log_scan_labels(
-            t,
+            t.as_nanos(),
             &ScanLineLabels {
                 sensor: name.to_string(),
                 scan: scan.index,
-                t_start_ns: scan.t_start,
-                t_end_ns: scan.t_end,
+                t_start_ns: scan.t_start.as_nanos(),
+                t_end_ns: scan.t_end.as_nanos(),
                 pan_start_rad: scan.pan_span_rad.0,
                 pan_end_rad: scan.pan_span_rad.1,
                 mirrors: device
@@ -236,7 +237,7 @@ impl<'w> CaptureWriter<'w> {
 
     fn write_swing(&mut self, c: &SwingCapture) -> Result<(), ExportError> {
         self.recorder
-            .log_pan_swing(c.sensor, c.sensor, c.t_nanos, &c.points)
+            .log_pan_swing(c.sensor, c.sensor, c.t_nanos.as_nanos(), &c.points)
     }
 
     fn write_frame(&mut self, c: &FrameCapture) -> Result<(), ExportError> {
@@ -265,7 +266,7 @@ impl<'w> CaptureWriter<'w> {
         self.recorder.log_camera_calibration(
             name,
             &optical,
-            t,
+            t.as_nanos(),
             &CameraCalibrationRecord {
                 width: k.width_px,
                 height: k.height_px,
@@ -300,8 +301,14 @@ impl<'w> CaptureWriter<'w> {
                 CameraStream::Part => CameraImage::Mono16(&frame.part),
                 CameraStream::Normals => continue,
             };
-            self.recorder
-                .log_camera_image(name, stream.name(), &optical, t, size, image)?;
+            self.recorder.log_camera_image(
+                name,
+                stream.name(),
+                &optical,
+                t.as_nanos(),
+                size,
+                image,
+            )?;
         }
         if let Some(normals) = frame.normals.as_ref() {
             // As a viewer shows a normal map: (n + 1) / 2 per axis as 8-bit RGB, black where nothing is.
@@ -319,13 +326,13 @@ impl<'w> CaptureWriter<'w> {
                 name,
                 CameraStream::Normals.name(),
                 &optical,
-                t,
+                t.as_nanos(),
                 size,
                 CameraImage::Rgb8(&rgb),
             )?;
         }
-        self.recorder.log_image_annotations(t, &labels)?;
-        self.recorder.log_camera_labels(t, &labels)?;
+        self.recorder.log_image_annotations(t.as_nanos(), &labels)?;
+        self.recorder.log_camera_labels(t.as_nanos(), &labels)?;
         let rgb_name = format!("{}/{name}/{:06}_rgb.png", self.frames_rel, frame.index);
         if let Some(dir) = &self.frames_dir {
             write_frame_files(&dir.join(name), streams, c)?;
@@ -342,7 +349,7 @@ fn log_mount(
     recorder: &mut Recorder,
     track: &SensorTrack,
     sensor: &str,
-    t: Nanos,
+    t: SimTime,
     extra: Option<FrameTransformRecord>,
 ) -> Result<(), ExportError> {
     let (_, q_wp, p_wp) = track
@@ -368,7 +375,7 @@ fn log_mount(
         },
     ];
     transforms.extend(extra);
-    recorder.log_transforms(t, &transforms)
+    recorder.log_transforms(t.as_nanos(), &transforms)
 }
 
 /// A box around a person's joints in the body's heading (10 cm of flesh around the joint centres), floor to

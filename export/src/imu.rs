@@ -38,7 +38,7 @@ impl ImuMessage {
     pub fn new(capture: &ImuCapture) -> ImuMessage {
         let s = &capture.sample;
         ImuMessage {
-            t_ns: s.t_nanos,
+            t_ns: s.t_nanos.as_nanos(),
             frame_id: capture.sensor.to_string(),
             person_id: capture.person_id,
             segment: capture.segment.name().to_string(),

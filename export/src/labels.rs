@@ -104,7 +104,7 @@ impl PersonLabel {
     pub fn new(o: &PersonObservation, phenotype: &Phenotype) -> PersonLabel {
         PersonLabel {
             id: o.id,
-            t_ns: o.t_nanos,
+            t_ns: o.t_nanos.as_nanos(),
             sex: phenotype.sex.name().to_string(),
             age_years: phenotype.age_years,
             stature_m: phenotype.stature_m,
@@ -147,8 +147,8 @@ impl PeopleLabels {
         PeopleLabels {
             sensor: capture.sensor.to_string(),
             sweep: sweep.index,
-            t_start_ns: sweep.t_start,
-            t_end_ns: sweep.t_end,
+            t_start_ns: sweep.t_start.as_nanos(),
+            t_end_ns: sweep.t_end.as_nanos(),
             people: capture
                 .seen
                 .iter()

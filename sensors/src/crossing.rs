@@ -10,7 +10,7 @@
 
 use glam::{Affine3A, Vec3};
 
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::SimTime;
 use bodyscan_sim::world::Person;
 
 /// Fixed-point steps: two settle the instant to well under a column or row for walking speeds.
@@ -21,10 +21,10 @@ const CROSSING_STEPS: usize = 2;
 /// `p` given in that sensor frame.
 pub(crate) fn crossing_time(
     person: &Person,
-    t_guess: Nanos,
-    world_from_sensor: impl Fn(Nanos) -> Affine3A,
-    mut scanned_at: impl FnMut(Vec3) -> Nanos,
-) -> Nanos {
+    t_guess: SimTime,
+    world_from_sensor: impl Fn(SimTime) -> Affine3A,
+    mut scanned_at: impl FnMut(Vec3) -> SimTime,
+) -> SimTime {
     let mut t = t_guess;
     for _ in 0..CROSSING_STEPS {
         let centre = person.reach_center(&person.state_at(t));

@@ -17,7 +17,7 @@ use serde::Deserialize;
 
 use bodyscan_human::Joint;
 use bodyscan_sim::rng::{stream, SimRng, StreamPurpose};
-use bodyscan_sim::time::{nanos_from_seconds, seconds_from_nanos, Nanos};
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::Person;
 
 use crate::profile::{parse_toml, BuiltInProfile, ProfileError};
@@ -26,7 +26,7 @@ use crate::profile::{parse_toml, BuiltInProfile, ProfileError};
 pub const GRAVITY_MPS2: f32 = 9.81;
 
 /// Half the span of the central differences that give the truth, nanoseconds.
-const DIFFERENCE_STEP_NANOS: Nanos = 1_000_000;
+const DIFFERENCE_STEP_NANOS: SimDuration = SimDuration::from_nanos(1_000_000);
 
 /// An IMU as the hardware is: rate and Kalibr noise parameters, per axis.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -84,7 +84,7 @@ impl BuiltInProfile for ImuProfile {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ImuSample {
     /// Sample time, ns.
-    pub t_nanos: Nanos,
+    pub t_nanos: SimTime,
     /// `world_from_imu` rotation.
     pub orientation: Quat,
     /// Angular velocity in the IMU frame, rad/s (measured: with noise and bias when on).
@@ -99,18 +99,18 @@ pub struct ImuSample {
 
 /// The noiseless motion of a segment at `t_nanos`: orientation, angular velocity and specific force, both
 /// in the segment's frame.
-pub fn segment_motion(person: &Person, joint: Joint, t_nanos: Nanos) -> (Quat, Vec3, Vec3) {
+pub fn segment_motion(person: &Person, joint: Joint, t_nanos: SimTime) -> (Quat, Vec3, Vec3) {
     let h = DIFFERENCE_STEP_NANOS;
     // One-sided at the start of time, where there is no "before".
-    let (t0, t1, t2) = if t_nanos >= h {
-        (t_nanos - h, t_nanos, t_nanos + h)
-    } else {
-        (t_nanos, t_nanos + h, t_nanos + 2 * h)
+    let before = t_nanos.checked_sub(h);
+    let (t0, t1, t2) = match before {
+        Some(t0) => (t0, t_nanos, t_nanos + h),
+        None => (t_nanos, t_nanos + h, t_nanos + h * 2),
     };
     let frames = [t0, t1, t2].map(|t| person.segment_frame(joint, t));
     let rotation = |i: usize| Quat::from_mat3a(&frames[i].matrix3).normalize();
     let (q0, q1, q2) = (rotation(0), rotation(1), rotation(2));
-    let dt = seconds_from_nanos(h) as f32;
+    let dt = h.as_secs_f64() as f32;
     // Body-frame rates: the rotation from one instant to the next, expressed in the segment's own frame.
     let rate = |a: Quat, b: Quat| {
         let (axis, angle) = (a.conjugate() * b).normalize().to_axis_angle();
@@ -126,7 +126,7 @@ pub fn segment_motion(person: &Person, joint: Joint, t_nanos: Nanos) -> (Quat, V
     let p = frames.map(|f| Vec3::from(f.translation));
     let acceleration = (p[2] - 2.0 * p[1] + p[0]) / (dt * dt);
     let force = q1.conjugate() * (acceleration + Vec3::new(0.0, 0.0, GRAVITY_MPS2));
-    let q_now = if t_nanos >= h { q1 } else { q0 };
+    let q_now = if before.is_some() { q1 } else { q0 };
     (q_now, omega, force)
 }
 
@@ -185,12 +185,12 @@ impl SegmentImu {
     }
 
     /// Time of sample `k`, ns.
-    pub fn sample_time(&self, k: u64) -> Nanos {
-        nanos_from_seconds(k as f64 / self.rate_hz)
+    pub fn sample_time(&self, k: u64) -> SimTime {
+        SimTime::from_secs_f64(k as f64 / self.rate_hz)
     }
 
     /// Time of the next sample this IMU will produce, ns.
-    pub fn next_time(&self) -> Nanos {
+    pub fn next_time(&self) -> SimTime {
         self.sample_time(self.next_sample)
     }
 
@@ -266,7 +266,7 @@ mod tests {
             position: Vec2::new(1.0, 2.0),
             yaw_rad: 0.7,
         });
-        let (q, w, f) = segment_motion(&p, Joint::Pelvis, 500_000_000);
+        let (q, w, f) = segment_motion(&p, Joint::Pelvis, SimTime::from_nanos(500_000_000));
         assert!(w.length() < 1e-3, "{w}");
         assert!(
             (f - Vec3::new(0.0, 0.0, GRAVITY_MPS2)).length() < 1e-2,
@@ -305,11 +305,11 @@ mod tests {
     fn specific_force_is_acceleration_minus_gravity_in_the_segment_frame() {
         // The pelvis bobs with the gait; its force must equal the second difference of its own position.
         let p = walker();
-        let t = 1_234_000_000;
+        let t = SimTime::from_nanos(1_234_000_000);
         let (q, _, f) = segment_motion(&p, Joint::Pelvis, t);
-        let h = 5_000_000;
+        let h = SimDuration::from_millis(5);
         let pos = |t| Vec3::from(p.segment_frame(Joint::Pelvis, t).translation);
-        let a = (pos(t + h) - 2.0 * pos(t) + pos(t - h)) / (0.005f32 * 0.005);
+        let a = (pos(t + h) - 2.0 * pos(t) + pos(t.checked_sub(h).unwrap())) / (0.005f32 * 0.005);
         let expected = q.conjugate() * (a + Vec3::new(0.0, 0.0, GRAVITY_MPS2));
         assert!(
             (f - expected).length() < 0.05 * expected.length(),

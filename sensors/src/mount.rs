@@ -4,7 +4,7 @@ use glam::{Affine3A, EulerRot, Quat, Vec3};
 
 use bodyscan_sim::geometry::yaw_translation;
 use bodyscan_sim::motion::PlanarPath;
-use bodyscan_sim::time::{seconds_from_nanos, Nanos};
+use bodyscan_sim::time::SimTime;
 
 /// How the platform (robot, stand, stage) moves.
 #[derive(Clone, Debug, PartialEq)]
@@ -20,13 +20,13 @@ pub enum PlatformMotion {
 
 impl PlatformMotion {
     /// Platform pose at `t_nanos`.
-    pub fn world_from_platform(&self, t_nanos: Nanos) -> Affine3A {
+    pub fn world_from_platform(&self, t_nanos: SimTime) -> Affine3A {
         match self {
             PlatformMotion::Static {
                 world_from_platform,
             } => *world_from_platform,
             PlatformMotion::Path(path) => {
-                let s = path.state_at(seconds_from_nanos(t_nanos));
+                let s = path.state_at(t_nanos.as_secs_f64());
                 yaw_translation(s.yaw_rad, s.position.extend(0.0))
             }
         }
@@ -72,7 +72,7 @@ impl SensorTrack {
     }
 
     /// `world_from_sensor` at `t_nanos`.
-    pub fn world_from_sensor(&self, t_nanos: Nanos) -> Affine3A {
+    pub fn world_from_sensor(&self, t_nanos: SimTime) -> Affine3A {
         self.platform.world_from_platform(t_nanos) * self.mount.platform_from_sensor
     }
 }
@@ -91,12 +91,12 @@ mod tests {
         };
         // After 2 s the platform is at (0, 2) facing +y; the sensor sits 0.2 m ahead of it.
         let p = track
-            .world_from_sensor(2_000_000_000)
+            .world_from_sensor(SimTime::from_nanos(2_000_000_000))
             .transform_point3(Vec3::ZERO);
         assert!((p - Vec3::new(0.0, 2.2, 1.35)).length() < 1e-5, "{p}");
         // Sensor +x points along world +y.
         let x = track
-            .world_from_sensor(2_000_000_000)
+            .world_from_sensor(SimTime::from_nanos(2_000_000_000))
             .transform_vector3(Vec3::X);
         assert!((x - Vec3::Y).length() < 1e-5);
     }

@@ -7,7 +7,7 @@ use glam::Vec3;
 use bodyscan_human::PostureKind;
 use bodyscan_human::{foot_contact, joint_angles_deg, segment_yaw_rad, Joint};
 use bodyscan_sim::geometry::wrap_angle;
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::SimTime;
 use bodyscan_sim::world::{PersonState, Posture, World};
 
 use crate::crossing::crossing_time;
@@ -23,7 +23,7 @@ pub struct PersonObservation {
     /// Instance id of the person's points.
     pub id: u32,
     /// When the head points at the person during the sweep, ns.
-    pub t_nanos: Nanos,
+    pub t_nanos: SimTime,
     /// The person's state then.
     pub state: PersonState,
     /// Joint centres then, world frame, metres.

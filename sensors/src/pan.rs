@@ -8,10 +8,10 @@
 //! the targets the controller was given: deterministic, whatever asks for it and when.
 
 use bodyscan_sim::geometry::wrap_angle;
-use bodyscan_sim::time::{seconds_from_nanos, Nanos};
+use bodyscan_sim::time::{SimDuration, SimTime};
 
 /// Integration step of the drive, ns (1 ms).
-pub const PAN_STEP_NANOS: Nanos = 1_000_000;
+pub const PAN_STEP_NANOS: SimDuration = SimDuration::from_nanos(1_000_000);
 
 /// What the drive can do.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -96,20 +96,20 @@ impl PanTrajectory {
     }
 
     /// How far the trajectory is known, ns.
-    pub fn known_until(&self) -> Nanos {
-        (self.angles.len() as Nanos - 1) * PAN_STEP_NANOS
+    pub fn known_until(&self) -> SimTime {
+        SimTime::START + PAN_STEP_NANOS * (self.angles.len() as u64 - 1)
     }
 
     /// Runs the drive up to `t_nanos`, asking `target` for the person at each step that starts on a
     /// multiple of `target_period_nanos` (the tracker's update rate); between updates the last range holds.
     pub fn advance_to(
         &mut self,
-        t_nanos: Nanos,
-        target_period_nanos: Nanos,
-        mut target: impl FnMut(Nanos) -> Option<PanTarget>,
+        t_nanos: SimTime,
+        target_period_nanos: SimDuration,
+        mut target: impl FnMut(SimTime) -> Option<PanTarget>,
     ) {
         let period = target_period_nanos.max(PAN_STEP_NANOS);
-        let dt = seconds_from_nanos(PAN_STEP_NANOS) as f32;
+        let dt = PAN_STEP_NANOS.as_secs_f64() as f32;
         while self.known_until() < t_nanos {
             let now = self.known_until();
             let angle = *self.angles.last().unwrap_or(&0.0);
@@ -122,7 +122,7 @@ impl PanTrajectory {
                 self.angles.push(angle);
                 continue;
             };
-            if now.is_multiple_of(period) {
+            if now.as_nanos().is_multiple_of(period.as_nanos()) {
                 if let Some(t) = target(now) {
                     // Unwrap the bearing next to the head's angle so the range never jumps by 2π.
                     let bearing = angle + wrap_angle(t.bearing_rad - angle);
@@ -174,12 +174,14 @@ impl PanTrajectory {
 
     /// The pan angle at `t_nanos`, radians (unwrapped: a head that swung round twice reads 4π), or the
     /// last known angle past [`PanTrajectory::known_until`].
-    pub fn angle_at(&self, t_nanos: Nanos) -> f32 {
-        let i = (t_nanos / PAN_STEP_NANOS) as usize;
+    pub fn angle_at(&self, t_nanos: SimTime) -> f32 {
+        let since_start = t_nanos.since_start();
+        let i = (since_start / PAN_STEP_NANOS) as usize;
         if i + 1 >= self.angles.len() {
             return *self.angles.last().unwrap_or(&0.0);
         }
-        let f = (t_nanos % PAN_STEP_NANOS) as f32 / PAN_STEP_NANOS as f32;
+        let step = PAN_STEP_NANOS.as_nanos();
+        let f = (since_start.as_nanos() % step) as f32 / step as f32;
         self.angles[i] + (self.angles[i + 1] - self.angles[i]) * f
     }
 
@@ -192,6 +194,10 @@ impl PanTrajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn at(nanos: u64) -> SimTime {
+        SimTime::from_nanos(nanos)
+    }
 
     const DEG: f32 = std::f32::consts::PI / 180.0;
 
@@ -233,18 +239,21 @@ mod tests {
         };
         let (lo, hi) = PanControl::swing_edges(1.0, &target);
         let mut pan = PanTrajectory::new(limits(), swing(), 0.0);
-        pan.advance_to(10_000_000_000, 25_000_000, |_| Some(target));
-        let rate = |t: Nanos| (pan.angle_at(t + 10_000_000) - pan.angle_at(t)) / 0.01;
+        pan.advance_to(at(10_000_000_000), SimDuration::from_millis(25), |_| {
+            Some(target)
+        });
+        let rate =
+            |t: SimTime| (pan.angle_at(t + SimDuration::from_millis(10)) - pan.angle_at(t)) / 0.01;
         // Outside the range the head runs at 60°/s (after 0.1 s of acceleration).
         assert!(
-            (rate(200_000_000) / DEG - 60.0).abs() < 0.1,
+            (rate(at(200_000_000)) / DEG - 60.0).abs() < 0.1,
             "{}",
-            rate(200_000_000) / DEG
+            rate(at(200_000_000)) / DEG
         );
         // Getting to the near edge (~30.8°) takes about 0.1 s + 30.8/60 s.
         let first_inside = (0..10_000)
             .map(|ms| ms * 1_000_000)
-            .find(|&t| pan.angle_at(t) >= lo)
+            .find(|&t| pan.angle_at(at(t)) >= lo)
             .unwrap();
         assert!(
             (0.55e9..0.7e9).contains(&(first_inside as f64)),
@@ -253,7 +262,7 @@ mod tests {
         // From then on it swings between the edges at 15°/s, overshooting each by at most v²/2a + one step.
         let overshoot = (15.0 * DEG).powi(2) / (2.0 * limits().max_accel_rad_s2) + 0.02 * DEG;
         let after: Vec<f32> = (3_000..10_000)
-            .map(|ms| pan.angle_at(ms * 1_000_000))
+            .map(|ms| pan.angle_at(at(ms * 1_000_000)))
             .collect();
         let (min, max) = after
             .iter()
@@ -269,7 +278,7 @@ mod tests {
         // Reversals happen, at the slow speed.
         let speeds: Vec<f32> = (3_000..9_900)
             .step_by(50)
-            .map(|ms| rate(ms * 1_000_000).abs() / DEG)
+            .map(|ms| rate(at(ms * 1_000_000)).abs() / DEG)
             .collect();
         assert!(speeds.iter().all(|&s| s <= 15.5), "{speeds:?}");
         let (mut reversals, mut last_sign) = (0, 0.0f32);
@@ -289,10 +298,10 @@ mod tests {
     #[test]
     fn a_fixed_mount_never_moves_and_no_target_holds_still() {
         let mut fixed = PanTrajectory::new(limits(), PanControl::Fixed(0.5), 0.0);
-        fixed.advance_to(1_000_000_000, 25_000_000, |_| None);
-        assert_eq!(fixed.angle_at(777_777_777), 0.5);
+        fixed.advance_to(at(1_000_000_000), SimDuration::from_millis(25), |_| None);
+        assert_eq!(fixed.angle_at(at(777_777_777)), 0.5);
         let mut idle = PanTrajectory::new(limits(), swing(), 0.2);
-        idle.advance_to(1_000_000_000, 25_000_000, |_| None);
-        assert_eq!(idle.angle_at(999_000_000), 0.2);
+        idle.advance_to(at(1_000_000_000), SimDuration::from_millis(25), |_| None);
+        assert_eq!(idle.angle_at(at(999_000_000)), 0.2);
     }
 }

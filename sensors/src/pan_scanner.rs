@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use bodyscan_sim::geometry::{Aabb, Ray};
-use bodyscan_sim::time::{seconds_from_nanos, Nanos};
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, PosedPerson, World};
 
 use crate::mirror::{trace_beam, BeamExit, DevicePart, Mirror};
@@ -143,7 +143,7 @@ pub struct PanScannerSettings {
     /// Keys the noise stream apart from other sensors'.
     pub sensor_index: u64,
     /// Largest allowed gap between a step's time and the pose of the people it sees, ns.
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
 }
 
 /// The device: scanner, mirrors, parts and pan drive.
@@ -250,17 +250,17 @@ impl PanScanner {
     }
 
     /// Start of scan `k`, ns.
-    pub fn scan_start(&self, k: u64) -> Nanos {
+    pub fn scan_start(&self, k: u64) -> SimTime {
         self.scanner.sweep_start(k)
     }
 
     /// Scans that start within `duration`.
-    pub fn scans_in(&self, duration: Nanos) -> u64 {
+    pub fn scans_in(&self, duration: SimDuration) -> u64 {
         self.scanner.sweeps_in(duration)
     }
 
     /// Firing time of `step` of scan `k`, ns.
-    pub fn step_time(&self, k: u64, step: usize) -> Nanos {
+    pub fn step_time(&self, k: u64, step: usize) -> SimTime {
         self.scanner.column_start(k, self.steps[step])
     }
 
@@ -318,9 +318,9 @@ pub struct PanScan {
     /// Scan index.
     pub index: u64,
     /// Scan start and end, ns.
-    pub t_start: Nanos,
+    pub t_start: SimTime,
     /// End of the scan period, ns.
-    pub t_end: Nanos,
+    pub t_end: SimTime,
     /// One point per step, in step order.
     pub points: Vec<PanPoint>,
     /// Pan at the first and last step, radians.
@@ -374,10 +374,16 @@ impl<'w> PanScanCaster<'w> {
         let last = device.step_time(k, steps - 1);
 
         // A step fires at its own instant (no firing sequence), so windows span the whole 2 · bound.
-        let windows = WindowCut::new(first, last + 1, settings.max_pose_error_nanos, 0, false);
+        let windows = WindowCut::new(
+            first,
+            last + SimDuration::from_nanos(1),
+            settings.max_pose_error_nanos,
+            SimDuration::ZERO,
+            false,
+        );
         let states = windows.states(world);
         let max_turn =
-            device.pan_limits().max_rate_rad_s * seconds_from_nanos(windows.length_nanos()) as f32;
+            device.pan_limits().max_rate_rad_s * windows.length_nanos().as_secs_f64() as f32;
         let mut requests = Vec::new();
         let mut window_of_request = Vec::new();
         for (w, window_states) in states.iter().enumerate() {
@@ -427,7 +433,7 @@ impl<'w> PanScanCaster<'w> {
                     step: step as u16,
                     mirror: 0,
                     pan_rad,
-                    time_s: seconds_from_nanos(t - t_start) as f32,
+                    time_s: (t - t_start).as_secs_f64() as f32,
                     instance: 0,
                     part: 0,
                 };

@@ -10,7 +10,7 @@
 use glam::Vec3;
 
 use bodyscan_estimators::{HipTracker, HipTrackerSettings, ScanReturn};
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, World};
 
 use crate::mount::SensorTrack;
@@ -29,7 +29,7 @@ pub struct PanAim<'w> {
     /// tracker is scored against with tracker steering.
     pub person: Option<usize>,
     /// How often the controller reads its target, ns.
-    pub target_period_nanos: Nanos,
+    pub target_period_nanos: SimDuration,
     /// Steer by the hip tracker on this planar LiDAR instead of the true position.
     pub tracker_lidar: Option<LidarSensor<'w>>,
 }
@@ -41,7 +41,7 @@ pub struct PanSensor<'w> {
     track: &'w SensorTrack,
     control: PanControl,
     person: Option<usize>,
-    target_period_nanos: Nanos,
+    target_period_nanos: SimDuration,
     trajectory: PanTrajectory,
     caster: PanScanCaster<'w>,
     tracker: Option<TrackerFeed<'w>>,
@@ -56,7 +56,7 @@ struct TrackerFeed<'w> {
     tracker: HipTracker,
     /// Estimates of the hip centre (world frame, floor height), each with the time it became known (the
     /// end of the scan it came from).
-    estimates: Vec<(Nanos, Option<Vec3>)>,
+    estimates: Vec<(SimTime, Option<Vec3>)>,
     /// The empty room's range along each tracking ray, kept while the LiDAR is static.
     background: Option<Vec<f32>>,
 }
@@ -67,7 +67,7 @@ struct TrackerFeed<'w> {
 struct Swing {
     points: Vec<PanPoint>,
     direction: f32,
-    t_nanos: Nanos,
+    t_nanos: SimTime,
 }
 
 /// One tracking sweep's estimate against the truth.
@@ -116,7 +116,7 @@ pub struct SwingCapture<'w> {
     /// Device name.
     pub sensor: &'w str,
     /// Start of the swing's last scan, ns.
-    pub t_nanos: Nanos,
+    pub t_nanos: SimTime,
     /// The returns, device frame, in scan and step order.
     pub points: Vec<PanPoint>,
 }
@@ -131,7 +131,7 @@ impl<'w> PanSensor<'w> {
         world: &'w World,
         settings: PanScannerSettings,
         aim: PanAim<'w>,
-        duration_nanos: Nanos,
+        duration_nanos: SimDuration,
     ) -> PanSensor<'w> {
         PanSensor {
             name,
@@ -155,7 +155,7 @@ impl<'w> PanSensor<'w> {
     }
 
     /// Start of the next capture (a tracking sweep or a scan), ns.
-    pub fn next_capture(&self) -> Option<Nanos> {
+    pub fn next_capture(&self) -> Option<SimTime> {
         let scan = (self.next < self.scans).then(|| self.device.scan_start(self.next));
         let sweep = self.tracker.as_ref().and_then(|f| f.lidar.next_capture());
         scan.into_iter().chain(sweep).min()

@@ -14,15 +14,15 @@ use std::sync::Arc;
 
 use rayon::prelude::*;
 
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{PersonState, PosedPerson, World};
 
 /// How a capture interval `[start, end)` is cut into pose windows of equal length (the last one shorter).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WindowCut {
-    start: Nanos,
-    end: Nanos,
-    length_nanos: Nanos,
+    start: SimTime,
+    end: SimTime,
+    length_nanos: SimDuration,
     count: usize,
     frozen: bool,
 }
@@ -33,16 +33,16 @@ impl WindowCut {
     /// `2 · max_pose_error − 2 · firing_spread` (at least 1 ns). `frozen` poses every window at `start`
     /// (breaking the bound on purpose: the world at one instant).
     pub fn new(
-        start: Nanos,
-        end: Nanos,
-        max_pose_error_nanos: Nanos,
-        firing_spread_nanos: Nanos,
+        start: SimTime,
+        end: SimTime,
+        max_pose_error_nanos: SimDuration,
+        firing_spread_nanos: SimDuration,
         frozen: bool,
     ) -> WindowCut {
-        let length_nanos = (2 * max_pose_error_nanos)
-            .saturating_sub(2 * firing_spread_nanos)
-            .max(1);
-        let count = end.saturating_sub(start).div_ceil(length_nanos).max(1) as usize;
+        let length_nanos = (max_pose_error_nanos * 2)
+            .saturating_sub(firing_spread_nanos * 2)
+            .max(SimDuration::from_nanos(1));
+        let count = (end - start).div_ceil(length_nanos).max(1) as usize;
         WindowCut {
             start,
             end,
@@ -58,24 +58,24 @@ impl WindowCut {
     }
 
     /// Length of every window but possibly the last, ns.
-    pub fn length_nanos(&self) -> Nanos {
+    pub fn length_nanos(&self) -> SimDuration {
         self.length_nanos
     }
 
     /// The window holding instant `t_nanos` (ns, not before the start); instants at or past the end fall
     /// in the last window.
     #[inline]
-    pub fn window_of(&self, t_nanos: Nanos) -> usize {
+    pub fn window_of(&self, t_nanos: SimTime) -> usize {
         (((t_nanos - self.start) / self.length_nanos) as usize).min(self.count - 1)
     }
 
     /// When window `w`'s people are posed, ns: its middle, or the start when frozen.
     #[inline]
-    pub fn pose_time(&self, w: usize) -> Nanos {
+    pub fn pose_time(&self, w: usize) -> SimTime {
         if self.frozen {
             self.start
         } else {
-            let a = self.start + w as Nanos * self.length_nanos;
+            let a = self.start + self.length_nanos * w as u64;
             let b = (a + self.length_nanos).min(self.end);
             a + (b - a) / 2
         }
@@ -90,7 +90,7 @@ impl WindowCut {
 }
 
 /// Every person's state at `t_nanos`, in the world's order.
-pub fn states_at(world: &World, t_nanos: Nanos) -> Vec<PersonState> {
+pub fn states_at(world: &World, t_nanos: SimTime) -> Vec<PersonState> {
     world.people.iter().map(|p| p.state_at(t_nanos)).collect()
 }
 
@@ -99,13 +99,13 @@ pub fn states_at(world: &World, t_nanos: Nanos) -> Vec<PersonState> {
 /// so equal rows are equal time). One band for a global shutter; never more bands than rows.
 pub fn row_bands(
     rows: usize,
-    readout_nanos: Nanos,
-    max_pose_error_nanos: Nanos,
+    readout_nanos: SimDuration,
+    max_pose_error_nanos: SimDuration,
 ) -> Vec<Range<usize>> {
     if rows == 0 {
         return Vec::new();
     }
-    let window = (2 * max_pose_error_nanos).max(1);
+    let window = (max_pose_error_nanos * 2).max(SimDuration::from_nanos(1));
     let count = (readout_nanos.div_ceil(window).max(1) as usize).min(rows);
     let per_band = rows.div_ceil(count);
     (0..count)
@@ -120,7 +120,7 @@ pub struct PoseRequest<'s> {
     /// Index into `World::people`.
     pub person: usize,
     /// The pose time, ns.
-    pub t_nanos: Nanos,
+    pub t_nanos: SimTime,
     /// The person's state then.
     pub state: &'s PersonState,
 }
@@ -211,7 +211,7 @@ impl PoseWindows {
         for pose in &posed {
             let newer = self.latest[pose.person]
                 .as_ref()
-                .is_none_or(|cached| cached.t_nanos <= pose.t_nanos);
+                .is_none_or(|cached| cached.t <= pose.t);
             if newer {
                 if let Some(old) = self.latest[pose.person].replace(Arc::clone(pose)) {
                     self.recycle(old);
@@ -235,36 +235,47 @@ impl PoseWindows {
 mod tests {
     use super::*;
 
+    fn at(nanos: u64) -> SimTime {
+        SimTime::from_nanos(nanos)
+    }
+
+    fn ns(nanos: u64) -> SimDuration {
+        SimDuration::from_nanos(nanos)
+    }
+
     #[test]
     fn windows_cover_the_interval_and_pose_at_their_middle() {
         // 100 ms sweep, 5 ms bound, 50 µs firing spread: windows of 9.9 ms, the last one 1 ms.
-        let cut = WindowCut::new(0, 100_000_000, 5_000_000, 50_000, false);
-        assert_eq!(cut.length_nanos(), 9_900_000);
+        let cut = WindowCut::new(at(0), at(100_000_000), ns(5_000_000), ns(50_000), false);
+        assert_eq!(cut.length_nanos(), ns(9_900_000));
         assert_eq!(cut.count(), 11);
-        assert_eq!(cut.window_of(0), 0);
-        assert_eq!(cut.window_of(9_899_999), 0);
-        assert_eq!(cut.window_of(9_900_000), 1);
-        assert_eq!(cut.window_of(200_000_000), 10);
-        assert_eq!(cut.pose_time(0), 4_950_000);
-        assert_eq!(cut.pose_time(10), 99_000_000 + 500_000);
-        let frozen = WindowCut::new(7, 100_000_000, 5_000_000, 50_000, true);
-        assert_eq!(frozen.pose_time(3), 7);
+        assert_eq!(cut.window_of(at(0)), 0);
+        assert_eq!(cut.window_of(at(9_899_999)), 0);
+        assert_eq!(cut.window_of(at(9_900_000)), 1);
+        assert_eq!(cut.window_of(at(200_000_000)), 10);
+        assert_eq!(cut.pose_time(0), at(4_950_000));
+        assert_eq!(cut.pose_time(10), at(99_000_000 + 500_000));
+        let frozen = WindowCut::new(at(7), at(100_000_000), ns(5_000_000), ns(50_000), true);
+        assert_eq!(frozen.pose_time(3), at(7));
         // A bound tighter than the firing spread still makes windows.
-        assert_eq!(WindowCut::new(0, 10, 1, 5, false).length_nanos(), 1);
-        assert_eq!(WindowCut::new(5, 5, 1, 0, false).count(), 1);
+        assert_eq!(
+            WindowCut::new(at(0), at(10), ns(1), ns(5), false).length_nanos(),
+            ns(1)
+        );
+        assert_eq!(WindowCut::new(at(5), at(5), ns(1), ns(0), false).count(), 1);
     }
 
     #[test]
     fn row_bands_keep_each_band_within_the_bound() {
-        assert_eq!(row_bands(480, 0, 5_000_000), vec![0..480]);
+        assert_eq!(row_bands(480, ns(0), ns(5_000_000)), vec![0..480]);
         // 30 ms readout, 5 ms bound: 3 bands of 160 rows.
         assert_eq!(
-            row_bands(480, 30_000_000, 5_000_000),
+            row_bands(480, ns(30_000_000), ns(5_000_000)),
             vec![0..160, 160..320, 320..480]
         );
         // Never more bands than rows, never an empty band.
-        assert_eq!(row_bands(2, 30_000_000, 1), vec![0..1, 1..2]);
-        assert!(row_bands(0, 30_000_000, 1).is_empty());
-        assert_eq!(row_bands(10, 40, 10).len(), 2);
+        assert_eq!(row_bands(2, ns(30_000_000), ns(1)), vec![0..1, 1..2]);
+        assert!(row_bands(0, ns(30_000_000), ns(1)).is_empty());
+        assert_eq!(row_bands(10, ns(40), ns(10)).len(), 2);
     }
 }

@@ -1,6 +1,7 @@
 //! Sensor profiles: what a piece of hardware is (beam tables, timing, range limits, noise), read from the
 //! TOML files in `assets/sensors/`. Profiles are data; run settings (rate, noise on/off) live elsewhere.
 
+use bodyscan_sim::time::SimDuration;
 use serde::Deserialize;
 
 /// Direction the head spins, seen from above (+z of the sensor frame).
@@ -82,7 +83,7 @@ pub struct Laser {
     /// Height of the laser's origin in the beam frame, metres.
     pub vertical_offset_m: f32,
     /// Firing time after the column start, nanoseconds.
-    pub firing_offset_nanos: u64,
+    pub firing_offset_nanos: SimDuration,
 }
 
 /// A profile that is not usable, with the reason.
@@ -274,7 +275,9 @@ impl RotatingLidarProfile {
                 elevation_sin_cos: self.elevation_deg[i].to_radians().sin_cos(),
                 azimuth_offset_rad: self.azimuth_offset_deg[i].to_radians(),
                 vertical_offset_m: self.vertical_offset_m[i],
-                firing_offset_nanos: (self.firing_offset_us[i] * 1000.0).round() as u64,
+                firing_offset_nanos: SimDuration::from_nanos(
+                    (self.firing_offset_us[i] * 1000.0).round() as u64,
+                ),
             })
             .collect()
     }

@@ -10,7 +10,7 @@
 use glam::Vec3;
 
 use crate::profile::{Laser, ProfileError, RotatingLidarProfile, Spin};
-use bodyscan_sim::time::{Nanos, NANOS_PER_SECOND};
+use bodyscan_sim::time::{SimDuration, SimTime, NANOS_PER_SECOND};
 
 /// How this run uses the sensor.
 #[derive(Clone, Debug, PartialEq)]
@@ -90,7 +90,7 @@ impl RotatingLidar {
         let column_nanos = NANOS_PER_SECOND as f64 / (settings.rate_hz * columns as f64);
         let last_fire = lasers
             .iter()
-            .map(|l| l.firing_offset_nanos)
+            .map(|l| l.firing_offset_nanos.as_nanos())
             .max()
             .unwrap_or(0);
         if last_fire as f64 >= column_nanos {
@@ -182,34 +182,39 @@ impl RotatingLidar {
     }
 
     /// Start of sweep `sweep`.
-    pub fn sweep_start(&self, sweep: u64) -> Nanos {
-        (sweep as f64 * NANOS_PER_SECOND as f64 / self.rate_hz).round() as Nanos
+    pub fn sweep_start(&self, sweep: u64) -> SimTime {
+        SimTime::from_nanos((sweep as f64 * NANOS_PER_SECOND as f64 / self.rate_hz).round() as u64)
     }
 
     /// Number of whole sweeps that start and end within `[0, duration]`.
-    pub fn sweeps_in(&self, duration: Nanos) -> u64 {
-        let mut n = (duration as f64 * self.rate_hz / NANOS_PER_SECOND as f64).floor() as u64;
-        while n > 0 && self.sweep_start(n) > duration {
+    pub fn sweeps_in(&self, duration: SimDuration) -> u64 {
+        let end = SimTime::START + duration;
+        let mut n =
+            (duration.as_nanos() as f64 * self.rate_hz / NANOS_PER_SECOND as f64).floor() as u64;
+        while n > 0 && self.sweep_start(n) > end {
             n -= 1;
         }
         n
     }
 
     /// Start time of column `column` of sweep `sweep`.
-    pub fn column_start(&self, sweep: u64, column: usize) -> Nanos {
+    pub fn column_start(&self, sweep: u64, column: usize) -> SimTime {
         self.sweep_start(sweep) + self.column_offset(column)
     }
 
     /// Start of column `column` after its sweep's start, nanoseconds. The same in every sweep, so a static
     /// sensor casts bit-identical rays sweep after sweep.
-    pub fn column_offset(&self, column: usize) -> Nanos {
-        (column as f64 * NANOS_PER_SECOND as f64 / (self.rate_hz * self.columns as f64)).round()
-            as Nanos
+    pub fn column_offset(&self, column: usize) -> SimDuration {
+        SimDuration::from_nanos(
+            (column as f64 * NANOS_PER_SECOND as f64 / (self.rate_hz * self.columns as f64)).round()
+                as u64,
+        )
     }
 
     /// The sweep that `t_nanos` falls in.
-    pub fn sweep_at(&self, t_nanos: Nanos) -> u64 {
-        let mut k = (t_nanos as f64 * self.rate_hz / NANOS_PER_SECOND as f64).floor() as u64;
+    pub fn sweep_at(&self, t_nanos: SimTime) -> u64 {
+        let mut k =
+            (t_nanos.as_nanos() as f64 * self.rate_hz / NANOS_PER_SECOND as f64).floor() as u64;
         while k > 0 && self.sweep_start(k) > t_nanos {
             k -= 1;
         }
@@ -220,14 +225,14 @@ impl RotatingLidar {
     }
 
     /// Head angle ψ at `t_nanos`, radians counter-clockwise from the sensor's +x, in (−π, π].
-    pub fn head_angle_rad(&self, t_nanos: Nanos) -> f32 {
+    pub fn head_angle_rad(&self, t_nanos: SimTime) -> f32 {
         self.head_angle_in_sweep(t_nanos - self.sweep_start(self.sweep_at(t_nanos)))
     }
 
     /// Head angle ψ `offset_nanos` after a sweep's start (every sweep starts facing −x).
     #[inline]
-    pub fn head_angle_in_sweep(&self, offset_nanos: Nanos) -> f32 {
-        let revs = offset_nanos as f64 * self.rate_hz / NANOS_PER_SECOND as f64;
+    pub fn head_angle_in_sweep(&self, offset_nanos: SimDuration) -> f32 {
+        let revs = offset_nanos.as_nanos() as f64 * self.rate_hz / NANOS_PER_SECOND as f64;
         let signed = match self.profile.spin {
             Spin::Clockwise => -revs,
             Spin::CounterClockwise => revs,
@@ -237,17 +242,17 @@ impl RotatingLidar {
     }
 
     /// Latest firing offset of any laser after its column's start, nanoseconds.
-    pub fn max_firing_offset_nanos(&self) -> Nanos {
+    pub fn max_firing_offset_nanos(&self) -> SimDuration {
         self.lasers
             .iter()
             .map(|l| l.firing_offset_nanos)
             .max()
-            .unwrap_or(0)
+            .unwrap_or(SimDuration::ZERO)
     }
 
     /// The instant within sweep `sweep` at which the head points at `azimuth_rad` (sensor frame,
     /// counter-clockwise from +x): when the sweep passes over something in that direction.
-    pub fn time_facing(&self, sweep: u64, azimuth_rad: f32) -> Nanos {
+    pub fn time_facing(&self, sweep: u64, azimuth_rad: f32) -> SimTime {
         use std::f64::consts::{PI, TAU};
         // Head angle at fraction f of the sweep: π − 2πf (clockwise) or π + 2πf, so f follows directly.
         let a = azimuth_rad as f64;
@@ -258,7 +263,11 @@ impl RotatingLidar {
         .rem_euclid(1.0);
         let start = self.sweep_start(sweep);
         let length = self.sweep_start(sweep + 1) - start;
-        start + ((f * length as f64).round() as Nanos).min(length.saturating_sub(1))
+        start
+            + SimDuration::from_nanos(
+                ((f * length.as_nanos() as f64).round() as u64)
+                    .min(length.as_nanos().saturating_sub(1)),
+            )
     }
 
     /// Origin and unit direction of `laser` when the head is at `head_angle_rad`, sensor frame.
@@ -371,18 +380,20 @@ mod tests {
     fn head_turns_once_per_sweep_clockwise_from_behind() {
         let l = lidar("velodyne_hdl32e", 10.0);
         assert_eq!(l.columns(), 2170);
-        assert_eq!(l.sweep_start(3), 300_000_000);
-        assert!((l.head_angle_rad(0).abs() - std::f32::consts::PI).abs() < 1e-6);
+        assert_eq!(l.sweep_start(3), SimTime::from_nanos(300_000_000));
+        assert!(
+            (l.head_angle_rad(SimTime::from_nanos(0)).abs() - std::f32::consts::PI).abs() < 1e-6
+        );
         // A quarter revolution later, clockwise from −x is +y.
-        let a = l.head_angle_rad(25_000_000);
+        let a = l.head_angle_rad(SimTime::from_nanos(25_000_000));
         assert!((a - std::f32::consts::FRAC_PI_2).abs() < 1e-5, "{a}");
         // Mid sweep it faces forward.
-        assert!(l.head_angle_rad(50_000_000).abs() < 1e-5);
+        assert!(l.head_angle_rad(SimTime::from_nanos(50_000_000)).abs() < 1e-5);
         // Column spacing: the head turns 360°/columns between column starts.
         let step =
             l.head_angle_rad(l.column_start(0, 100)) - l.head_angle_rad(l.column_start(0, 101));
         assert!((step.to_degrees() - 360.0 / 2170.0).abs() < 1e-3);
-        assert_eq!(l.sweeps_in(2_000_000_000), 20);
+        assert_eq!(l.sweeps_in(SimDuration::from_nanos(2_000_000_000)), 20);
         assert_eq!(l.column_start(1, 0), l.sweep_start(1));
     }
 

@@ -11,7 +11,7 @@
 //! scenario keys that build it, and its records in export.
 
 use bodyscan_human::Joint;
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{Person, World};
 
 use crate::camera::{CameraFrame, CameraRenderer, PersonAnnotation, PinholeCamera};
@@ -51,7 +51,7 @@ pub enum Capture<'w> {
 
 impl<'w> Sensor<'w> {
     /// Start of the next capture, ns; `None` once the sensor has made all of its captures.
-    pub fn next_capture(&self) -> Option<Nanos> {
+    pub fn next_capture(&self) -> Option<SimTime> {
         match self {
             Sensor::Lidar(s) => s.next_capture(),
             Sensor::Pan(s) => s.next_capture(),
@@ -93,7 +93,7 @@ impl<'w> Sensor<'w> {
 
 impl Capture<'_> {
     /// The capture's start time, ns (the log time of its records).
-    pub fn t_start(&self) -> Nanos {
+    pub fn t_start(&self) -> SimTime {
         match self {
             Capture::Sweep(c) => c.sweep.t_start,
             Capture::PanScan(c) => c.scan.t_start,
@@ -147,7 +147,7 @@ impl<'w> LidarSensor<'w> {
         track: &'w SensorTrack,
         world: &'w World,
         settings: ScanSettings,
-        duration_nanos: Nanos,
+        duration_nanos: SimDuration,
     ) -> LidarSensor<'w> {
         LidarSensor {
             name,
@@ -170,7 +170,7 @@ impl<'w> LidarSensor<'w> {
     }
 
     /// Start of the next sweep, ns, if any is left.
-    pub fn next_capture(&self) -> Option<Nanos> {
+    pub fn next_capture(&self) -> Option<SimTime> {
         (self.next < self.sweeps).then(|| self.lidar.sweep_start(self.next))
     }
 
@@ -240,7 +240,7 @@ impl<'w> CameraSensor<'w> {
         camera: &'w PinholeCamera,
         track: &'w SensorTrack,
         world: &'w World,
-        duration_nanos: Nanos,
+        duration_nanos: SimDuration,
     ) -> CameraSensor<'w> {
         CameraSensor {
             name,
@@ -252,7 +252,7 @@ impl<'w> CameraSensor<'w> {
         }
     }
 
-    fn next_capture(&self) -> Option<Nanos> {
+    fn next_capture(&self) -> Option<SimTime> {
         (self.next < self.frames).then(|| self.camera.frame_start(self.next))
     }
 
@@ -276,7 +276,7 @@ pub struct ImuSensor<'w> {
     person_id: u32,
     person: &'w Person,
     imu: SegmentImu,
-    duration_nanos: Nanos,
+    duration_nanos: SimDuration,
 }
 
 /// One IMU sample.
@@ -297,7 +297,7 @@ impl<'w> ImuSensor<'w> {
         name: &'w str,
         imu: SegmentImu,
         world: &'w World,
-        duration_nanos: Nanos,
+        duration_nanos: SimDuration,
     ) -> ImuSensor<'w> {
         let person = &world.people[imu.person()];
         ImuSensor {
@@ -309,8 +309,8 @@ impl<'w> ImuSensor<'w> {
         }
     }
 
-    fn next_capture(&self) -> Option<Nanos> {
-        Some(self.imu.next_time()).filter(|&t| t <= self.duration_nanos)
+    fn next_capture(&self) -> Option<SimTime> {
+        Some(self.imu.next_time()).filter(|&t| t <= SimTime::START + self.duration_nanos)
     }
 
     fn capture(&mut self) -> ImuCapture<'w> {

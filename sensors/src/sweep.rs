@@ -29,7 +29,7 @@ use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
 
 use bodyscan_sim::geometry::{wrap_angle, Ray};
-use bodyscan_sim::time::{seconds_from_nanos, Nanos};
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, Hit, Motion, PersonState, PosedPerson, World};
 
 use crate::mount::SensorTrack;
@@ -39,7 +39,7 @@ use crate::range::{RangeDraw, RangeMeasurement};
 use crate::rotating::RotatingLidar;
 
 /// Default bound on |pose time − firing time| for people, nanoseconds (5 ms).
-pub const DEFAULT_MAX_POSE_ERROR_NANOS: Nanos = 5_000_000;
+pub const DEFAULT_MAX_POSE_ERROR_NANOS: SimDuration = SimDuration::from_nanos(5_000_000);
 
 /// How a sweep is cast.
 #[derive(Clone, Debug, PartialEq)]
@@ -49,7 +49,7 @@ pub struct ScanSettings {
     /// This sensor's index in the scenario (keys its noise streams).
     pub sensor_index: u64,
     /// Largest allowed |pose time − firing time| for a ray that meets a person, nanoseconds.
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
     /// Pose every person once, at the sweep's start, for the whole sweep (the peer benchmark: what is
     /// cast is then exactly the world at one instant). Breaks the pose-error bound on purpose.
     pub freeze_people: bool,
@@ -105,7 +105,7 @@ pub struct SweepStats {
     /// Person poses built (skinned mesh + BVH).
     pub poses_built: u64,
     /// Largest |pose time − firing time| over rays that returned from a person, nanoseconds.
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
 }
 
 /// Wall time of each phase of one sweep, seconds (for benchmarks; never part of any output).
@@ -128,9 +128,9 @@ pub struct Sweep {
     /// Sweep index (0 starts at t = 0).
     pub index: u64,
     /// Start of the sweep, ns.
-    pub t_start: Nanos,
+    pub t_start: SimTime,
     /// End of the sweep (start of the next), ns.
-    pub t_end: Nanos,
+    pub t_end: SimTime,
     /// Rows.
     pub rings: usize,
     /// Columns (in the field of view).
@@ -190,7 +190,7 @@ struct ColumnPlan {
     /// Column index within the revolution.
     column: usize,
     /// Column start, ns.
-    t_nanos: Nanos,
+    t_nanos: SimTime,
     world_from_sensor: Affine3A,
     sensor_from_world: Affine3A,
     /// Pose window of the column's start.
@@ -202,8 +202,8 @@ struct ColumnPlan {
 /// The plan of one sweep: its windows and columns, and what casting needs to know about reach.
 struct SweepPlan {
     sweep: u64,
-    t_start: Nanos,
-    t_end: Nanos,
+    t_start: SimTime,
+    t_end: SimTime,
     windows: WindowCut,
     /// `states[window][person]`.
     states: Vec<Vec<PersonState>>,
@@ -267,14 +267,13 @@ impl RayOutcome {
     };
 
     /// Before any hit: a miss stamped with the ring and firing time of `laser` in `column`.
-    fn unhit(t_start: Nanos, column: &ColumnPlan, laser: &Laser) -> RayOutcome {
+    fn unhit(t_start: SimTime, column: &ColumnPlan, laser: &Laser) -> RayOutcome {
         RayOutcome {
             point: SweepPoint {
                 position: Vec3::NAN,
                 range_m: f32::NAN,
                 intensity: 0.0,
-                time_s: seconds_from_nanos(column.t_nanos + laser.firing_offset_nanos - t_start)
-                    as f32,
+                time_s: (column.t_nanos + laser.firing_offset_nanos - t_start).as_secs_f64() as f32,
                 instance: 0,
                 part: 0,
                 ring: laser.ring,
@@ -299,7 +298,7 @@ struct StaticRays {
 #[derive(Clone, Copy, Default)]
 struct ColumnCounts {
     near_people: u64,
-    max_pose_error: Nanos,
+    max_pose_error: SimDuration,
 }
 
 impl ColumnCounts {
@@ -314,7 +313,7 @@ impl ColumnCounts {
 /// The beam of `laser` fired in `column` of the sweep starting at `t_start` (ns), world frame: from the
 /// head angle at the laser's own firing instant, with the sensor pose at the column's start; cast up to
 /// the profile's maximum range (m).
-fn ray_of(lidar: &RotatingLidar, t_start: Nanos, column: &ColumnPlan, laser: &Laser) -> Ray {
+fn ray_of(lidar: &RotatingLidar, t_start: SimTime, column: &ColumnPlan, laser: &Laser) -> Ray {
     let t_fire = column.t_nanos + laser.firing_offset_nanos;
     let (origin, direction) = lidar.beam(laser, lidar.head_angle_in_sweep(t_fire - t_start));
     Ray::new(
@@ -463,7 +462,7 @@ impl<'w> LidarCaster<'w> {
             })
             .collect();
         let spin_during_firing =
-            (std::f64::consts::TAU * lidar.rate_hz() * seconds_from_nanos(max_fire)) as f32;
+            (std::f64::consts::TAU * lidar.rate_hz() * max_fire.as_secs_f64()) as f32;
         let spread = lidar.max_abs_azimuth_offset_rad() + spin_during_firing + 1e-4;
         // A static sensor sees each reach sphere under one wedge per window.
         let static_pose = track.is_static().then(|| {
@@ -811,7 +810,7 @@ impl ColumnCaster<'_> {
             } else {
                 rings as u64
             },
-            max_pose_error: 0,
+            max_pose_error: SimDuration::ZERO,
         };
         let mut note_pose_error = |laser: &Laser| {
             let t_fire = column.t_nanos + laser.firing_offset_nanos;

@@ -12,6 +12,7 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::motion::PlanarPath;
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
 fn camera(profile: &str, noise: bool) -> PinholeCamera {
@@ -411,10 +412,10 @@ fn rolling_shutter_rows_have_their_own_time() {
     // The D415 colour imager reads its rows out over 20 ms.
     let cam = camera("realsense_d415_color", false);
     let start = cam.frame_start(4);
-    assert_eq!(start, 4 * 1_000_000_000 / 30);
+    assert_eq!(start, SimTime::from_nanos(4 * 1_000_000_000 / 30));
     assert_eq!(cam.row_time(4, 0.0), start);
-    assert_eq!(cam.row_time(4, 719.0), start + 20_000_000);
-    assert_eq!(cam.row_time(4, 359.5), start + 10_000_000);
+    assert_eq!(cam.row_time(4, 719.0), start + SimDuration::from_millis(20));
+    assert_eq!(cam.row_time(4, 359.5), start + SimDuration::from_millis(10));
     // A person crossing the view fast is labelled at the time of the rows that show them, and the labels
     // still project where the person's pixels are.
     let t = track(Vec3::new(0.0, 0.0, 1.3), 0.0);
@@ -424,7 +425,7 @@ fn rolling_shutter_rows_have_their_own_time() {
     let mut r = CameraRenderer::new(&cam, &t, &w);
     let frame = r.render(15);
     let p = &r.annotate(&frame)[0];
-    assert!(p.t_nanos > frame.t_nanos && p.t_nanos < frame.t_nanos + 20_000_000);
+    assert!(p.t_nanos > frame.t_nanos && p.t_nanos < frame.t_nanos + SimDuration::from_millis(20));
     let b = p.bbox.unwrap();
     let hip = p.keypoints[11].pixel;
     assert!(

@@ -11,6 +11,7 @@ use bodyscan_sensors::{
     PanScannerProfile, PanScannerSettings, PanTarget, PanTrajectory, PlatformMotion, SensorTrack,
 };
 use bodyscan_sim::geometry::TriangleMesh;
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
 
 const DEVICE_HEIGHT_M: f32 = 1.0;
@@ -28,7 +29,7 @@ fn device_named(name: &str, mirrors: bool, noise: bool) -> PanScanner {
             mirrors,
             seed: 11,
             sensor_index: 0,
-            max_pose_error_nanos: 5_000_000,
+            max_pose_error_nanos: SimDuration::from_millis(5),
         },
     )
     .unwrap()
@@ -59,7 +60,11 @@ fn wall_world(people: Vec<Person>) -> World {
 
 fn fixed_pan(angle_rad: f32, device: &PanScanner, until_nanos: u64) -> PanTrajectory {
     let mut pan = PanTrajectory::new(device.pan_limits(), PanControl::Fixed(angle_rad), 0.0);
-    pan.advance_to(until_nanos, 25_000_000, |_| None);
+    pan.advance_to(
+        SimTime::from_nanos(until_nanos),
+        SimDuration::from_millis(25),
+        |_| None,
+    );
     pan
 }
 
@@ -74,7 +79,7 @@ fn scan(device: &PanScanner, world: &World, k: u64, pan: &PanTrajectory) -> PanS
             mirrors: !device.mirrors().is_empty(),
             seed: 11,
             sensor_index: 0,
-            max_pose_error_nanos: 5_000_000,
+            max_pose_error_nanos: SimDuration::from_millis(5),
         },
     )
     .scan(k, pan)
@@ -109,7 +114,7 @@ fn steps_follow_the_urg_convention_stood_up() {
     }
     // Each step fires 25 ms / 1440 after the one before.
     let dt = d.step_time(2, 1) - d.step_time(2, 0);
-    assert!((17_361..=17_362).contains(&dt), "{dt}");
+    assert!((17_361..=17_362).contains(&dt.as_nanos()), "{dt}");
 }
 
 #[test]
@@ -267,7 +272,7 @@ fn turning_the_mirrors_off_removes_exactly_the_mirror_points() {
     // Times and pan angles are the steps' own.
     for p in &a.points {
         let t = with.step_time(5, p.step as usize);
-        assert!((p.time_s as f64 - (t - a.t_start) as f64 * 1e-9).abs() < 1e-6);
+        assert!((p.time_s as f64 - (t - a.t_start).as_nanos() as f64 * 1e-9).abs() < 1e-6);
         assert_eq!(p.pan_rad, pan.angle_at(t));
     }
 }
@@ -294,7 +299,11 @@ fn each_step_is_cast_at_the_pan_angle_of_its_own_instant() {
         bearing_rad: 0.0,
         distance_m: 0.2, // a wide range: atan(2.5) = 68°
     };
-    pan.advance_to(2_000_000_000, 25_000_000, |_| Some(target));
+    pan.advance_to(
+        SimTime::from_nanos(2_000_000_000),
+        SimDuration::from_millis(25),
+        |_| Some(target),
+    );
     let s = scan(&d, &world, 10, &pan);
     let (first, last) = s.pan_span_rad;
     assert!((last - first).abs() > 0.9f32.to_radians(), "{first} {last}");
@@ -347,7 +356,7 @@ fn keeping_work_between_scans_changes_nothing() {
         mirrors: true,
         seed: 11,
         sensor_index: 0,
-        max_pose_error_nanos: 2_000_000,
+        max_pose_error_nanos: SimDuration::from_millis(2),
     };
     let mut kept = PanScanCaster::new(&d, &track, &world, settings.clone());
     let mut anew = PanScanCaster::new(&d, &track, &world, settings);

@@ -178,7 +178,7 @@ fn a_person_gets_labels_consistent_with_their_points() {
     assert!((o.position_sensor - Vec3::new(5.0, 0.0, -SENSOR_HEIGHT_M)).length() < 1e-5);
     // Mid-sweep the head faces +x: that is when the label is taken.
     assert!(
-        (o.t_nanos as f64 - 50e6).abs() < 1e5,
+        (o.t_nanos.as_nanos() as f64 - 50e6).abs() < 1e5,
         "label at {} ns",
         o.t_nanos
     );
@@ -513,7 +513,7 @@ fn a_planar_scanner_reports_its_steps_and_sees_a_wall_where_it_stands() {
     assert_eq!((sweep.rings, sweep.columns), (1, 1081));
     let (first, last) = sweep.angle_span_rad;
     assert!((first.to_degrees() + 135.0).abs() < 1e-3 && (last.to_degrees() - 135.0).abs() < 1e-3);
-    assert_eq!(sweep.t_end - sweep.t_start, 25_000_000);
+    assert_eq!((sweep.t_end - sweep.t_start).as_nanos(), 25_000_000);
     for (step, p) in sweep.points.iter().enumerate() {
         let angle = (step as f32 - 540.0) * 0.25f32.to_radians();
         // Steps are 25 ms / 1440 apart, counted from the −135° step's place in the revolution.

@@ -1,8 +1,8 @@
 //! bodyscan-sim: the world bodyscan's sensors look at — geometry, BVH ray casting, posed people, time
 //! and seeded randomness.
 //!
-//! Frames: the world is metres with +Z up (REP-103). Time is `u64` nanoseconds from the scenario start
-//! ([`time::Nanos`]).
+//! Frames: the world is metres with +Z up (REP-103). Time is whole nanoseconds: instants
+//! since the scenario start ([`time::SimTime`]) and lengths of time ([`time::SimDuration`]).
 
 pub mod bvh;
 pub mod geometry;

@@ -8,7 +8,7 @@ use glam::{Affine3A, Vec2, Vec3};
 use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
 use crate::motion::PlanarPath;
-use crate::time::{seconds_from_nanos, Nanos};
+use crate::time::SimTime;
 use bodyscan_human::{
     gait_stride_m, standing_pose, walking_pose, BodyModel, BodyPart, FaceLandmarks, Joint, Looks,
     Pose, PosedSkeleton, PostureKind, PostureSchedule,
@@ -193,8 +193,8 @@ impl Person {
             .collect();
     }
 
-    /// State at `t_nanos`.
-    pub fn state_at(&self, t_nanos: Nanos) -> PersonState {
+    /// State at `t`.
+    pub fn state_at(&self, t: SimTime) -> PersonState {
         match &self.motion {
             Motion::Standing { position, yaw_rad } => PersonState {
                 position: position.extend(0.0),
@@ -203,7 +203,7 @@ impl Person {
                 posture: Posture::Standing,
                 pose: standing_pose(),
             },
-            Motion::Walking(path) => self.walking_state(path.state_at(seconds_from_nanos(t_nanos))),
+            Motion::Walking(path) => self.walking_state(path.state_at(t.as_secs_f64())),
             Motion::Performing {
                 entry,
                 position,
@@ -212,7 +212,7 @@ impl Person {
             } => {
                 let (position, yaw_rad) = match entry {
                     Some(path) => {
-                        let walked = path.state_at(seconds_from_nanos(t_nanos));
+                        let walked = path.state_at(t.as_secs_f64());
                         if walked.speed_mps > 0.0 {
                             return self.walking_state(walked);
                         }
@@ -220,7 +220,7 @@ impl Person {
                     }
                     None => (*position, *yaw_rad),
                 };
-                let s = schedule.at(&self.body, seconds_from_nanos(t_nanos), yaw_rad);
+                let s = schedule.at(&self.body, t.as_secs_f64(), yaw_rad);
                 PersonState {
                     position: position.extend(0.0),
                     yaw_rad: s.yaw_rad,
@@ -265,9 +265,9 @@ impl Person {
     }
 
     /// The frame riding on the segment that `joint` turns (origin at the joint centre; axes those of the
-    /// body frame at rest: x forward, y left, z up), world frame, at `t_nanos`.
-    pub fn segment_frame(&self, joint: Joint, t_nanos: Nanos) -> Affine3A {
-        let state = self.state_at(t_nanos);
+    /// body frame at rest: x forward, y left, z up), world frame, at `t`.
+    pub fn segment_frame(&self, joint: Joint, t: SimTime) -> Affine3A {
+        let state = self.state_at(t);
         let skeleton = self.skeleton(&state);
         state.world_from_body()
             * skeleton.skinning[joint.index()]
@@ -300,7 +300,7 @@ pub struct PosedPerson {
     /// Instance id.
     pub id: u32,
     /// The instant the pose is for.
-    pub t_nanos: Nanos,
+    pub t: SimTime,
     /// The state it was posed from.
     pub state: PersonState,
     /// Joint centres, world frame, metres.
@@ -314,26 +314,26 @@ pub struct PosedPerson {
 }
 
 impl PosedPerson {
-    /// Poses `person` (index `index` in the world) at `t_nanos` and builds its BVH.
-    pub fn new(index: usize, person: &Person, t_nanos: Nanos) -> PosedPerson {
-        PosedPerson::from_state(index, person, t_nanos, person.state_at(t_nanos))
+    /// Poses `person` (index `index` in the world) at `t` and builds its BVH.
+    pub fn new(index: usize, person: &Person, t: SimTime) -> PosedPerson {
+        PosedPerson::from_state(index, person, t, person.state_at(t))
     }
 
-    /// Poses `person` in `state` (its state at `t_nanos`) and builds its BVH.
+    /// Poses `person` in `state` (its state at `t`) and builds its BVH.
     pub fn from_state(
         index: usize,
         person: &Person,
-        t_nanos: Nanos,
+        t: SimTime,
         state: PersonState,
     ) -> PosedPerson {
-        PosedPerson::from_state_reusing(index, person, t_nanos, state, None)
+        PosedPerson::from_state_reusing(index, person, t, state, None)
     }
 
     /// [`PosedPerson::from_state`] into the buffers of `spare`, an earlier pose no longer needed.
     pub fn from_state_reusing(
         index: usize,
         person: &Person,
-        t_nanos: Nanos,
+        t: SimTime,
         state: PersonState,
         spare: Option<PosedPerson>,
     ) -> PosedPerson {
@@ -350,7 +350,7 @@ impl PosedPerson {
         PosedPerson {
             person: index,
             id: person.id,
-            t_nanos,
+            t,
             state,
             joints,
             positions,
@@ -496,12 +496,12 @@ pub struct World {
 }
 
 impl World {
-    /// Every triangle of the world with people posed at `t_nanos` (for `--dump-world` and the peer
+    /// Every triangle of the world with people posed at `t` (for `--dump-world` and the peer
     /// benchmark): positions and triangles, world frame.
-    pub fn triangles_at(&self, t_nanos: Nanos) -> TriangleMesh {
+    pub fn triangles_at(&self, t: SimTime) -> TriangleMesh {
         let mut all = self.statics.mesh.clone();
         for (i, person) in self.people.iter().enumerate() {
-            let posed = PosedPerson::new(i, person, t_nanos);
+            let posed = PosedPerson::new(i, person, t);
             all.append(
                 &TriangleMesh {
                     positions: posed.positions,

@@ -76,7 +76,7 @@ fn parts_hit(body: BodyModel, looks: Looks) -> BTreeSet<u16> {
         0.4,
     )
     .with_looks(looks);
-    let posed = PosedPerson::new(0, &person, 0);
+    let posed = PosedPerson::new(0, &person, bodyscan_sim::time::SimTime::START);
     let statics = StaticSceneBuilder::default().build();
     let scene = CastScene::new(&statics, [&posed]);
     // A dense grid of rays from 3 m in front, behind and from each side.

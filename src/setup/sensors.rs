@@ -8,7 +8,7 @@ use bodyscan_sensors::{
     BuiltInProfile, CameraError, CameraProfile, ImuProfile, LidarSettings, Mount,
     PanScannerProfile, PinholeCamera, RotatingLidarProfile,
 };
-use bodyscan_sim::time::{nanos_from_seconds, Nanos};
+use bodyscan_sim::time::SimDuration;
 
 use crate::scenario::names::Entry;
 use crate::scenario::{
@@ -141,7 +141,7 @@ impl Resolver<'_> {
         platform: &PlatformMotion,
         sensors: &[Option<SensorSetup>],
         people_count: u64,
-        max_pose_error_nanos: Nanos,
+        max_pose_error_nanos: SimDuration,
     ) -> Option<PanSetup> {
         let s = &self.loaded.scenario;
         {
@@ -296,7 +296,7 @@ impl Resolver<'_> {
                     start_rad: pan.angle_deg.to_radians(),
                     person,
                     tracker_sensor,
-                    target_period: nanos_from_seconds(1.0 / pan.target_rate_hz),
+                    target_period: SimDuration::from_secs_f64(1.0 / pan.target_rate_hz),
                     settings,
                 })
         }
@@ -308,7 +308,7 @@ impl Resolver<'_> {
         i: usize,
         spec: &CameraSpec,
         platform: &PlatformMotion,
-        max_pose_error_nanos: Nanos,
+        max_pose_error_nanos: SimDuration,
     ) -> Option<CameraSetup> {
         let seed = self.loaded.scenario.seed;
         {

@@ -8,7 +8,7 @@ use glam::{DVec2, Vec3};
 
 use bodyscan_human::{foot_contact, Joint};
 use bodyscan_sim::geometry::Ray;
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::CastScene;
 
 use crate::camera::render::{CameraFrame, CameraRenderer};
@@ -115,7 +115,7 @@ pub struct PersonAnnotation {
     /// Instance id (the value of the person's pixels).
     pub id: u32,
     /// The instant the labels are for (a rolling shutter's row time at the person), ns.
-    pub t_nanos: Nanos,
+    pub t_nanos: SimTime,
     /// COCO-17 keypoints in COCO order.
     pub keypoints: [Keypoint2d; 17],
     /// The same keypoints, world frame, metres.
@@ -190,7 +190,7 @@ impl CameraRenderer<'_> {
                 // row at the frame's start, so there is nothing to find.
                 let mut t = frame.t_nanos;
                 let mut row = 0usize;
-                if camera.readout_nanos() > 0 {
+                if camera.readout_nanos() > SimDuration::ZERO {
                     t = crossing_time(
                         person,
                         frame.t_nanos,

@@ -21,7 +21,7 @@ use rayon::prelude::*;
 use bodyscan_human::BodyPart;
 use bodyscan_sim::geometry::Ray;
 use bodyscan_sim::rng::{stream, StreamPurpose};
-use bodyscan_sim::time::Nanos;
+use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, Hit, PersonState, PosedPerson, World};
 
 use crate::camera::depth::DepthModel;
@@ -50,7 +50,7 @@ pub struct CameraSettings {
     /// This camera's index in the scenario (keys its noise streams).
     pub camera_index: u64,
     /// Largest allowed |pose time − row time| for people, nanoseconds (rolling shutter).
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
     /// Keep what stays true between frames: a person whose state has not changed keeps their posed mesh,
     /// and a static camera's pixel rays repeat exactly, so what they meet of the static world is cast once.
     /// Off poses and casts everything anew; the frames are the same.
@@ -67,7 +67,7 @@ impl CameraSettings {
             normals: false,
             seed: 0,
             camera_index: 0,
-            max_pose_error_nanos: 5_000_000,
+            max_pose_error_nanos: SimDuration::from_millis(5),
             keep_work: true,
         }
     }
@@ -200,33 +200,36 @@ impl PinholeCamera {
     }
 
     /// When frame `k` starts (its first row's exposure), ns.
-    pub fn frame_start(&self, k: u64) -> Nanos {
-        (k as f64 * NANOS_PER_SECOND / self.settings.rate_hz).round() as Nanos
+    pub fn frame_start(&self, k: u64) -> SimTime {
+        SimTime::from_nanos((k as f64 * NANOS_PER_SECOND / self.settings.rate_hz).round() as u64)
     }
 
     /// Number of frames whose first row is exposed within `[0, duration]`.
-    pub fn frames_in(&self, duration: Nanos) -> u64 {
-        let mut n = (duration as f64 * self.settings.rate_hz / NANOS_PER_SECOND).floor() as u64 + 1;
-        while n > 0 && self.frame_start(n - 1) > duration {
+    pub fn frames_in(&self, duration: SimDuration) -> u64 {
+        let end = SimTime::START + duration;
+        let mut n = (duration.as_nanos() as f64 * self.settings.rate_hz / NANOS_PER_SECOND).floor()
+            as u64
+            + 1;
+        while n > 0 && self.frame_start(n - 1) > end {
             n -= 1;
         }
         n
     }
 
     /// Time between the first and the last row's exposure, ns (0 for a global shutter).
-    pub fn readout_nanos(&self) -> Nanos {
-        (self.profile.readout_ms * 1e6).round() as Nanos
+    pub fn readout_nanos(&self) -> SimDuration {
+        SimDuration::from_nanos((self.profile.readout_ms * 1e6).round() as u64)
     }
 
     /// When row `row` (0 = top) of frame `k` is exposed, ns.
-    pub fn row_time(&self, k: u64, row: f64) -> Nanos {
+    pub fn row_time(&self, k: u64, row: f64) -> SimTime {
         let h = self.intrinsics.height_px;
         let start = self.frame_start(k);
         if h <= 1 {
             return start;
         }
         let f = (row / (h - 1) as f64).clamp(0.0, 1.0);
-        start + (f * self.readout_nanos() as f64).round() as Nanos
+        start + SimDuration::from_nanos((f * self.readout_nanos().as_nanos() as f64).round() as u64)
     }
 }
 
@@ -236,7 +239,7 @@ pub struct CameraFrame {
     /// Frame index.
     pub index: u64,
     /// First row's exposure time, ns.
-    pub t_nanos: Nanos,
+    pub t_nanos: SimTime,
     /// Width, pixels.
     pub width: u32,
     /// Height, pixels.
@@ -430,7 +433,7 @@ impl<'w> CameraRenderer<'w> {
     }
 
     /// `world_from_optical` at `t_nanos`.
-    pub fn world_from_optical(&self, t_nanos: Nanos) -> Affine3A {
+    pub fn world_from_optical(&self, t_nanos: SimTime) -> Affine3A {
         self.track.world_from_sensor(t_nanos) * Affine3A::from_quat(body_from_optical())
     }
 
@@ -521,7 +524,7 @@ impl<'w> CameraRenderer<'w> {
         let color_sigma = camera.profile.color_noise_sigma;
         let noisy_depth = !matches!(camera.depth, DepthModel::Exact { .. });
         let max_t = camera.profile.max_depth_m.max(1.0) * 2.0;
-        let global = camera.readout_nanos() == 0;
+        let global = camera.readout_nanos() == SimDuration::ZERO;
         let frame_pose = self.world_from_optical(camera.frame_start(k));
         let statics = &self.world.statics;
         let keep_background = settings.keep_work && self.track.is_static();
