@@ -285,7 +285,7 @@ pub fn bench_camera(setup: &Setup) -> anyhow::Result<()> {
 pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
     use bodyscan_human::makehuman::{MacroParameters, MakeHumanBody};
     use bodyscan_human::{walking_pose, Phenotype, ProceduralBody, Sex};
-    use bodyscan_sim::world::{Motion, Person, PosedPerson};
+    use bodyscan_sim::world::{Motion, Person, PersonId, PosedPerson};
     use rand::Rng as _;
 
     let started = Instant::now();
@@ -346,7 +346,7 @@ pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
             let triangles = body.triangle_count();
             let t = Instant::now();
             let person = Person::new(
-                1,
+                PersonId::nth(0),
                 std::sync::Arc::new(body),
                 Motion::Standing { position: glam::Vec2::ZERO, yaw_rad: 0.0 },
                 0.5,

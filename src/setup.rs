@@ -24,7 +24,7 @@ use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{SimDuration, SimTime};
-use bodyscan_sim::world::{Motion, Person, StaticScene, StaticSceneBuilder, World};
+use bodyscan_sim::world::{Motion, Person, PersonId, StaticScene, StaticSceneBuilder, World};
 
 use crate::bodies::{BodyFactory, BodySource};
 use crate::scenario::{
@@ -143,9 +143,8 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
     }
     if let Some(crowd) = &s.crowd {
         let placed = plans.iter().map(|p| start_of(&p.motion)).collect();
-        let first_id = s.people.len() as u32 + 1;
         plans.extend(
-            r.crowd(crowd, first_id, placed, platform_start)
+            r.crowd(crowd, s.people.len(), placed, platform_start)
                 .into_iter()
                 .flatten(),
         );
@@ -310,7 +309,7 @@ enum BodyPlan {
 struct PersonPlan {
     /// The key body problems are reported at.
     key: KeyPath,
-    id: u32,
+    id: PersonId,
     phenotype: Phenotype,
     body: BodyPlan,
     looks: Looks,
@@ -591,7 +590,7 @@ impl Resolver<'_> {
             return None;
         }
         let (body, start) = (body?, start?);
-        let id = i as u32 + 1;
+        let id = PersonId::nth(i);
         let yaw_rad = p.yaw_deg.to_radians();
         let motion = match start {
             Ok(position) if p.postures.is_empty() => Motion::Standing { position, yaw_rad },
@@ -614,7 +613,7 @@ impl Resolver<'_> {
                 let style = PostureStyle::sample(&mut stream(
                     seed,
                     StreamPurpose::Appearance,
-                    [u64::from(id), 0, 0],
+                    [u64::from(id.get()), 0, 0],
                 ));
                 let Some(schedule) = PostureSchedule::with_steps(steps, p.transition_s, style)
                 else {
@@ -656,12 +655,13 @@ impl Resolver<'_> {
         })
     }
 
-    /// Draws `crowd.count` people from the seed, up to their bodies. Positions are rejection-sampled; a
+    /// Draws `crowd.count` people from the seed, up to their bodies, numbered after the `listed` people.
+    /// Positions are rejection-sampled; a
     /// crowd that does not fit its area at the requested separation is a problem, not a smaller crowd.
     fn crowd(
         &mut self,
         crowd: &CrowdSpec,
-        first_id: u32,
+        listed: usize,
         mut placed: Vec<Vec2>,
         platform_start: Vec2,
     ) -> Option<Vec<PersonPlan>> {
@@ -794,7 +794,7 @@ impl Resolver<'_> {
             };
             people.push(PersonPlan {
                 key: path.key("source"),
-                id: first_id + k,
+                id: PersonId::nth(listed + k as usize),
                 phenotype,
                 body: BodyPlan::Build(crowd.source),
                 looks,

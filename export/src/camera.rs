@@ -152,7 +152,7 @@ impl CameraLabels {
                 .iter()
                 .filter(|p| p.in_view())
                 .map(|p| CameraPersonLabel {
-                    id: p.id,
+                    id: p.id.get(),
                     t_ns: p.t_nanos.as_nanos(),
                     bbox_xywh: p.bbox.map(|b| b.coco_xywh()),
                     visible_pixels: p.visible_pixels,

@@ -169,7 +169,7 @@ impl<'w> CaptureWriter<'w> {
                 let stature = self.world.people[o.person].body.phenotype.stature_m;
                 let (size, centre) = body_box(o, stature);
                 PersonGeometry {
-                    id: o.id,
+                    id: o.id.get(),
                     joints,
                     bones: &bones,
                     box_center: centre,

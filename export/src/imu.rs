@@ -40,7 +40,7 @@ impl ImuMessage {
         ImuMessage {
             t_ns: s.t_nanos.as_nanos(),
             frame_id: capture.sensor.to_string(),
-            person_id: capture.person_id,
+            person_id: capture.person_id.get(),
             segment: capture.segment.name().to_string(),
             orientation_xyzw: s.orientation.to_array(),
             angular_velocity: s.angular_velocity.to_array(),

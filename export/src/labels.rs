@@ -103,7 +103,7 @@ impl PersonLabel {
     /// The label of one person as a sweep saw them, with their phenotype.
     pub fn new(o: &PersonObservation, phenotype: &Phenotype) -> PersonLabel {
         PersonLabel {
-            id: o.id,
+            id: o.id.get(),
             t_ns: o.t_nanos.as_nanos(),
             sex: phenotype.sex.name().to_string(),
             age_years: phenotype.age_years,

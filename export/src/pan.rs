@@ -101,7 +101,7 @@ pub struct ScanLinePerson {
 impl From<&ScanLineObservation> for ScanLinePerson {
     fn from(o: &ScanLineObservation) -> ScanLinePerson {
         ScanLinePerson {
-            id: o.id,
+            id: o.id.get(),
             posture: o.posture.to_string(),
             num_points: o.points_by_mirror.iter().sum(),
             points_by_mirror: o.points_by_mirror.clone(),

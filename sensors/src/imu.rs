@@ -246,7 +246,7 @@ mod tests {
 
     fn person(motion: Motion) -> Person {
         Person::new(
-            1,
+            bodyscan_sim::world::PersonId::nth(0),
             Arc::new(ProceduralBody::build(&Phenotype::average(Sex::Male)).unwrap()),
             motion,
             0.5,

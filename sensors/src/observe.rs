@@ -8,7 +8,7 @@ use bodyscan_human::PostureKind;
 use bodyscan_human::{foot_contact, joint_angles_deg, segment_yaw_rad, Joint};
 use bodyscan_sim::geometry::wrap_angle;
 use bodyscan_sim::time::SimTime;
-use bodyscan_sim::world::{PersonState, Posture, World};
+use bodyscan_sim::world::{PersonId, PersonState, Posture, World};
 
 use crate::crossing::crossing_time;
 use crate::mount::SensorTrack;
@@ -21,7 +21,7 @@ pub struct PersonObservation {
     /// Index into `World::people`.
     pub person: usize,
     /// Instance id of the person's points.
-    pub id: u32,
+    pub id: PersonId,
     /// When the head points at the person during the sweep, ns.
     pub t_nanos: SimTime,
     /// The person's state then.

@@ -518,7 +518,7 @@ impl<'w> PanScanCaster<'w> {
 
         let mut points_per_person = vec![vec![0u32; device.mirrors.len() + 1]; world.people.len()];
         for p in points.iter().filter(|p| p.instance != 0) {
-            if let Some(i) = world.people.iter().position(|q| q.id == p.instance) {
+            if let Some(i) = world.index_of_instance(p.instance) {
                 points_per_person[i][p.mirror as usize] += 1;
             }
         }

@@ -11,7 +11,7 @@ use glam::Vec3;
 
 use bodyscan_estimators::{HipTracker, HipTrackerSettings, ScanReturn};
 use bodyscan_sim::time::{SimDuration, SimTime};
-use bodyscan_sim::world::{CastScene, World};
+use bodyscan_sim::world::{CastScene, PersonId, World};
 
 use crate::mount::SensorTrack;
 use crate::pan::{PanControl, PanTarget, PanTrajectory, PAN_STEP_NANOS};
@@ -86,7 +86,7 @@ pub struct ScanLineObservation {
     /// Index into `World::people`.
     pub person: usize,
     /// Person id (the `instance` of their points).
-    pub id: u32,
+    pub id: PersonId,
     /// Posture at the scan's middle.
     pub posture: &'static str,
     /// Points on them per path: index 0 direct, then each mirror in profile order.

@@ -12,7 +12,7 @@
 
 use bodyscan_human::Joint;
 use bodyscan_sim::time::{SimDuration, SimTime};
-use bodyscan_sim::world::{Person, World};
+use bodyscan_sim::world::{Person, PersonId, World};
 
 use crate::camera::{CameraFrame, CameraRenderer, PersonAnnotation, PinholeCamera};
 use crate::imu::{ImuSample, SegmentImu};
@@ -273,7 +273,7 @@ impl<'w> CameraSensor<'w> {
 /// An IMU through a run.
 pub struct ImuSensor<'w> {
     name: &'w str,
-    person_id: u32,
+    person_id: PersonId,
     person: &'w Person,
     imu: SegmentImu,
     duration_nanos: SimDuration,
@@ -284,7 +284,7 @@ pub struct ImuCapture<'w> {
     /// IMU name (its frame id).
     pub sensor: &'w str,
     /// Id of the person wearing it.
-    pub person_id: u32,
+    pub person_id: PersonId,
     /// The segment: the joint that turns it.
     pub segment: Joint,
     /// The sample.

@@ -723,23 +723,12 @@ impl<'w> LidarCaster<'w> {
         } else {
             Vec::new()
         };
-        // Person ids are small integers: a table beats a map in this per-point loop.
-        let max_id = world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
-        let mut index_of_id = vec![usize::MAX; max_id + 1];
-        for (i, p) in world.people.iter().enumerate() {
-            index_of_id[p.id as usize] = i;
-        }
         let mut points_per_person = vec![0u32; world.people.len()];
         let mut returns = 0;
         for p in &points {
             returns += u64::from(p.range_m.is_finite());
-            if p.instance != 0 {
-                if let Some(&i) = index_of_id
-                    .get(p.instance as usize)
-                    .filter(|&&i| i != usize::MAX)
-                {
-                    points_per_person[i] += 1;
-                }
+            if let Some(i) = world.index_of_instance(p.instance) {
+                points_per_person[i] += 1;
             }
         }
         // Every sensor has a column in view (checked when it is built).

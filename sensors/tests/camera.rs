@@ -41,7 +41,7 @@ fn track(position_m: Vec3, pitch_deg: f32) -> SensorTrack {
 
 fn person(id: u32, motion: Motion) -> Person {
     Person::new(
-        id,
+        bodyscan_sim::world::PersonId::new(id).expect("ids start at 1"),
         Arc::new(ProceduralBody::build(&Phenotype::average(Sex::Male)).unwrap()),
         motion,
         0.5,

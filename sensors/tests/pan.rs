@@ -226,7 +226,7 @@ fn the_wall_at_1_5_m_with_noise_on() {
 #[test]
 fn turning_the_mirrors_off_removes_exactly_the_mirror_points() {
     let person = Person::new(
-        1,
+        bodyscan_sim::world::PersonId::nth(0),
         Arc::new(ProceduralBody::build(&Phenotype::average(Sex::Female)).unwrap()),
         Motion::Standing {
             position: Vec2::new(1.2, 0.0),
@@ -324,7 +324,7 @@ fn keeping_work_between_scans_changes_nothing() {
     let body = |sex| Arc::new(ProceduralBody::build(&Phenotype::average(sex)).unwrap());
     let world = wall_world(vec![
         Person::new(
-            1,
+            bodyscan_sim::world::PersonId::nth(0),
             body(Sex::Female),
             Motion::Standing {
                 position: Vec2::new(1.0, 0.1),
@@ -334,7 +334,7 @@ fn keeping_work_between_scans_changes_nothing() {
             0.4,
         ),
         Person::new(
-            2,
+            bodyscan_sim::world::PersonId::nth(1),
             body(Sex::Male),
             Motion::Walking(
                 bodyscan_sim::motion::PlanarPath::new(

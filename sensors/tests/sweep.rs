@@ -39,7 +39,7 @@ fn static_track() -> SensorTrack {
 
 fn person(id: u32, sex: Sex, motion: Motion) -> Person {
     Person::new(
-        id,
+        bodyscan_sim::world::PersonId::new(id).expect("ids start at 1"),
         Arc::new(ProceduralBody::build(&Phenotype::average(sex)).unwrap()),
         motion,
         0.5,

@@ -1,6 +1,8 @@
 //! The world a sensor looks at: static geometry built once, people posed at the instant a ray needs them,
 //! and the closest-hit query that ties them together.
 
+use std::fmt;
+use std::num::NonZeroU32;
 use std::sync::Arc;
 
 use glam::{Affine3A, Vec2, Vec3};
@@ -104,10 +106,55 @@ impl Posture {
     }
 }
 
+/// A person's id: ≥ 1, the `instance` value of their points and pixels (0 is the background) and the
+/// `id` / `person_id` of their labels. Not an index: [`World::index_of`] finds the person with an id.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct PersonId(NonZeroU32);
+
+impl PersonId {
+    /// The id `id`, or `None` for 0 (the background).
+    #[inline]
+    pub const fn new(id: u32) -> Option<PersonId> {
+        match NonZeroU32::new(id) {
+            Some(id) => Some(PersonId(id)),
+            None => None,
+        }
+    }
+
+    /// The person whose points carry `instance`, or `None` for the background (0).
+    #[inline]
+    pub const fn of_instance(instance: u32) -> Option<PersonId> {
+        PersonId::new(instance)
+    }
+
+    /// The id of the person numbered `k` (from 0) in a scenario's order: `k + 1` (saturating at `u32::MAX`).
+    #[inline]
+    pub const fn nth(k: usize) -> PersonId {
+        let k = if k >= u32::MAX as usize {
+            u32::MAX - 1
+        } else {
+            k as u32
+        };
+        PersonId(NonZeroU32::MIN.saturating_add(k))
+    }
+
+    /// The id as written in points, pixels and labels (≥ 1).
+    #[inline]
+    pub const fn get(self) -> u32 {
+        self.0.get()
+    }
+}
+
+impl fmt::Display for PersonId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
 /// A person in the scenario: a body, how it moves, how it reflects.
 pub struct Person {
-    /// Instance id in every label and point (≥ 1; 0 is the background).
-    pub id: u32,
+    /// Instance id in every label and point.
+    pub id: PersonId,
     /// The body, shared between the posed copies made of it.
     pub body: Arc<BodyModel>,
     /// How the person moves.
@@ -149,11 +196,11 @@ impl PersonState {
 }
 
 impl Person {
-    /// A person with id `id` (≥ 1) wearing `body`, moving by `motion`; reflectances in [0, 1]. Builds the
+    /// A person with id `id` wearing `body`, moving by `motion`; reflectances in [0, 1]. Builds the
     /// body's BVH tree (about 10 ms for the 12 k-triangle procedural body, 20 ms for a 27 k-triangle
     /// MakeHuman one).
     pub fn new(
-        id: u32,
+        id: PersonId,
         body: Arc<BodyModel>,
         motion: Motion,
         skin_reflectance: f32,
@@ -298,7 +345,7 @@ pub struct PosedPerson {
     /// Index into the world's people.
     pub person: usize,
     /// Instance id.
-    pub id: u32,
+    pub id: PersonId,
     /// The instant the pose is for.
     pub t: SimTime,
     /// The state it was posed from.
@@ -461,7 +508,7 @@ impl<'a> CastScene<'a> {
                     ray,
                     h.t,
                     h.normal,
-                    person.id,
+                    person.id.get(),
                     person.body.triangle_parts[tri].id(),
                     person.triangle_reflectance[tri],
                 ));
@@ -491,11 +538,29 @@ fn finish_hit(ray: &Ray, t: f32, normal: Vec3, instance: u32, part: u16, reflect
 pub struct World {
     /// Floor, walls, props.
     pub statics: StaticScene,
-    /// People, in id order.
+    /// People, in id order (a scenario numbers them 1, 2, … in its order).
     pub people: Vec<Person>,
 }
 
 impl World {
+    /// The index into [`World::people`] of the person with id `id`, if there is one. Constant time when
+    /// person `i` has id `i + 1` (every resolved scenario), a search otherwise.
+    #[inline]
+    pub fn index_of(&self, id: PersonId) -> Option<usize> {
+        let guess = id.get() as usize - 1;
+        match self.people.get(guess) {
+            Some(p) if p.id == id => Some(guess),
+            _ => self.people.iter().position(|p| p.id == id),
+        }
+    }
+
+    /// The index into [`World::people`] of the person whose points carry `instance`; `None` for the
+    /// background (0) and for ids no person has.
+    #[inline]
+    pub fn index_of_instance(&self, instance: u32) -> Option<usize> {
+        PersonId::of_instance(instance).and_then(|id| self.index_of(id))
+    }
+
     /// Every triangle of the world with people posed at `t` (for `--dump-world` and the peer
     /// benchmark): positions and triangles, world frame.
     pub fn triangles_at(&self, t: SimTime) -> TriangleMesh {
@@ -511,5 +576,50 @@ impl World {
             );
         }
         all
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bodyscan_human::{Phenotype, ProceduralBody, Sex};
+
+    #[test]
+    fn person_ids_start_at_one_and_map_to_world_indices() {
+        assert_eq!(PersonId::new(0), None);
+        assert_eq!(PersonId::nth(0).get(), 1);
+        assert_eq!(PersonId::nth(4), PersonId::new(5).unwrap());
+        assert_eq!(PersonId::nth(usize::MAX).get(), u32::MAX);
+        let body = Arc::new(ProceduralBody::build(&Phenotype::average(Sex::Female)).unwrap());
+        let person = |id: u32| {
+            let still = Motion::Standing {
+                position: Vec2::ZERO,
+                yaw_rad: 0.0,
+            };
+            Person::new(
+                PersonId::new(id).unwrap(),
+                Arc::clone(&body),
+                still,
+                0.5,
+                0.4,
+            )
+        };
+        let mut statics = StaticSceneBuilder::default();
+        statics.add(
+            &TriangleMesh::floor_rectangle(4.0, 4.0),
+            &Affine3A::IDENTITY,
+            0.3,
+        );
+        // Ids in scenario order (1, 2) and, past them, one out of step (7).
+        let world = World {
+            statics: statics.build(),
+            people: vec![person(1), person(2), person(7)],
+        };
+        assert_eq!(world.index_of(PersonId::nth(0)), Some(0));
+        assert_eq!(world.index_of(PersonId::nth(1)), Some(1));
+        assert_eq!(world.index_of(PersonId::new(7).unwrap()), Some(2));
+        assert_eq!(world.index_of(PersonId::new(3).unwrap()), None);
+        assert_eq!(world.index_of_instance(0), None);
+        assert_eq!(world.index_of_instance(2), Some(1));
     }
 }

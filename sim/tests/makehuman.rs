@@ -66,7 +66,7 @@ fn rays_at_a_makehuman_person_hit_every_part_and_nothing_inside() {
 /// Part ids hit by a dense grid of rays from the front and both sides of a standing person.
 fn parts_hit(body: BodyModel, looks: Looks) -> BTreeSet<u16> {
     let person = Person::new(
-        1,
+        bodyscan_sim::world::PersonId::nth(0),
         Arc::new(body),
         Motion::Standing {
             position: glam::Vec2::ZERO,

@@ -9,7 +9,7 @@ use glam::{DVec2, Vec3};
 use bodyscan_human::{foot_contact, Joint};
 use bodyscan_sim::geometry::Ray;
 use bodyscan_sim::time::{SimDuration, SimTime};
-use bodyscan_sim::world::CastScene;
+use bodyscan_sim::world::{CastScene, PersonId};
 
 use crate::camera::render::{CameraFrame, CameraRenderer};
 use crate::crossing::crossing_time;
@@ -113,7 +113,7 @@ pub struct PersonAnnotation {
     /// Index into `World::people`.
     pub person: usize,
     /// Instance id (the value of the person's pixels).
-    pub id: u32,
+    pub id: PersonId,
     /// The instant the labels are for (a rolling shutter's row time at the person), ns.
     pub t_nanos: SimTime,
     /// COCO-17 keypoints in COCO order.
@@ -149,19 +149,22 @@ impl CameraRenderer<'_> {
         let intrinsics = camera.intrinsics();
         let (w, h) = (frame.width as usize, frame.height as usize);
         // Boxes and counts from the masks, one pass.
-        let max_id = self.world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
-        let mut boxes: Vec<Option<PixelBox>> = vec![None; max_id + 1];
-        let mut counts = vec![0u32; max_id + 1];
-        let mut foot_boxes: Vec<[Option<PixelBox>; 2]> = vec![[None, None]; max_id + 1];
-        let mut foot_counts = vec![[0u32; 2]; max_id + 1];
+        // Per person (index into `World::people`).
+        let people = self.world.people.len();
+        let mut boxes: Vec<Option<PixelBox>> = vec![None; people];
+        let mut counts = vec![0u32; people];
+        let mut foot_boxes: Vec<[Option<PixelBox>; 2]> = vec![[None, None]; people];
+        let mut foot_counts = vec![[0u32; 2]; people];
         const LEFT_FOOT: u16 = bodyscan_human::BodyPart::LeftFoot.id();
         const RIGHT_FOOT: u16 = bodyscan_human::BodyPart::RightFoot.id();
         for v in 0..h {
             for u in 0..w {
-                let id = frame.instance[v * w + u] as usize;
-                if id == 0 || id > max_id {
+                let Some(id) = self
+                    .world
+                    .index_of_instance(u32::from(frame.instance[v * w + u]))
+                else {
                     continue;
-                }
+                };
                 let (uu, vv) = (u as u32, v as u32);
                 counts[id] += 1;
                 match &mut boxes[id] {
@@ -240,7 +243,6 @@ impl CameraRenderer<'_> {
                     }
                 });
                 let contact = foot_contact(&skeleton.joints, &person.body.rest_joints);
-                let id = person.id as usize;
                 let feet = [
                     (Joint::LeftAnkle, Joint::LeftToe),
                     (Joint::RightAnkle, Joint::RightToe),
@@ -254,8 +256,8 @@ impl CameraRenderer<'_> {
                         0.5 * (skeleton.joints[ankle.index()] + skeleton.joints[toe.index()]),
                     );
                     FootAnnotation {
-                        bbox: foot_boxes.get(id).and_then(|b| b[side]),
-                        pixels: foot_counts.get(id).map_or(0, |c| c[side]),
+                        bbox: foot_boxes[i][side],
+                        pixels: foot_counts[i][side],
                         on_ground: contact[side],
                         lift_m: lift(ankle).min(lift(toe)),
                         ground_distance_m: (position_world - origin).truncate().length(),
@@ -268,8 +270,8 @@ impl CameraRenderer<'_> {
                     t_nanos: t,
                     keypoints,
                     keypoints_world,
-                    bbox: boxes.get(id).copied().flatten(),
-                    visible_pixels: counts.get(id).copied().unwrap_or(0),
+                    bbox: boxes[i],
+                    visible_pixels: counts[i],
                     feet,
                     ground_distance_m: (state.position - origin).truncate().length(),
                 }
@@ -280,7 +282,7 @@ impl CameraRenderer<'_> {
 
 /// Whether the keypoint at `target` (world frame) of person `id` is seen from `eye`: the first surface on
 /// the way is the person's own skin within [`SELF_OCCLUSION_TOLERANCE_M`] of it, or nothing.
-fn line_of_sight(scene: &CastScene, eye: Vec3, target: Vec3, id: u32) -> bool {
+fn line_of_sight(scene: &CastScene, eye: Vec3, target: Vec3, id: PersonId) -> bool {
     let to = target - eye;
     let distance = to.length();
     if distance < 1e-6 {
@@ -289,6 +291,6 @@ fn line_of_sight(scene: &CastScene, eye: Vec3, target: Vec3, id: u32) -> bool {
     let ray = Ray::new(eye, to / distance, distance);
     match scene.cast(&ray) {
         None => true,
-        Some(hit) => hit.instance == id && hit.t >= distance - SELF_OCCLUSION_TOLERANCE_M,
+        Some(hit) => hit.instance == id.get() && hit.t >= distance - SELF_OCCLUSION_TOLERANCE_M,
     }
 }

@@ -22,7 +22,7 @@ use bodyscan_human::BodyPart;
 use bodyscan_sim::geometry::Ray;
 use bodyscan_sim::rng::{stream, StreamPurpose};
 use bodyscan_sim::time::{SimDuration, SimTime};
-use bodyscan_sim::world::{CastScene, Hit, PersonState, PosedPerson, World};
+use bodyscan_sim::world::{CastScene, Hit, PersonId, PersonState, PosedPerson, World};
 
 use crate::camera::depth::DepthModel;
 use crate::camera::intrinsics::Intrinsics;
@@ -281,6 +281,33 @@ pub struct CameraRenderer<'w> {
 }
 
 /// Surface colours of one person: linear RGB.
+/// Every person's outfit, in the world's order.
+struct Outfits<'w> {
+    world: &'w World,
+    of_person: Vec<Outfit>,
+}
+
+impl<'w> Outfits<'w> {
+    fn of(seed: u64, world: &'w World) -> Outfits<'w> {
+        Outfits {
+            world,
+            of_person: world
+                .people
+                .iter()
+                .map(|p| Outfit::of(seed, p.id))
+                .collect(),
+        }
+    }
+
+    /// The outfit of the person whose points carry `instance`, if any.
+    #[inline]
+    fn of_instance(&self, instance: u32) -> Option<Outfit> {
+        self.world
+            .index_of_instance(instance)
+            .map(|i| self.of_person[i])
+    }
+}
+
 #[derive(Clone, Copy)]
 struct Outfit {
     skin: Vec3,
@@ -291,7 +318,7 @@ struct Outfit {
 
 impl Outfit {
     /// Drawn from the seed per person id, the same in every frame and camera.
-    fn of(seed: u64, id: u32) -> Outfit {
+    fn of(seed: u64, id: PersonId) -> Outfit {
         const SKIN_SRGB: [[f32; 3]; 6] = [
             [0.96, 0.80, 0.69],
             [0.90, 0.72, 0.60],
@@ -300,7 +327,7 @@ impl Outfit {
             [0.45, 0.30, 0.21],
             [0.33, 0.22, 0.15],
         ];
-        let mut rng = stream(seed, StreamPurpose::Appearance, [u64::from(id), 1, 0]);
+        let mut rng = stream(seed, StreamPurpose::Appearance, [u64::from(id.get()), 1, 0]);
         let skin = Vec3::from(SKIN_SRGB[rng.random_range(0..SKIN_SRGB.len())]);
         let cloth = |rng: &mut bodyscan_sim::rng::SimRng| {
             hsv(
@@ -383,12 +410,10 @@ const LIGHT_FROM: Vec3 = Vec3::new(0.350_878, 0.250_627, 0.902_258);
 const AMBIENT: f32 = 0.35;
 
 /// Lambert + ambient: albedo of the hit surface (per person part, floor tiles, walls) lit from the sky.
-fn shade(hit: &Hit, point: Vec3, outfits: &[Option<Outfit>]) -> Vec3 {
+fn shade(hit: &Hit, point: Vec3, outfits: &Outfits) -> Vec3 {
     let albedo = if hit.instance != 0 {
         outfits
-            .get(hit.instance as usize)
-            .copied()
-            .flatten()
+            .of_instance(hit.instance)
             .map_or(Vec3::splat(0.5), |o| o.albedo(hit.part))
     } else if hit.normal.z > 0.99 && point.z.abs() < 0.01 {
         // The floor: 0.5 m tiles, so the eye (and a network) sees perspective.
@@ -514,11 +539,7 @@ impl<'w> CameraRenderer<'w> {
             camera.intrinsics.height_px as usize,
         );
         let n2 = (settings.supersampling * settings.supersampling) as usize;
-        let max_id = self.world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
-        let mut outfits = vec![None; max_id + 1];
-        for p in &self.world.people {
-            outfits[p.id as usize] = Some(Outfit::of(settings.seed, p.id));
-        }
+        let outfits = Outfits::of(settings.seed, self.world);
         let srgb = SrgbTable::new();
         let noise = settings.noise;
         let color_sigma = camera.profile.color_noise_sigma;
