@@ -300,7 +300,7 @@ pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
     );
     let one_core = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
     one_core.install(|| -> anyhow::Result<()> {
-        let mut rng = bodyscan_sim::rng::stream(0, bodyscan_sim::rng::StreamPurpose::Population, [7, 0, 0]);
+        let mut rng = bodyscan_sim::rng::stream(0, bodyscan_sim::rng::StreamKey::Population { member: 7 });
         let params: Vec<MacroParameters> = (0..40)
             .map(|_| MacroParameters {
                 gender: rng.random(),

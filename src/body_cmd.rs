@@ -14,7 +14,7 @@ use bodyscan_human::{
     bideltoid_breadth_m, measure, posture_pose, standing_pose, walking_pose, AnsurMeans, BodyModel,
     BodyPart, Joint, Looks, Phenotype, Population, Pose, PostureKind, Sex,
 };
-use bodyscan_sim::rng::{stream, StreamPurpose};
+use bodyscan_sim::rng::{stream, StreamKey};
 
 use crate::bodies::{BodyFactory, BodySource};
 
@@ -219,17 +219,16 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
     if r.source == BodySource::Makehuman {
         factory.makehuman()?;
     }
-    let sex_key = match r.sex {
-        Sex::Female => 0,
-        Sex::Male => 1,
-    };
     let entries = (0..r.count)
         .into_par_iter()
         .map(|i| -> anyhow::Result<serde_json::Value> {
             let mut rng = stream(
                 r.seed,
-                StreamPurpose::Population,
-                [i as u64, sex_key, r.population as u64],
+                StreamKey::BodySample {
+                    body: i as u64,
+                    sex: r.sex,
+                    population: r.population,
+                },
             );
             let drawn = r.population.sample(r.sex, &mut rng);
             let (body, makehuman) = match r.source {
@@ -254,8 +253,11 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
                 &drawn,
                 &mut stream(
                     r.seed,
-                    StreamPurpose::Appearance,
-                    [i as u64, sex_key, r.population as u64],
+                    StreamKey::BodySampleLooks {
+                        body: i as u64,
+                        sex: r.sex,
+                        population: r.population,
+                    },
                 ),
             );
             let file = format!("body_{i:04}.glb");

@@ -22,7 +22,7 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::motion::PlanarPath;
-use bodyscan_sim::rng::{stream, StreamPurpose};
+use bodyscan_sim::rng::{stream, StreamKey};
 use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{Motion, Person, PersonId, StaticScene, StaticSceneBuilder, World};
 
@@ -610,11 +610,8 @@ impl Resolver<'_> {
                     })
                     .collect();
                 // No two people perform alike: range and timing vary per person, from the seed.
-                let style = PostureStyle::sample(&mut stream(
-                    seed,
-                    StreamPurpose::Appearance,
-                    [u64::from(id.get()), 0, 0],
-                ));
+                let style =
+                    PostureStyle::sample(&mut stream(seed, StreamKey::PostureStyle { person: id }));
                 let Some(schedule) = PostureSchedule::with_steps(steps, p.transition_s, style)
                 else {
                     pr.push(
@@ -722,7 +719,7 @@ impl Resolver<'_> {
             return None;
         }
         let seed = self.loaded.scenario.seed;
-        let mut rng = stream(seed, StreamPurpose::Crowd, [0, 0, 0]);
+        let mut rng = stream(seed, StreamKey::Crowd);
         let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
         let point = |rng: &mut bodyscan_sim::rng::SimRng| {
             Vec2::new(rng.random_range(lo.x..=hi.x), rng.random_range(lo.y..=hi.y))
@@ -747,10 +744,8 @@ impl Resolver<'_> {
             };
             if let Some(population) = crowd.population {
                 // Its own stream per person, so the crowd's placement draws stay as they are.
-                phenotype = population.sample(
-                    sex,
-                    &mut stream(seed, StreamPurpose::Population, [u64::from(k), 0, 0]),
-                );
+                phenotype =
+                    population.sample(sex, &mut stream(seed, StreamKey::Population { member: k }));
             }
             let Some(start) = (0..10_000).map(|_| point(&mut rng)).find(|p| {
                 p.distance(platform_start) >= crowd.sensor_clearance_m
@@ -787,7 +782,7 @@ impl Resolver<'_> {
             let looks = if crowd.looks {
                 Looks::sample(
                     &phenotype,
-                    &mut stream(seed, StreamPurpose::Appearance, [u64::from(k), 1, 0]),
+                    &mut stream(seed, StreamKey::CrowdLooks { member: k }),
                 )
             } else {
                 Looks::default()

@@ -16,7 +16,7 @@ use rand_distr::{Distribution, StandardNormal};
 use serde::Deserialize;
 
 use bodyscan_human::Joint;
-use bodyscan_sim::rng::{stream, SimRng, StreamPurpose};
+use bodyscan_sim::rng::{stream, SimRng, StreamKey};
 use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::Person;
 
@@ -162,7 +162,7 @@ impl SegmentImu {
             person,
             rate_hz,
             noise,
-            rng: stream(seed, StreamPurpose::Imu, [index, 0, 0]),
+            rng: stream(seed, StreamKey::Imu { imu: index }),
             gyro_bias: Vec3::ZERO,
             accel_bias: Vec3::ZERO,
             next_sample: 0,

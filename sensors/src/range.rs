@@ -14,7 +14,7 @@
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 
-use bodyscan_sim::rng::{stream, SimRng, StreamPurpose};
+use bodyscan_sim::rng::{stream, SimRng, StreamKey};
 
 use crate::profile::RotatingLidarProfile;
 
@@ -73,8 +73,11 @@ impl RangeMeasurement {
         self.noise.then(|| {
             stream(
                 seed,
-                StreamPurpose::RangeNoise,
-                [sensor_index, sweep, group],
+                StreamKey::RangeNoise {
+                    sensor: sensor_index,
+                    capture: sweep,
+                    group,
+                },
             )
         })
     }

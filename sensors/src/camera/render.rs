@@ -20,7 +20,7 @@ use rayon::prelude::*;
 
 use bodyscan_human::BodyPart;
 use bodyscan_sim::geometry::Ray;
-use bodyscan_sim::rng::{stream, StreamPurpose};
+use bodyscan_sim::rng::{stream, StreamKey};
 use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, Hit, PersonId, PersonState, PosedPerson, World};
 
@@ -327,7 +327,7 @@ impl Outfit {
             [0.45, 0.30, 0.21],
             [0.33, 0.22, 0.15],
         ];
-        let mut rng = stream(seed, StreamPurpose::Appearance, [u64::from(id.get()), 1, 0]);
+        let mut rng = stream(seed, StreamKey::CameraOutfit { person: id });
         let skin = Vec3::from(SKIN_SRGB[rng.random_range(0..SKIN_SRGB.len())]);
         let cloth = |rng: &mut bodyscan_sim::rng::SimRng| {
             hsv(
@@ -599,8 +599,11 @@ impl<'w> CameraRenderer<'w> {
                 let mut rng = noise.then(|| {
                     stream(
                         settings.seed,
-                        StreamPurpose::CameraNoise,
-                        [settings.camera_index, k, row as u64],
+                        StreamKey::CameraNoise {
+                            camera: settings.camera_index,
+                            frame: k,
+                            row: row as u64,
+                        },
                     )
                 });
                 let cast = |d: Vec3| -> Option<(Hit, Vec3)> {
