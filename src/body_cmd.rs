@@ -14,7 +14,7 @@ use bodyscan_human::{
     bideltoid_breadth_m, measure, posture_pose, standing_pose, walking_pose, AnsurMeans, BodyModel,
     BodyPart, Joint, Looks, Phenotype, Population, Pose, PostureKind, Sex,
 };
-use bodyscan_sim::rng::{stream, StreamPurpose};
+use bodyscan_sim::rng::{stream, StreamKey};
 
 use crate::bodies::{BodyFactory, BodySource};
 
@@ -236,10 +236,6 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
     if r.source == BodySource::Makehuman {
         factory.makehuman()?;
     }
-    let sex_key = match r.sex {
-        Sex::Female => 0,
-        Sex::Male => 1,
-    };
     // Drawn on stderr when it is a terminal (MakeHuman bodies take ~15 ms each).
     let bar = indicatif::ProgressBar::new(r.count as u64);
     bar.set_style(
@@ -253,8 +249,11 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
         .map(|i| -> anyhow::Result<serde_json::Value> {
             let mut rng = stream(
                 r.seed,
-                StreamPurpose::Population,
-                [i as u64, sex_key, r.population as u64],
+                StreamKey::BodySample {
+                    body: i as u64,
+                    sex: r.sex,
+                    population: r.population,
+                },
             );
             let drawn = r.population.sample(r.sex, &mut rng);
             let (body, makehuman) = match r.source {
@@ -279,8 +278,11 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
                 &drawn,
                 &mut stream(
                     r.seed,
-                    StreamPurpose::Appearance,
-                    [i as u64, sex_key, r.population as u64],
+                    StreamKey::BodySampleLooks {
+                        body: i as u64,
+                        sex: r.sex,
+                        population: r.population,
+                    },
                 ),
             );
             let file = format!("body_{i:04}.glb");

@@ -15,7 +15,7 @@ use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 
 use bodyscan_sensors::{BuiltInProfile, LidarSettings, RotatingLidar, RotatingLidarProfile};
-use bodyscan_sim::time::nanos_from_seconds;
+use bodyscan_sim::time::SimTime;
 
 /// Sensor simulator and synthetic-data generator for people seen by LiDARs and cameras.
 #[derive(Parser)]
@@ -314,7 +314,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 return Ok(not_started(signal));
             }
             if let Some((t, path)) = &dump_world {
-                let mesh = setup.world.triangles_at(nanos_from_seconds(*t));
+                let mesh = setup.world.triangles_at(SimTime::from_secs_f64(*t));
                 bodyscan_export::write_glb(path, &mesh.positions, &mesh.triangles)?;
                 eprintln!(
                     "wrote {} ({} triangles at t = {t} s)",

@@ -22,9 +22,9 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::motion::PlanarPath;
-use bodyscan_sim::rng::{stream, StreamPurpose};
-use bodyscan_sim::time::{nanos_from_seconds, Nanos};
-use bodyscan_sim::world::{Motion, Person, StaticScene, StaticSceneBuilder, World};
+use bodyscan_sim::rng::{stream, StreamKey};
+use bodyscan_sim::time::{SimDuration, SimTime};
+use bodyscan_sim::world::{Motion, Person, PersonId, StaticScene, StaticSceneBuilder, World};
 
 use crate::bodies::{BodyFactory, BodySource};
 use crate::scenario::{
@@ -61,7 +61,7 @@ pub struct PanSetup {
     /// With a tracker: the index in [`Setup::sensors`] of the planar sensor it tracks on.
     pub tracker_sensor: Option<usize>,
     /// Target update period, ns.
-    pub target_period: Nanos,
+    pub target_period: SimDuration,
     /// Its settings (noise stream key, pose-time bound).
     pub settings: PanScannerSettings,
 }
@@ -90,11 +90,11 @@ pub struct Setup {
     /// Write camera frames as files beside the MCAP.
     pub camera_files: bool,
     /// Simulated time, ns.
-    pub duration: Nanos,
+    pub duration: SimDuration,
     /// The seed.
     pub seed: u64,
     /// Pose-time bound, ns.
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
     /// Write `/scene`.
     pub scene: bool,
 }
@@ -132,7 +132,10 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         .range(root("duration_s"), s.duration_s, 0.001, 86_400.0, " s");
     let statics = r.statics();
     let platform = r.platform();
-    let platform_start = platform.world_from_platform(0).translation.truncate();
+    let platform_start = platform
+        .world_from_platform(SimTime::START)
+        .translation
+        .truncate();
 
     let mut plans: Vec<PersonPlan> = Vec::new();
     for (i, p) in s.people.iter().enumerate() {
@@ -140,9 +143,8 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
     }
     if let Some(crowd) = &s.crowd {
         let placed = plans.iter().map(|p| start_of(&p.motion)).collect();
-        let first_id = s.people.len() as u32 + 1;
         plans.extend(
-            r.crowd(crowd, first_id, placed, platform_start)
+            r.crowd(crowd, s.people.len(), placed, platform_start)
                 .into_iter()
                 .flatten(),
         );
@@ -156,7 +158,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         1000.0,
         " ms",
     );
-    let max_pose_error_nanos = nanos_from_seconds(s.output.max_pose_error_ms / 1000.0);
+    let max_pose_error_nanos = SimDuration::from_secs_f64(s.output.max_pose_error_ms / 1000.0);
     if s.sensors.is_empty() && s.pan_scanners.is_empty() && s.cameras.is_empty() {
         r.problems.push(
             root("sensors"),
@@ -208,7 +210,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         imus,
         cameras,
         camera_files: s.output.camera_files,
-        duration: nanos_from_seconds(s.duration_s),
+        duration: SimDuration::from_secs_f64(s.duration_s),
         seed: s.seed,
         max_pose_error_nanos,
         scene: s.output.scene,
@@ -307,7 +309,7 @@ enum BodyPlan {
 struct PersonPlan {
     /// The key body problems are reported at.
     key: KeyPath,
-    id: u32,
+    id: PersonId,
     phenotype: Phenotype,
     body: BodyPlan,
     looks: Looks,
@@ -588,7 +590,7 @@ impl Resolver<'_> {
             return None;
         }
         let (body, start) = (body?, start?);
-        let id = i as u32 + 1;
+        let id = PersonId::nth(i);
         let yaw_rad = p.yaw_deg.to_radians();
         let motion = match start {
             Ok(position) if p.postures.is_empty() => Motion::Standing { position, yaw_rad },
@@ -608,11 +610,8 @@ impl Resolver<'_> {
                     })
                     .collect();
                 // No two people perform alike: range and timing vary per person, from the seed.
-                let style = PostureStyle::sample(&mut stream(
-                    seed,
-                    StreamPurpose::Appearance,
-                    [u64::from(id), 0, 0],
-                ));
+                let style =
+                    PostureStyle::sample(&mut stream(seed, StreamKey::PostureStyle { person: id }));
                 let Some(schedule) = PostureSchedule::with_steps(steps, p.transition_s, style)
                 else {
                     pr.push(
@@ -653,12 +652,13 @@ impl Resolver<'_> {
         })
     }
 
-    /// Draws `crowd.count` people from the seed, up to their bodies. Positions are rejection-sampled; a
+    /// Draws `crowd.count` people from the seed, up to their bodies, numbered after the `listed` people.
+    /// Positions are rejection-sampled; a
     /// crowd that does not fit its area at the requested separation is a problem, not a smaller crowd.
     fn crowd(
         &mut self,
         crowd: &CrowdSpec,
-        first_id: u32,
+        listed: usize,
         mut placed: Vec<Vec2>,
         platform_start: Vec2,
     ) -> Option<Vec<PersonPlan>> {
@@ -719,7 +719,7 @@ impl Resolver<'_> {
             return None;
         }
         let seed = self.loaded.scenario.seed;
-        let mut rng = stream(seed, StreamPurpose::Crowd, [0, 0, 0]);
+        let mut rng = stream(seed, StreamKey::Crowd);
         let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
         let point = |rng: &mut bodyscan_sim::rng::SimRng| {
             Vec2::new(rng.random_range(lo.x..=hi.x), rng.random_range(lo.y..=hi.y))
@@ -744,10 +744,8 @@ impl Resolver<'_> {
             };
             if let Some(population) = crowd.population {
                 // Its own stream per person, so the crowd's placement draws stay as they are.
-                phenotype = population.sample(
-                    sex,
-                    &mut stream(seed, StreamPurpose::Population, [u64::from(k), 0, 0]),
-                );
+                phenotype =
+                    population.sample(sex, &mut stream(seed, StreamKey::Population { member: k }));
             }
             let Some(start) = (0..10_000).map(|_| point(&mut rng)).find(|p| {
                 p.distance(platform_start) >= crowd.sensor_clearance_m
@@ -784,14 +782,14 @@ impl Resolver<'_> {
             let looks = if crowd.looks {
                 Looks::sample(
                     &phenotype,
-                    &mut stream(seed, StreamPurpose::Appearance, [u64::from(k), 1, 0]),
+                    &mut stream(seed, StreamKey::CrowdLooks { member: k }),
                 )
             } else {
                 Looks::default()
             };
             people.push(PersonPlan {
                 key: path.key("source"),
-                id: first_id + k,
+                id: PersonId::nth(listed + k as usize),
                 phenotype,
                 body: BodyPlan::Build(crowd.source),
                 looks,

@@ -13,8 +13,8 @@ use bodyscan_sensors::{
 };
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::motion::PlanarPath;
-use bodyscan_sim::time::nanos_from_seconds;
-use bodyscan_sim::world::{Motion, Person, StaticSceneBuilder, World};
+use bodyscan_sim::time::{SimDuration, SimTime};
+use bodyscan_sim::world::{Motion, Person, PersonId, StaticSceneBuilder, World};
 
 fn lidar(name: &str, rate_hz: f64) -> RotatingLidar {
     RotatingLidar::new(
@@ -50,14 +50,20 @@ fn world() -> World {
     let body = Arc::new(ProceduralBody::build(&Phenotype::average(Sex::Female)).unwrap());
     World {
         statics: statics.build(),
-        people: vec![Person::new(1, body, Motion::Walking(path), 0.5, 0.4)],
+        people: vec![Person::new(
+            PersonId::nth(0),
+            body,
+            Motion::Walking(path),
+            0.5,
+            0.4,
+        )],
     }
 }
 
 #[test]
 fn captures_come_in_time_order_ties_in_sensor_order_and_match_casting_alone() {
     let world = world();
-    let duration = nanos_from_seconds(0.3);
+    let duration = SimDuration::from_secs_f64(0.3);
     let (vlp, utm) = (lidar("velodyne_vlp16", 10.0), lidar("hokuyo_utm30lx", 40.0));
     let (vlp_track, utm_track) = (track(1.0), track(0.5));
     let settings = |i| ScanSettings::new(3, i);
@@ -96,7 +102,7 @@ fn captures_come_in_time_order_ties_in_sensor_order_and_match_casting_alone() {
             .unwrap()
     };
     let mut scheduler = Scheduler::new(&world, sensors);
-    let mut seen: Vec<(u64, usize)> = Vec::new();
+    let mut seen: Vec<(SimTime, usize)> = Vec::new();
     let mut sweeps = Vec::new();
     while let Some(capture) = scheduler.next_capture() {
         let name = match &capture {

@@ -20,9 +20,9 @@ use rayon::prelude::*;
 
 use bodyscan_human::BodyPart;
 use bodyscan_sim::geometry::Ray;
-use bodyscan_sim::rng::{stream, StreamPurpose};
-use bodyscan_sim::time::Nanos;
-use bodyscan_sim::world::{CastScene, Hit, PersonState, PosedPerson, World};
+use bodyscan_sim::rng::{stream, StreamKey};
+use bodyscan_sim::time::{SimDuration, SimTime};
+use bodyscan_sim::world::{CastScene, Hit, PersonId, PersonState, PosedPerson, World};
 
 use crate::camera::depth::DepthModel;
 use crate::camera::intrinsics::Intrinsics;
@@ -50,7 +50,7 @@ pub struct CameraSettings {
     /// This camera's index in the scenario (keys its noise streams).
     pub camera_index: u64,
     /// Largest allowed |pose time − row time| for people, nanoseconds (rolling shutter).
-    pub max_pose_error_nanos: Nanos,
+    pub max_pose_error_nanos: SimDuration,
     /// Keep what stays true between frames: a person whose state has not changed keeps their posed mesh,
     /// and a static camera's pixel rays repeat exactly, so what they meet of the static world is cast once.
     /// Off poses and casts everything anew; the frames are the same.
@@ -67,7 +67,7 @@ impl CameraSettings {
             normals: false,
             seed: 0,
             camera_index: 0,
-            max_pose_error_nanos: 5_000_000,
+            max_pose_error_nanos: SimDuration::from_millis(5),
             keep_work: true,
         }
     }
@@ -200,33 +200,36 @@ impl PinholeCamera {
     }
 
     /// When frame `k` starts (its first row's exposure), ns.
-    pub fn frame_start(&self, k: u64) -> Nanos {
-        (k as f64 * NANOS_PER_SECOND / self.settings.rate_hz).round() as Nanos
+    pub fn frame_start(&self, k: u64) -> SimTime {
+        SimTime::from_nanos((k as f64 * NANOS_PER_SECOND / self.settings.rate_hz).round() as u64)
     }
 
     /// Number of frames whose first row is exposed within `[0, duration]`.
-    pub fn frames_in(&self, duration: Nanos) -> u64 {
-        let mut n = (duration as f64 * self.settings.rate_hz / NANOS_PER_SECOND).floor() as u64 + 1;
-        while n > 0 && self.frame_start(n - 1) > duration {
+    pub fn frames_in(&self, duration: SimDuration) -> u64 {
+        let end = SimTime::START + duration;
+        let mut n = (duration.as_nanos() as f64 * self.settings.rate_hz / NANOS_PER_SECOND).floor()
+            as u64
+            + 1;
+        while n > 0 && self.frame_start(n - 1) > end {
             n -= 1;
         }
         n
     }
 
     /// Time between the first and the last row's exposure, ns (0 for a global shutter).
-    pub fn readout_nanos(&self) -> Nanos {
-        (self.profile.readout_ms * 1e6).round() as Nanos
+    pub fn readout_nanos(&self) -> SimDuration {
+        SimDuration::from_nanos((self.profile.readout_ms * 1e6).round() as u64)
     }
 
     /// When row `row` (0 = top) of frame `k` is exposed, ns.
-    pub fn row_time(&self, k: u64, row: f64) -> Nanos {
+    pub fn row_time(&self, k: u64, row: f64) -> SimTime {
         let h = self.intrinsics.height_px;
         let start = self.frame_start(k);
         if h <= 1 {
             return start;
         }
         let f = (row / (h - 1) as f64).clamp(0.0, 1.0);
-        start + (f * self.readout_nanos() as f64).round() as Nanos
+        start + SimDuration::from_nanos((f * self.readout_nanos().as_nanos() as f64).round() as u64)
     }
 }
 
@@ -236,7 +239,7 @@ pub struct CameraFrame {
     /// Frame index.
     pub index: u64,
     /// First row's exposure time, ns.
-    pub t_nanos: Nanos,
+    pub t_nanos: SimTime,
     /// Width, pixels.
     pub width: u32,
     /// Height, pixels.
@@ -278,6 +281,33 @@ pub struct CameraRenderer<'w> {
 }
 
 /// Surface colours of one person: linear RGB.
+/// Every person's outfit, in the world's order.
+struct Outfits<'w> {
+    world: &'w World,
+    of_person: Vec<Outfit>,
+}
+
+impl<'w> Outfits<'w> {
+    fn of(seed: u64, world: &'w World) -> Outfits<'w> {
+        Outfits {
+            world,
+            of_person: world
+                .people
+                .iter()
+                .map(|p| Outfit::of(seed, p.id))
+                .collect(),
+        }
+    }
+
+    /// The outfit of the person whose points carry `instance`, if any.
+    #[inline]
+    fn of_instance(&self, instance: u32) -> Option<Outfit> {
+        self.world
+            .index_of_instance(instance)
+            .map(|i| self.of_person[i])
+    }
+}
+
 #[derive(Clone, Copy)]
 struct Outfit {
     skin: Vec3,
@@ -288,7 +318,7 @@ struct Outfit {
 
 impl Outfit {
     /// Drawn from the seed per person id, the same in every frame and camera.
-    fn of(seed: u64, id: u32) -> Outfit {
+    fn of(seed: u64, id: PersonId) -> Outfit {
         const SKIN_SRGB: [[f32; 3]; 6] = [
             [0.96, 0.80, 0.69],
             [0.90, 0.72, 0.60],
@@ -297,7 +327,7 @@ impl Outfit {
             [0.45, 0.30, 0.21],
             [0.33, 0.22, 0.15],
         ];
-        let mut rng = stream(seed, StreamPurpose::Appearance, [u64::from(id), 1, 0]);
+        let mut rng = stream(seed, StreamKey::CameraOutfit { person: id });
         let skin = Vec3::from(SKIN_SRGB[rng.random_range(0..SKIN_SRGB.len())]);
         let cloth = |rng: &mut bodyscan_sim::rng::SimRng| {
             hsv(
@@ -380,12 +410,10 @@ const LIGHT_FROM: Vec3 = Vec3::new(0.350_878, 0.250_627, 0.902_258);
 const AMBIENT: f32 = 0.35;
 
 /// Lambert + ambient: albedo of the hit surface (per person part, floor tiles, walls) lit from the sky.
-fn shade(hit: &Hit, point: Vec3, outfits: &[Option<Outfit>]) -> Vec3 {
+fn shade(hit: &Hit, point: Vec3, outfits: &Outfits) -> Vec3 {
     let albedo = if hit.instance != 0 {
         outfits
-            .get(hit.instance as usize)
-            .copied()
-            .flatten()
+            .of_instance(hit.instance)
             .map_or(Vec3::splat(0.5), |o| o.albedo(hit.part))
     } else if hit.normal.z > 0.99 && point.z.abs() < 0.01 {
         // The floor: 0.5 m tiles, so the eye (and a network) sees perspective.
@@ -430,7 +458,7 @@ impl<'w> CameraRenderer<'w> {
     }
 
     /// `world_from_optical` at `t_nanos`.
-    pub fn world_from_optical(&self, t_nanos: Nanos) -> Affine3A {
+    pub fn world_from_optical(&self, t_nanos: SimTime) -> Affine3A {
         self.track.world_from_sensor(t_nanos) * Affine3A::from_quat(body_from_optical())
     }
 
@@ -511,17 +539,13 @@ impl<'w> CameraRenderer<'w> {
             camera.intrinsics.height_px as usize,
         );
         let n2 = (settings.supersampling * settings.supersampling) as usize;
-        let max_id = self.world.people.iter().map(|p| p.id).max().unwrap_or(0) as usize;
-        let mut outfits = vec![None; max_id + 1];
-        for p in &self.world.people {
-            outfits[p.id as usize] = Some(Outfit::of(settings.seed, p.id));
-        }
+        let outfits = Outfits::of(settings.seed, self.world);
         let srgb = SrgbTable::new();
         let noise = settings.noise;
         let color_sigma = camera.profile.color_noise_sigma;
         let noisy_depth = !matches!(camera.depth, DepthModel::Exact { .. });
         let max_t = camera.profile.max_depth_m.max(1.0) * 2.0;
-        let global = camera.readout_nanos() == 0;
+        let global = camera.readout_nanos() == SimDuration::ZERO;
         let frame_pose = self.world_from_optical(camera.frame_start(k));
         let statics = &self.world.statics;
         let keep_background = settings.keep_work && self.track.is_static();
@@ -575,8 +599,11 @@ impl<'w> CameraRenderer<'w> {
                 let mut rng = noise.then(|| {
                     stream(
                         settings.seed,
-                        StreamPurpose::CameraNoise,
-                        [settings.camera_index, k, row as u64],
+                        StreamKey::CameraNoise {
+                            camera: settings.camera_index,
+                            frame: k,
+                            row: row as u64,
+                        },
                     )
                 });
                 let cast = |d: Vec3| -> Option<(Hit, Vec3)> {
