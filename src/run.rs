@@ -9,8 +9,8 @@ use std::time::Instant;
 use anyhow::Context as _;
 
 use bodyscan_export::{CaptureWriter, Recorder, RecorderOptions};
-use bodyscan_sensors::{Capture, Scheduler};
-use bodyscan_sim::time::{SimDuration, SimTime};
+use bodyscan_sensors::{Capture, Scheduler, SweepCapture};
+use bodyscan_sim::time::SimDuration;
 
 use crate::scenario::LoadedScenario;
 use crate::setup::Setup;
@@ -103,7 +103,7 @@ pub fn run(
     } {
         write(&mut writer, &capture)?;
         report.add(&capture);
-        if let Some(t_end) = report_progress(&capture) {
+        if let Some(t_end) = capture.progress_time() {
             bar.set_message(format!("t = {:.2} s", t_end.as_secs_f64()));
             bar.inc(1);
         }
@@ -137,63 +137,42 @@ fn progress_bar(shown: bool, total: u64, cameras: bool) -> indicatif::ProgressBa
     bar
 }
 
-/// For the captures the progress bar counts: the simulated time they reach, ns.
-fn report_progress(capture: &Capture) -> Option<SimTime> {
-    match capture {
-        Capture::Sweep(c) => Some(c.sweep.t_end),
-        Capture::PanScan(c) => Some(c.scan.t_end),
-        Capture::Frame(c) => Some(c.frame.t_nanos),
-        Capture::Swing(_) | Capture::Imu(_) => None,
-    }
-}
-
 impl RunReport {
-    /// Counts one capture.
+    /// Counts one capture: the counts every capture has, then what only pan scanners and their trackers
+    /// report (a new kind of capture needs nothing here).
     fn add(&mut self, capture: &Capture) {
-        match capture {
-            Capture::Sweep(c) => {
-                let sweep = &c.sweep;
-                self.sweeps += 1;
-                self.rays += sweep.stats.rays;
-                self.returns += sweep.stats.returns;
-                self.person_points += sweep
-                    .points_per_person
-                    .iter()
-                    .map(|&n| u64::from(n))
-                    .sum::<u64>();
-                self.max_pose_error_nanos = self
-                    .max_pose_error_nanos
-                    .max(sweep.stats.max_pose_error_nanos);
-                if let Some(update) = &c.tracking {
-                    let score = self.tracking.entry(update.pan.to_string()).or_default();
-                    score.scans += 1;
-                    if let Some(error) = update.error_m {
-                        score.found += 1;
-                        score.sum_error_m += f64::from(error);
-                        score.max_error_m = score.max_error_m.max(error);
-                    }
-                }
+        let t = capture.tally();
+        self.sweeps += t.sweeps;
+        self.rays += t.rays;
+        self.returns += t.returns;
+        self.person_points += t.person_points;
+        self.max_pose_error_nanos = self.max_pose_error_nanos.max(t.max_pose_error);
+        self.camera_frames += t.camera_frames;
+        self.imu_samples += t.imu_samples;
+        if let Capture::Sweep(SweepCapture {
+            tracking: Some(update),
+            ..
+        }) = capture
+        {
+            let score = self.tracking.entry(update.pan.to_string()).or_default();
+            score.scans += 1;
+            if let Some(error) = update.error_m {
+                score.found += 1;
+                score.sum_error_m += f64::from(error);
+                score.max_error_m = score.max_error_m.max(error);
             }
-            Capture::PanScan(c) => {
-                let points = &c.scan.points;
-                self.sweeps += 1;
-                self.rays += points.len() as u64;
-                self.returns += points.iter().filter(|p| p.range_m.is_finite()).count() as u64;
-                self.person_points += points.iter().filter(|p| p.instance != 0).count() as u64;
-                for person in &c.crossed {
-                    let entry = self
-                        .pan_points
-                        .entry((c.sensor.to_string(), person.posture.to_string()))
-                        .or_insert_with(|| (vec![0; person.points_by_mirror.len()], 0));
-                    for (sum, &n) in entry.0.iter_mut().zip(&person.points_by_mirror) {
-                        *sum += u64::from(n);
-                    }
-                    entry.1 += 1;
+        }
+        if let Capture::PanScan(c) = capture {
+            for person in &c.crossed {
+                let entry = self
+                    .pan_points
+                    .entry((c.sensor.to_string(), person.posture.to_string()))
+                    .or_insert_with(|| (vec![0; person.points_by_mirror.len()], 0));
+                for (sum, &n) in entry.0.iter_mut().zip(&person.points_by_mirror) {
+                    *sum += u64::from(n);
                 }
+                entry.1 += 1;
             }
-            Capture::Frame(_) => self.camera_frames += 1,
-            Capture::Imu(_) => self.imu_samples += 1,
-            Capture::Swing(_) => {}
         }
     }
 }

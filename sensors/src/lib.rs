@@ -5,6 +5,8 @@
 pub mod camera;
 mod crossing;
 pub mod imu;
+pub mod imu_sensor;
+pub mod lidar_sensor;
 pub mod mirror;
 pub mod mount;
 pub mod observe;
@@ -23,7 +25,10 @@ pub use camera::{
     CameraError, CameraFrame, CameraProfile, CameraRenderer, CameraSettings, PersonAnnotation,
     PinholeCamera,
 };
+pub use camera::{CameraSensor, FrameCapture};
 pub use imu::{segment_motion, ImuProfile, ImuSample, SegmentImu, GRAVITY_MPS2};
+pub use imu_sensor::{ImuCapture, ImuSensor};
+pub use lidar_sensor::{LidarSensor, SweepCapture, TrackerUpdate};
 pub use mirror::{trace_beam, BeamExit, DevicePart, Mirror};
 pub use mount::{Mount, PlatformMotion, SensorTrack};
 pub use observe::{observe_people, PersonObservation};
@@ -31,17 +36,13 @@ pub use pan::{PanControl, PanLimits, PanTarget, PanTrajectory, PAN_STEP_NANOS};
 pub use pan_scanner::{
     PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerProfile, PanScannerSettings,
 };
-pub use pan_sensor::{
-    PanAim, PanCapture, PanSensor, ScanLineObservation, SwingCapture, TrackerUpdate,
-};
+pub use pan_sensor::{PanAim, PanCapture, PanOutput, PanSensor, ScanLineObservation, SwingCapture};
 pub use pose_windows::{PoseWindows, WindowCut};
 pub use profile::{BuiltInProfile, Laser, ProfileError, RotatingLidarProfile};
 pub use range::{RangeDraw, RangeMeasurement};
 pub use rotating::{LidarSettings, RotatingLidar};
 pub use schedule::Scheduler;
-pub use sensor::{
-    CameraSensor, Capture, FrameCapture, ImuCapture, ImuSensor, LidarSensor, Sensor, SweepCapture,
-};
+pub use sensor::{Capture, CaptureTally, Sensor};
 pub use sweep::{
     scan_sweep, LidarCaster, ScanSettings, Sweep, SweepPoint, SweepStats, SweepTimings,
     DEFAULT_MAX_POSE_ERROR_NANOS,

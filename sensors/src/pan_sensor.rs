@@ -13,10 +13,10 @@ use bodyscan_estimators::{HipTracker, HipTrackerSettings, ScanReturn};
 use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, PersonId, World};
 
+use crate::lidar_sensor::{LidarSensor, SweepCapture, TrackerUpdate};
 use crate::mount::SensorTrack;
 use crate::pan::{PanControl, PanTarget, PanTrajectory, PAN_STEP_NANOS};
 use crate::pan_scanner::{PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerSettings};
-use crate::sensor::{Capture, LidarSensor, SweepCapture};
 use crate::sweep::Sweep;
 
 /// How a pan head is aimed.
@@ -70,16 +70,6 @@ struct Swing {
     t_nanos: SimTime,
 }
 
-/// One tracking sweep's estimate against the truth.
-#[derive(Clone, Copy, Debug)]
-pub struct TrackerUpdate<'w> {
-    /// The pan scanner the tracker steers.
-    pub pan: &'w str,
-    /// Horizontal distance from the estimate to the followed person's true position at the sweep's
-    /// middle, metres; `None` when the tracker has no estimate (or no person is followed).
-    pub error_m: Option<f32>,
-}
-
 /// Who one scan line crossed.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScanLineObservation {
@@ -109,6 +99,16 @@ pub struct PanCapture<'w> {
     pub scan: PanScan,
     /// Everyone with points on the scan line, in world order.
     pub crossed: Vec<ScanLineObservation>,
+}
+
+/// What one capture of the device produced.
+pub enum PanOutput<'w> {
+    /// A sweep of the tracking LiDAR (fed to the tracker).
+    TrackingSweep(SweepCapture<'w>),
+    /// A vertical scan.
+    Scan(PanCapture<'w>),
+    /// A finished swing.
+    Swing(SwingCapture<'w>),
 }
 
 /// All returns of one swing.
@@ -168,13 +168,13 @@ impl<'w> PanSensor<'w> {
 
     /// The next capture: a tracking sweep (first, at equal times: its estimate may steer the scan), or a
     /// scan and the swing it completes (and, with the last scan, the swing in progress).
-    pub fn capture(&mut self, world: &'w World) -> Vec<Capture<'w>> {
+    pub fn capture(&mut self, world: &'w World) -> Vec<PanOutput<'w>> {
         let t_scan = (self.next < self.scans).then(|| self.device.scan_start(self.next));
         if let Some(feed) = self.tracker.as_mut() {
             if let Some(t_sweep) = feed.lidar.next_capture() {
                 if t_scan.is_none_or(|t| t_sweep <= t) {
                     let capture = feed.track(world, self.name, self.person);
-                    return vec![Capture::Sweep(capture)];
+                    return vec![PanOutput::TrackingSweep(capture)];
                 }
             }
         }
@@ -184,16 +184,16 @@ impl<'w> PanSensor<'w> {
         let crossed = self.crossed(world, &scan);
         let mut out = Vec::new();
         let done = self.gather_swing(&scan);
-        out.push(Capture::PanScan(PanCapture {
+        out.push(PanOutput::Scan(PanCapture {
             sensor: self.name,
             device: self.device,
             track: self.track,
             scan,
             crossed,
         }));
-        out.extend(done.map(Capture::Swing));
+        out.extend(done.map(PanOutput::Swing));
         if self.next == self.scans {
-            out.extend(self.finish().map(Capture::Swing));
+            out.extend(self.finish().map(PanOutput::Swing));
         }
         out
     }

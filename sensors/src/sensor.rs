@@ -7,20 +7,18 @@
 //! scenario and seed: a sensor's state (noise streams, kept poses, the pan head's trajectory) advances only
 //! through its own captures.
 //!
-//! Adding a sensor kind: its module (the model and its caster), a variant here and in [`Capture`], the
-//! scenario keys that build it, and its records in export.
+//! This module is the registry of sensor kinds: each kind's run state lives beside its model
+//! (`lidar_sensor`, `pan_sensor`, `camera::sensor`, `imu_sensor`). Adding a kind: its module, a variant
+//! here and in [`Capture`] (with its [`CaptureTally`] and progress), the scenario keys that build it, and its
+//! records in export.
 
-use bodyscan_human::Joint;
 use bodyscan_sim::time::{SimDuration, SimTime};
-use bodyscan_sim::world::{Person, PersonId, World};
+use bodyscan_sim::world::World;
 
-use crate::camera::{CameraFrame, CameraRenderer, PersonAnnotation, PinholeCamera};
-use crate::imu::{ImuSample, SegmentImu};
-use crate::mount::SensorTrack;
-use crate::observe::{observe_people, PersonObservation};
-use crate::pan_sensor::{PanCapture, PanSensor, SwingCapture, TrackerUpdate};
-use crate::rotating::RotatingLidar;
-use crate::sweep::{LidarCaster, ScanSettings, Sweep};
+use crate::camera::{CameraSensor, FrameCapture};
+use crate::imu_sensor::{ImuCapture, ImuSensor};
+use crate::lidar_sensor::{LidarSensor, SweepCapture};
+use crate::pan_sensor::{PanCapture, PanOutput, PanSensor, SwingCapture};
 
 /// One sensor of a run, with its capture state.
 pub enum Sensor<'w> {
@@ -65,7 +63,15 @@ impl<'w> Sensor<'w> {
     pub fn capture(&mut self, world: &'w World) -> Vec<Capture<'w>> {
         match self {
             Sensor::Lidar(s) => vec![Capture::Sweep(s.capture(world))],
-            Sensor::Pan(s) => s.capture(world),
+            Sensor::Pan(s) => s
+                .capture(world)
+                .into_iter()
+                .map(|out| match out {
+                    PanOutput::TrackingSweep(c) => Capture::Sweep(c),
+                    PanOutput::Scan(c) => Capture::PanScan(c),
+                    PanOutput::Swing(c) => Capture::Swing(c),
+                })
+                .collect(),
             Sensor::Camera(s) => vec![Capture::Frame(s.capture())],
             Sensor::Imu(s) => vec![Capture::Imu(s.capture())],
         }
@@ -113,212 +119,70 @@ impl Capture<'_> {
             Capture::Imu(c) => format!("IMU {} sample at {} ns", c.sensor, c.sample.t_nanos),
         }
     }
-}
 
-/// A rotating LiDAR or planar scanner through a run.
-pub struct LidarSensor<'w> {
-    name: &'w str,
-    lidar: &'w RotatingLidar,
-    track: &'w SensorTrack,
-    caster: LidarCaster<'w>,
-    next: u64,
-    sweeps: u64,
-}
-
-/// One sweep and who it saw.
-pub struct SweepCapture<'w> {
-    /// Sensor name (its frame id).
-    pub sensor: &'w str,
-    /// Its mount and platform motion.
-    pub track: &'w SensorTrack,
-    /// The sweep.
-    pub sweep: Sweep,
-    /// Every person in the world as this sweep sees them, in world order.
-    pub seen: Vec<PersonObservation>,
-    /// When the sweep fed a pan scanner's tracker: its estimate against the truth.
-    pub tracking: Option<TrackerUpdate<'w>>,
-}
-
-impl<'w> LidarSensor<'w> {
-    /// `lidar` named `name` on `track`, casting the sweeps that start within `duration_nanos`.
-    pub fn new(
-        name: &'w str,
-        lidar: &'w RotatingLidar,
-        track: &'w SensorTrack,
-        world: &'w World,
-        settings: ScanSettings,
-        duration_nanos: SimDuration,
-    ) -> LidarSensor<'w> {
-        LidarSensor {
-            name,
-            lidar,
-            track,
-            caster: LidarCaster::new(lidar, track, world, settings),
-            next: 0,
-            sweeps: lidar.sweeps_in(duration_nanos),
+    /// When the progress bar counts this capture: the simulated time reached after it. Sweeps, scans and
+    /// camera frames count; swings and IMU samples (too cheap) do not.
+    pub fn progress_time(&self) -> Option<SimTime> {
+        match self {
+            Capture::Sweep(c) => Some(c.sweep.t_end),
+            Capture::PanScan(c) => Some(c.scan.t_end),
+            Capture::Frame(c) => Some(c.frame.t_nanos),
+            Capture::Swing(_) | Capture::Imu(_) => None,
         }
     }
 
-    /// The sensor's name.
-    pub fn name(&self) -> &'w str {
-        self.name
-    }
-
-    /// Its mount and platform motion.
-    pub fn track(&self) -> &'w SensorTrack {
-        self.track
-    }
-
-    /// Start of the next sweep, ns, if any is left.
-    pub fn next_capture(&self) -> Option<SimTime> {
-        (self.next < self.sweeps).then(|| self.lidar.sweep_start(self.next))
-    }
-
-    /// Sweeps in the run.
-    pub fn sweeps_in_run(&self) -> u64 {
-        self.sweeps
-    }
-
-    /// Casts the next sweep (no observations yet).
-    pub(crate) fn cast_next(&mut self) -> Sweep {
-        let sweep = self.caster.sweep(self.next);
-        self.next += 1;
-        sweep
-    }
-
-    /// The capture of `sweep`, with everyone observed.
-    pub(crate) fn observed(
-        &self,
-        world: &World,
-        sweep: Sweep,
-        tracking: Option<TrackerUpdate<'w>>,
-    ) -> SweepCapture<'w> {
-        let seen = observe_people(self.lidar, self.track, world, &sweep);
-        SweepCapture {
-            sensor: self.name,
-            track: self.track,
-            sweep,
-            seen,
-            tracking,
-        }
-    }
-
-    fn capture(&mut self, world: &World) -> SweepCapture<'w> {
-        let sweep = self.cast_next();
-        self.observed(world, sweep, None)
-    }
-}
-
-/// A camera through a run.
-pub struct CameraSensor<'w> {
-    name: &'w str,
-    camera: &'w PinholeCamera,
-    track: &'w SensorTrack,
-    renderer: CameraRenderer<'w>,
-    next: u64,
-    frames: u64,
-}
-
-/// One camera frame and its 2D ground truth.
-pub struct FrameCapture<'w> {
-    /// Camera name (its body frame id; the optical frame is `<name>_optical`).
-    pub sensor: &'w str,
-    /// The camera.
-    pub camera: &'w PinholeCamera,
-    /// Its mount and platform motion.
-    pub track: &'w SensorTrack,
-    /// The rendered frame.
-    pub frame: CameraFrame,
-    /// Every person's annotation in this frame, in world order.
-    pub people: Vec<PersonAnnotation>,
-}
-
-impl<'w> CameraSensor<'w> {
-    /// `camera` named `name` on `track`, rendering the frames that start within `duration_nanos`.
-    pub fn new(
-        name: &'w str,
-        camera: &'w PinholeCamera,
-        track: &'w SensorTrack,
-        world: &'w World,
-        duration_nanos: SimDuration,
-    ) -> CameraSensor<'w> {
-        CameraSensor {
-            name,
-            camera,
-            track,
-            renderer: CameraRenderer::new(camera, track, world),
-            next: 0,
-            frames: camera.frames_in(duration_nanos),
-        }
-    }
-
-    fn next_capture(&self) -> Option<SimTime> {
-        (self.next < self.frames).then(|| self.camera.frame_start(self.next))
-    }
-
-    fn capture(&mut self) -> FrameCapture<'w> {
-        let frame = self.renderer.render(self.next);
-        let people = self.renderer.annotate(&frame);
-        self.next += 1;
-        FrameCapture {
-            sensor: self.name,
-            camera: self.camera,
-            track: self.track,
-            frame,
-            people,
+    /// What the capture adds to a run's summary.
+    pub fn tally(&self) -> CaptureTally {
+        match self {
+            Capture::Sweep(c) => {
+                let sweep = &c.sweep;
+                CaptureTally {
+                    sweeps: 1,
+                    rays: sweep.stats.rays,
+                    returns: sweep.stats.returns,
+                    person_points: sweep.points_per_person.iter().map(|&n| u64::from(n)).sum(),
+                    max_pose_error: sweep.stats.max_pose_error_nanos,
+                    ..CaptureTally::default()
+                }
+            }
+            Capture::PanScan(c) => {
+                let points = &c.scan.points;
+                CaptureTally {
+                    sweeps: 1,
+                    rays: points.len() as u64,
+                    returns: points.iter().filter(|p| p.range_m.is_finite()).count() as u64,
+                    person_points: points.iter().filter(|p| p.instance != 0).count() as u64,
+                    ..CaptureTally::default()
+                }
+            }
+            Capture::Frame(_) => CaptureTally {
+                camera_frames: 1,
+                ..CaptureTally::default()
+            },
+            Capture::Imu(_) => CaptureTally {
+                imu_samples: 1,
+                ..CaptureTally::default()
+            },
+            Capture::Swing(_) => CaptureTally::default(),
         }
     }
 }
 
-/// An IMU through a run.
-pub struct ImuSensor<'w> {
-    name: &'w str,
-    person_id: PersonId,
-    person: &'w Person,
-    imu: SegmentImu,
-    duration_nanos: SimDuration,
-}
-
-/// One IMU sample.
-pub struct ImuCapture<'w> {
-    /// IMU name (its frame id).
-    pub sensor: &'w str,
-    /// Id of the person wearing it.
-    pub person_id: PersonId,
-    /// The segment: the joint that turns it.
-    pub segment: Joint,
-    /// The sample.
-    pub sample: ImuSample,
-}
-
-impl<'w> ImuSensor<'w> {
-    /// `imu` named `name`, on its person of `world`, sampling up to and including `duration_nanos`.
-    pub fn new(
-        name: &'w str,
-        imu: SegmentImu,
-        world: &'w World,
-        duration_nanos: SimDuration,
-    ) -> ImuSensor<'w> {
-        let person = &world.people[imu.person()];
-        ImuSensor {
-            name,
-            person_id: person.id,
-            person,
-            imu,
-            duration_nanos,
-        }
-    }
-
-    fn next_capture(&self) -> Option<SimTime> {
-        Some(self.imu.next_time()).filter(|&t| t <= SimTime::START + self.duration_nanos)
-    }
-
-    fn capture(&mut self) -> ImuCapture<'w> {
-        ImuCapture {
-            sensor: self.name,
-            person_id: self.person_id,
-            segment: self.imu.joint(),
-            sample: self.imu.sample(self.person),
-        }
-    }
+/// Counts one capture adds to a run's summary.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CaptureTally {
+    /// LiDAR sweeps and pan scans.
+    pub sweeps: u64,
+    /// Rays cast.
+    pub rays: u64,
+    /// Rays that returned a point.
+    pub returns: u64,
+    /// Points on people.
+    pub person_points: u64,
+    /// Largest |pose time − firing time| over rays that returned from a person.
+    pub max_pose_error: SimDuration,
+    /// Camera frames.
+    pub camera_frames: u64,
+    /// IMU samples.
+    pub imu_samples: u64,
 }

@@ -10,6 +10,7 @@ mod depth;
 mod intrinsics;
 mod profile;
 mod render;
+mod sensor;
 
 pub use annotate::{
     FootAnnotation, Keypoint2d, PersonAnnotation, PixelBox, Visibility, SELF_OCCLUSION_TOLERANCE_M,
@@ -18,6 +19,7 @@ pub use depth::{seen_from, DepthModel, StereoNoise, TofNoise};
 pub use intrinsics::{Distortion, Intrinsics};
 pub use profile::{CameraProfile, DepthKind, StereoSpec, TofSpec};
 pub use render::{body_from_optical, CameraFrame, CameraRenderer, CameraSettings, PinholeCamera};
+pub use sensor::{CameraSensor, FrameCapture};
 
 /// A camera that cannot run with the settings asked for.
 #[derive(Debug, thiserror::Error)]
