@@ -529,6 +529,32 @@ fn body_commands_refuse_impossible_counts_and_export_a_gltf_body_from_its_file()
 }
 
 #[test]
+fn a_profile_whose_field_of_view_holds_no_column_is_a_located_error() {
+    // It used to pass the scenario check and panic while casting the first sweep.
+    let dir = tempfile::tempdir().unwrap();
+    let utm = std::fs::read_to_string(repo().join("assets/sensors/hokuyo_utm30lx.toml")).unwrap();
+    let narrow = utm.replace(
+        "field_of_view_deg = [-135.0, 135.0]",
+        "field_of_view_deg = [10.05, 10.2]",
+    );
+    assert_ne!(narrow, utm);
+    write(dir.path(), "narrow.toml", &narrow);
+    let scene = "duration_s = 0.1\n[[sensors]]\nname = \"n\"\nprofile = \"narrow.toml\"\n\
+                 rate_hz = 40.0\nposition_m = [0, 0, 1]\n";
+    let scenario = write(dir.path(), "scene.toml", scene);
+    let out = dir.path().join("o.mcap");
+    let o = run_scenario(&scenario, &out, &[], None);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("scene.toml:4:1: `sensors[0].profile`"),
+        "{err}"
+    );
+    assert!(err.contains("holds no column"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
 fn derived_frame_names_that_clash_are_one_problem_naming_both_keys() {
     // A camera named like another camera's optical frame.
     let camera = |name: &str| {

@@ -111,12 +111,12 @@ impl Resolver<'_> {
                         columns: spec.columns,
                         noise: spec.noise,
                     };
-                    // The rate is one of the profile's: what else fails is the column count, given or
-                    // the one the rate gives.
+                    // The rate is one of the profile's: what else fails is the column count given here,
+                    // or the profile's own tables (its columns, lasers, field of view).
                     let key = if spec.columns.is_some() {
                         "columns"
                     } else {
-                        "rate_hz"
+                        "profile"
                     };
                     RotatingLidar::new(profile, &settings)
                         .map_err(|e| self.problems.push(path.key(key), e.to_string(), ""))
