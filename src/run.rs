@@ -32,8 +32,8 @@ pub struct RunReport {
     pub interrupted: bool,
     /// Bytes written.
     pub bytes: u64,
-    /// Largest pose-time error seen on a person hit, ns.
-    pub max_pose_error_nanos: SimDuration,
+    /// Largest pose-time error seen on a person hit.
+    pub max_pose_error: SimDuration,
     /// IMU samples written.
     pub imu_samples: u64,
     /// Points on people seen by each pan scanner in each posture: `(scanner, posture)` → points per
@@ -58,8 +58,9 @@ pub struct TrackingScore {
     pub max_error_m: f32,
 }
 
-/// Runs the scenario into `output`; `stop` (set by SIGINT, SIGTERM or SIGHUP) ends it after the current capture with a
-/// finished file. On an error nothing is left at `output` (the recorder removes its `.partial`).
+/// Runs the scenario into `output`; `stop` (set by SIGINT, SIGTERM or SIGHUP) ends it after the current
+/// capture with a finished file. On an error nothing is left at `output` (the recorder removes its
+/// `.partial`).
 pub fn run(
     loaded: &LoadedScenario,
     setup: &Setup,
@@ -146,7 +147,7 @@ impl RunReport {
         self.rays += t.rays;
         self.returns += t.returns;
         self.person_points += t.person_points;
-        self.max_pose_error_nanos = self.max_pose_error_nanos.max(t.max_pose_error);
+        self.max_pose_error = self.max_pose_error.max(t.max_pose_error);
         self.camera_frames += t.camera_frames;
         self.imu_samples += t.imu_samples;
         if let Capture::Sweep(SweepCapture {

@@ -436,6 +436,15 @@ fn errors_name_the_override_that_stands_the_bad_byte_and_each_cause_once() {
         "{err}"
     );
     assert!(!err.contains("scenarios live in"), "{err}");
+    // A bad rate of an IMU set is one problem, not one per IMU of the set.
+    let lab = repo().join("scenes/seed004_lab_os0_imu.toml");
+    let o = run_scenario(&lab, &out, &["--set", "imu_sets[0].rate_hz=-5"], None);
+    assert!(stderr(&o).contains("has 1 problem:"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("`imu_sets[0].rate_hz`: -5 is out of range"),
+        "{}",
+        stderr(&o)
+    );
     // An OS error is printed once, not once per layer that quotes it.
     let o = run(
         &["inspect", dir.path().join("none.mcap").to_str().unwrap()],

@@ -26,6 +26,7 @@ use bodyscan_sim::time::SimTime;
 use bodyscan_sim::world::World;
 
 use crate::camera::{CameraLabels, CameraStream, CocoDataset};
+use crate::pan::PanCloud;
 use crate::recorder::{
     CameraCalibrationRecord, CameraImage, FrameTransformRecord, PersonGeometry, Recorder,
     RecordingSummary, WORLD_FRAME,
@@ -202,7 +203,7 @@ impl<'w> CaptureWriter<'w> {
             }),
         )?;
         self.recorder
-            .log_pan_points(name, name, t.as_nanos(), &scan.points)?;
+            .log_pan_points(name, PanCloud::Scan, name, t.as_nanos(), &scan.points)?;
         // The raw scan line as the scanner reports it: path lengths, folds not undone (in the scanner frame
         // at the scan's middle pan).
         let ranges: Vec<f32> = scan.points.iter().map(|p| p.range_m).collect();
@@ -239,8 +240,13 @@ impl<'w> CaptureWriter<'w> {
     }
 
     fn write_swing(&mut self, c: &SwingCapture) -> Result<(), ExportError> {
-        self.recorder
-            .log_pan_swing(c.sensor, c.sensor, c.t_nanos.as_nanos(), &c.points)
+        self.recorder.log_pan_points(
+            c.sensor,
+            PanCloud::Swing,
+            c.sensor,
+            c.t_nanos.as_nanos(),
+            &c.points,
+        )
     }
 
     fn write_frame(&mut self, c: &FrameCapture) -> Result<(), ExportError> {

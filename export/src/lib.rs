@@ -56,7 +56,7 @@ pub use inspect::{inspect, ChannelInfo, McapInfo};
 pub use labels::{people_labels_json_schema, PeopleLabels, PersonLabel};
 pub use output::{resolve_output, same_output, OutputKind, OutputTarget};
 pub use pan::{
-    scan_line_labels_json_schema, ScanLineLabels, ScanLinePerson, PAN_POINT_FIELDS,
+    scan_line_labels_json_schema, PanCloud, ScanLineLabels, ScanLinePerson, PAN_POINT_FIELDS,
     PAN_POINT_STRIDE_BYTES, SCAN_LINE_LABELS_SCHEMA_NAME,
 };
 pub use recorder::{

@@ -172,34 +172,32 @@ pub fn scan_line_labels_json_schema() -> Value {
     })
 }
 
+/// Which cloud of a pan scanner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PanCloud {
+    /// One scan: a point per step.
+    Scan,
+    /// One swing: every return from one turn-back of the head to the next.
+    Swing,
+}
+
 impl Recorder {
-    /// Publishes one scan's points on `/sensors/<sensor>/points` in `frame_id` (the device frame),
-    /// organised, in the layout of [`PAN_POINT_FIELDS`]; timestamp = the scan's start.
+    /// Publishes pan-scanner points in `frame_id` (the device frame), in the layout of
+    /// [`PAN_POINT_FIELDS`]: one scan, organised, on `/sensors/<sensor>/points` (timestamp = the scan's
+    /// start), or one swing's returns on `/sensors/<sensor>/swing` (timestamp = the swing's last scan).
     pub fn log_pan_points(
         &mut self,
         sensor: &str,
+        cloud: PanCloud,
         frame_id: &str,
         t_nanos: u64,
         points: &[PanPoint],
     ) -> Result<(), ExportError> {
-        let topic = crate::points_topic(sensor);
+        let topic = match cloud {
+            PanCloud::Scan => crate::points_topic(sensor),
+            PanCloud::Swing => format!("/sensors/{sensor}/swing"),
+        };
         self.log_pan_cloud(&topic, frame_id, t_nanos, points)
-    }
-
-    /// Publishes one swing's returns on `/sensors/<sensor>/swing`, timestamp = the swing's last scan.
-    pub fn log_pan_swing(
-        &mut self,
-        sensor: &str,
-        frame_id: &str,
-        t_nanos: u64,
-        points: &[PanPoint],
-    ) -> Result<(), ExportError> {
-        self.log_pan_cloud(
-            &format!("/sensors/{sensor}/swing"),
-            frame_id,
-            t_nanos,
-            points,
-        )
     }
 
     fn log_pan_cloud(
