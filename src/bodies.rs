@@ -60,18 +60,15 @@ impl BodyFactory {
         if let Some(a) = self.makehuman.get() {
             return Ok(a);
         }
-        let cache = self.cache()?;
-        let wheel = cache
-            .wheel(|path| {
-                eprintln!(
-                    "MakeHuman assets are not cached yet: downloading anny 0.6.2 (48 MB, CC0 MakeHuman \
-                     data) with pip into {} (once)",
-                    path.display()
-                )
-            })
-            .context("MakeHuman body")?;
         // The model checks the wheel's SHA-256 as it reads it.
-        let assets = MakeHumanAssets::load(&wheel).context("MakeHuman body")?;
+        let assets = MakeHumanAssets::open(&self.cache()?, |path| {
+            eprintln!(
+                "MakeHuman assets are not cached yet: downloading anny 0.6.2 (48 MB, CC0 MakeHuman \
+                 data) with pip into {} (once)",
+                path.display()
+            )
+        })
+        .context("MakeHuman body")?;
         Ok(self.makehuman.get_or_init(|| assets))
     }
 

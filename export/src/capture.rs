@@ -100,11 +100,6 @@ impl<'w> CaptureWriter<'w> {
         })
     }
 
-    /// The recorder, for records that are not captures (metadata).
-    pub fn recorder(&mut self) -> &mut Recorder {
-        &mut self.recorder
-    }
-
     /// Writes the records of one capture.
     pub fn write(&mut self, capture: &Capture) -> Result<(), ExportError> {
         match capture {
@@ -195,12 +190,10 @@ impl<'w> CaptureWriter<'w> {
             c.track,
             name,
             t,
-            Some(FrameTransformRecord {
-                parent: name,
-                child: &scanner_frame,
-                translation: Vec3::ZERO,
-                rotation: Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
-            }),
+            Some((
+                &scanner_frame,
+                Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
+            )),
         )?;
         self.recorder
             .log_pan_points(name, PanCloud::Scan, name, t.as_nanos(), &scan.points)?;
@@ -264,12 +257,7 @@ impl<'w> CaptureWriter<'w> {
             c.track,
             name,
             t,
-            Some(FrameTransformRecord {
-                parent: name,
-                child: &optical,
-                translation: Vec3::ZERO,
-                rotation: body_from_optical(),
-            }),
+            Some((&optical, body_from_optical())),
         )?;
         let k = camera.intrinsics();
         self.recorder.log_camera_calibration(
@@ -353,13 +341,15 @@ impl<'w> CaptureWriter<'w> {
     }
 }
 
-/// `world → platform → <sensor>` at `t`, and `extra` below the sensor if given, on `/tf`.
+/// `world → platform → <sensor>` at `t` on `/tf`, and below the sensor, if given, a frame `(child,
+/// sensor_from_child)` that shares its origin and is only turned (a pan scanner's scanner frame, a camera's
+/// optical frame).
 fn log_mount(
     recorder: &mut Recorder,
     track: &SensorTrack,
     sensor: &str,
     t: SimTime,
-    extra: Option<FrameTransformRecord>,
+    turned: Option<(&str, Quat)>,
 ) -> Result<(), ExportError> {
     let (_, q_wp, p_wp) = track
         .platform
@@ -383,7 +373,12 @@ fn log_mount(
             rotation: q_ps,
         },
     ];
-    transforms.extend(extra);
+    transforms.extend(turned.map(|(child, rotation)| FrameTransformRecord {
+        parent: sensor,
+        child,
+        translation: Vec3::ZERO,
+        rotation,
+    }));
     recorder.log_transforms(t.as_nanos(), &transforms)
 }
 

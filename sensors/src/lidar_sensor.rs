@@ -62,11 +62,6 @@ impl<'w> LidarSensor<'w> {
         }
     }
 
-    /// The sensor's name.
-    pub fn name(&self) -> &'w str {
-        self.name
-    }
-
     /// Its mount and platform motion.
     pub fn track(&self) -> &'w SensorTrack {
         self.track

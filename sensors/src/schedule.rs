@@ -27,11 +27,6 @@ impl<'w> Scheduler<'w> {
         }
     }
 
-    /// The sensors.
-    pub fn sensors(&self) -> &[Sensor<'w>] {
-        &self.sensors
-    }
-
     /// Captures a progress bar counts for the whole run ([`Sensor::progress_units`]).
     pub fn progress_units(&self) -> u64 {
         self.sensors.iter().map(Sensor::progress_units).sum()

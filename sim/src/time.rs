@@ -51,7 +51,7 @@ impl SimTime {
     /// nanosecond.
     #[inline]
     pub fn from_secs_f64(seconds: f64) -> SimTime {
-        SimTime(nanos_from_secs_f64(seconds))
+        SimTime::START + SimDuration::from_secs_f64(seconds)
     }
 
     /// Nanoseconds since the scenario start.
@@ -63,7 +63,7 @@ impl SimTime {
     /// Seconds since the scenario start (rounded to the nearest `f64`).
     #[inline]
     pub fn as_secs_f64(self) -> f64 {
-        self.0 as f64 / NANOS_PER_SECOND as f64
+        self.since_start().as_secs_f64()
     }
 
     /// Time since the scenario start.
@@ -105,12 +105,6 @@ impl SimDuration {
     #[inline]
     pub const fn from_nanos(nanos: u64) -> SimDuration {
         SimDuration(nanos)
-    }
-
-    /// `micros` microseconds.
-    #[inline]
-    pub const fn from_micros(micros: u64) -> SimDuration {
-        SimDuration(micros * 1_000)
     }
 
     /// `millis` milliseconds.
