@@ -3,5 +3,7 @@
 //! (ranges, points), never labels; they depend on no other bodyscan crate.
 
 pub mod hip_tracker;
+pub mod seed001;
 
 pub use hip_tracker::{HipTracker, HipTrackerSettings, ScanReturn};
+pub use seed001::{AngleKalman, DepthImage, DepthImageSpec, SexBayesFilter};
