@@ -371,3 +371,91 @@ pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
         Ok(())
     })
 }
+
+/// Samples timed one at a time on one thread for the phase breakdown.
+const PHASE_SAMPLES: u64 = 2_000;
+
+/// `bodyscan bench --generate`: training-set throughput of `spec` (the seed 001 spec by default): the
+/// body pool's build time, then `samples` samples made and written to shard files in a temporary folder
+/// exactly as `bodyscan generate` does (every core), then one thread's time per sample by phase.
+pub fn bench_generate(
+    spec: &Path,
+    samples: u64,
+    factory: &BodyFactory,
+    stop: &std::sync::Arc<crate::signals::Stop>,
+) -> anyhow::Result<()> {
+    use crate::generate::{self, pool, sample};
+
+    let (plan, _) = generate::load_plan(spec, Some(samples), None)?;
+    let ids = pool::identities(&plan, plan.spec.seed);
+    let started = Instant::now();
+    let pool = generate::build_pool(&plan, &ids, factory, true)?;
+    let pool_s = started.elapsed().as_secs_f64();
+    let threads = rayon::current_num_threads();
+    println!(
+        "bench --generate: {} ({} {} bodies of {} built in {:.1} s), {} samples, {} threads",
+        spec.display(),
+        ids.len(),
+        plan.spec.bodies.source.name(),
+        plan.population.name(),
+        pool_s,
+        samples,
+        threads
+    );
+    let generator = sample::Generator::new(&plan, plan.spec.seed, &ids, &pool);
+    let dir = tempfile::tempdir().context("cannot make a temporary folder")?;
+    if let Err(signal) = stop.begin_writing() {
+        anyhow::bail!("stopped by {}", crate::signals::signal_name(signal));
+    }
+    let mut report = generate::GenerateReport::default();
+    let todo: Vec<u64> = (0..generate::spec::shard_count(&plan.spec)).collect();
+    generate::make_shards(
+        dir.path(),
+        &plan,
+        &generator,
+        &todo,
+        stop,
+        true,
+        &mut report,
+    )?;
+    let per_sample = |x: u64| x as f64 / report.samples.max(1) as f64;
+    println!(
+        "made and wrote {} samples in {:.2} s: {:.0} rays and {:.0} points on the person a sample, {:.1} kB a sample on disk, peak resident memory {:.0} MB",
+        report.samples,
+        report.samples_s,
+        per_sample(report.rays),
+        per_sample(report.person_points),
+        per_sample(report.bytes) / 1e3,
+        peak_resident_mb().unwrap_or(f64::NAN)
+    );
+
+    let mut scratch = sample::Scratch::default();
+    let n = PHASE_SAMPLES.min(samples);
+    let started = Instant::now();
+    for i in 0..n {
+        std::hint::black_box(generator.sample(i, &mut scratch));
+    }
+    let one = started.elapsed().as_secs_f64() / n as f64;
+    let t = scratch.timings;
+    let ms = |s: f64| 1e3 * s / n as f64;
+    println!(
+        "one thread, {n} samples: {:.3} ms a sample (pose {:.3} ms, cast {:.3} ms, label + depth image {:.3} ms; writing not included)",
+        1e3 * one,
+        ms(t.pose_s),
+        ms(t.cast_s),
+        ms(t.label_s)
+    );
+    println!(
+        "{:.0} samples/s",
+        report.samples as f64 / report.samples_s.max(1e-9)
+    );
+    Ok(())
+}
+
+/// Peak resident memory of this process, MB (Linux; `None` elsewhere).
+fn peak_resident_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1e3)
+}

@@ -3,6 +3,7 @@
 mod bench;
 mod bodies;
 mod body_cmd;
+mod generate;
 mod run;
 mod scenario;
 mod setup;
@@ -50,6 +51,41 @@ enum Command {
         #[arg(long)]
         cache_dir: Option<PathBuf>,
     },
+    /// Generates a training set: per-person LiDAR samples with labels, in shard files (README: Training sets).
+    Generate {
+        /// Dataset spec (TOML), e.g. datasets/seed001_body_angle_gender.toml.
+        spec: PathBuf,
+        /// Dataset folder (made if missing).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Overrides the spec's sample count.
+        #[arg(long)]
+        samples: Option<u64>,
+        /// Makes only shard files f with f % N == I (I from 0, e.g. --shard $SLURM_ARRAY_TASK_ID/4);
+        /// `bodyscan dataset verify` then writes the manifest.
+        #[arg(long, value_name = "I/N")]
+        shard: Option<String>,
+        /// Overrides the spec's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Keeps the shards already done in the folder and makes the rest (after a killed run).
+        #[arg(long)]
+        resume: bool,
+        /// Worker threads (default: every core this process may use).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+        /// Folder of the MakeHuman asset cache (default: BODYSCAN_CACHE_DIR, else ~/.cache/bodyscan).
+        #[arg(long)]
+        cache_dir: Option<PathBuf>,
+    },
+    /// Training sets on disk.
+    Dataset {
+        #[command(subcommand)]
+        command: DatasetCommand,
+    },
     /// Lists the built-in sensor profiles and their key numbers.
     Profiles,
     /// Lists the channels, schemas, message counts and time range of an MCAP file.
@@ -81,6 +117,16 @@ enum Command {
         /// posing and refitting the BVH (one core).
         #[arg(long)]
         body: bool,
+        /// Times training-set generation instead (`bodyscan generate`) on --spec (default
+        /// datasets/seed001_body_angle_gender.toml): samples/s, rays and points a sample, memory.
+        #[arg(long)]
+        generate: bool,
+        /// With --generate: the dataset spec.
+        #[arg(long)]
+        spec: Option<PathBuf>,
+        /// With --generate: samples to make.
+        #[arg(long, default_value_t = 20_000)]
+        samples: u64,
         /// Folder of the MakeHuman asset cache.
         #[arg(long)]
         cache_dir: Option<PathBuf>,
@@ -94,6 +140,16 @@ enum Command {
     Assets {
         #[command(subcommand)]
         command: AssetsCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum DatasetCommand {
+    /// Checks that every shard of a dataset folder is there and whole (SHA-256), then writes its
+    /// manifest.json (after a sharded run; a single run writes it itself).
+    Verify {
+        /// The dataset folder.
+        dir: PathBuf,
     },
 }
 
@@ -390,6 +446,101 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 None => ExitCode::SUCCESS,
             })
         }
+        Command::Generate {
+            spec,
+            output,
+            samples,
+            shard,
+            seed,
+            resume,
+            threads,
+            quiet,
+            cache_dir,
+        } => {
+            let stop = signals::Stop::install()?;
+            let shard = shard
+                .as_deref()
+                .map(generate::ShardSelection::parse)
+                .transpose()
+                .map_err(anyhow::Error::msg)?;
+            if let Some(n) = threads {
+                if n == 0 {
+                    anyhow::bail!("--threads 0: give at least 1");
+                }
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build_global()
+                    .context("cannot start the worker threads")?;
+            }
+            let request = generate::GenerateRequest {
+                spec,
+                out: output.clone(),
+                samples,
+                seed,
+                shard,
+                resume,
+                quiet,
+                cache_dir,
+            };
+            let report = generate::generate(&request, &stop)?;
+            if let Some(signal) = report.stopped_by {
+                return Ok(generate::stopped(signal, &output));
+            }
+            let per_s = report.samples as f64 / report.samples_s.max(1e-9);
+            println!(
+                "{}: {} shards written, {} kept; {} samples in {:.1} s ({:.0} samples/s; bodies built in {:.1} s), {:.0} rays and {:.0} points on the person a sample, {:.1} MB",
+                output.display(),
+                report.shards_written,
+                report.shards_kept,
+                report.samples,
+                report.samples_s,
+                per_s,
+                report.pool_s,
+                report.rays as f64 / report.samples.max(1) as f64,
+                report.person_points as f64 / report.samples.max(1) as f64,
+                report.bytes as f64 / 1e6
+            );
+            match shard {
+                Some(s) => println!(
+                    "shard {}/{} done; when every shard is, `bodyscan dataset verify {}` writes the manifest",
+                    s.index,
+                    s.count,
+                    output.display()
+                ),
+                None => println!("manifest: {}", output.join("manifest.json").display()),
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Dataset {
+            command: DatasetCommand::Verify { dir },
+        } => match generate::verify(&dir)? {
+            Ok(m) => {
+                println!(
+                    "{}: {} shards, {} samples verified (train {}, val {}, test {}); wrote {}",
+                    dir.display(),
+                    m.shards.len(),
+                    m.samples,
+                    m.splits.get("train").map_or(0, |s| s.samples),
+                    m.splits.get("val").map_or(0, |s| s.samples),
+                    m.splits.get("test").map_or(0, |s| s.samples),
+                    dir.join("manifest.json").display()
+                );
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(problems) => {
+                eprintln!(
+                    "error: {} is not a complete dataset ({} problem{}):",
+                    dir.display(),
+                    problems.len(),
+                    if problems.len() == 1 { "" } else { "s" }
+                );
+                for p in &problems {
+                    eprintln!("  {p}");
+                }
+                eprintln!("make the missing shards with `bodyscan generate SPEC -o DIR --resume` (with the same --shard or none)");
+                Ok(ExitCode::FAILURE)
+            }
+        },
         Command::Profiles => {
             println!(
                 "{:<18} {:<22} {:>6} {:>14} {:>10} {:>12} {:>10} {:>9}",
@@ -551,9 +702,19 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             scenario,
             camera,
             body,
+            generate,
+            spec,
+            samples,
             cache_dir,
         } => {
             let factory = bodies::BodyFactory::new(cache_dir.as_deref());
+            if generate {
+                let stop = signals::Stop::install()?;
+                let spec = spec
+                    .unwrap_or_else(|| PathBuf::from("datasets/seed001_body_angle_gender.toml"));
+                bench::bench_generate(&spec, samples.max(1), &factory, &stop)?;
+                return Ok(ExitCode::SUCCESS);
+            }
             if body {
                 bench::bench_bodies(&factory)?;
                 return Ok(ExitCode::SUCCESS);

@@ -122,7 +122,7 @@ struct Resolver<'a> {
 /// Builds the world and sensors of `loaded`, checking every value where it is used; on any problem, every
 /// problem of the file (bodies, the slow part, are built only once everything else resolved).
 pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, Vec<Problem>> {
-    let s = &loaded.scenario;
+    let s = &loaded.spec;
     let mut r = Resolver {
         loaded,
         problems: Problems::default(),
@@ -345,7 +345,7 @@ impl PersonPlan {
 impl Resolver<'_> {
     /// The floor, walls, boxes and props.
     fn statics(&mut self) -> Option<StaticScene> {
-        let e = &self.loaded.scenario.environment;
+        let e = &self.loaded.spec.environment;
         let env = root("environment");
         let p = &mut self.problems;
         let before = p.count();
@@ -451,7 +451,7 @@ impl Resolver<'_> {
 
     /// What carries the sensors; a static stand-in where the path has problems (they are reported).
     fn platform(&mut self) -> PlatformMotion {
-        let spec = &self.loaded.scenario.platform;
+        let spec = &self.loaded.spec.platform;
         let key = root("platform");
         self.problems
             .finite(key.key("position_m"), &spec.position_m);
@@ -475,7 +475,7 @@ impl Resolver<'_> {
     fn listed_person(&mut self, i: usize, p: &PersonSpec) -> Option<PersonPlan> {
         let path = root("people").index(i);
         let base_dir = &self.loaded.base_dir;
-        let seed = self.loaded.scenario.seed;
+        let seed = self.loaded.spec.seed;
         let pr = &mut self.problems;
         let before = pr.count();
         if let Some(s) = p.stature_m {
@@ -718,7 +718,7 @@ impl Resolver<'_> {
         if pr.count() > before {
             return None;
         }
-        let seed = self.loaded.scenario.seed;
+        let seed = self.loaded.spec.seed;
         let mut rng = stream(seed, StreamKey::Crowd);
         let (lo, hi) = (Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m));
         let point = |rng: &mut bodyscan_sim::rng::SimRng| {

@@ -16,6 +16,8 @@
 //!   `calibration` (`foxglove.CameraCalibration`), `annotations` (`foxglove.ImageAnnotations`) and
 //!   `labels` ([`CameraLabels`] as JSON); [`CocoDataset`] and [`image`] write the same as COCO JSON,
 //!   PNG and EXR files.
+//! - [`ShardWriter`]: a training set's shard (`bodyscan generate`): `/sample/points`, `/sample/labels`
+//!   ([`SampleLabel`]) and `/sample/depth_image`, one message each per sample ([`dataset`]).
 //! - [`write_glb`] dumps a triangle soup as binary glTF.
 //!
 //! Units and frames: lengths in metres, angles in radians, times as `u64` nanoseconds since the
@@ -31,6 +33,7 @@
 pub mod camera;
 mod capture;
 mod cloud;
+pub mod dataset;
 mod error;
 mod glb;
 pub mod image;
@@ -49,6 +52,10 @@ pub use camera::{
 };
 pub use capture::{CaptureOptions, CaptureWriter, PLATFORM_FRAME};
 pub use cloud::{POINT_FIELDS, POINT_STRIDE_BYTES};
+pub use dataset::{
+    sample_label_json_schema, SampleLabel, SampleRecord, ShardWriter, SAMPLE_DEPTH_TOPIC,
+    SAMPLE_LABELS_TOPIC, SAMPLE_POINTS_TOPIC,
+};
 pub use error::ExportError;
 pub use glb::{world_to_gltf, write_glb};
 pub use imu::{imu_json_schema, ImuMessage, IMU_SCHEMA_NAME};

@@ -1011,6 +1011,24 @@ impl Recorder {
     ) -> Result<(), ExportError> {
         check_name(&self.path, "camera name", camera)?;
         check_name(&self.path, "image stream", stream)?;
+        self.log_image_on(
+            &camera_topic(camera, stream),
+            frame_id,
+            t_nanos,
+            (width, height),
+            image,
+        )
+    }
+
+    /// Publishes an image on `topic` as `foxglove.RawImage` in `frame_id`, timestamp = log time = `t_nanos`.
+    pub(crate) fn log_image_on(
+        &mut self,
+        topic: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        (width, height): (u32, u32),
+        image: CameraImage,
+    ) -> Result<(), ExportError> {
         let stamp = timestamp(&self.path, t_nanos)?;
         let pixels = width as usize * height as usize;
         let (encoding, step, data, len): (&str, u32, Vec<u8>, usize) = match image {
@@ -1031,11 +1049,10 @@ impl Recorder {
         if len != pixels || data.len() != step as usize * height as usize {
             return Err(ExportError::invalid(
                 &self.path,
-                format!("camera {camera} {stream}: {len} pixels for a {width} × {height} image"),
+                format!("{topic}: {len} pixels for a {width} × {height} image"),
             ));
         }
-        let topic = camera_topic(camera, stream);
-        let channel = channel_for(&self.context, &mut self.camera_images, &topic, &[]);
+        let channel = channel_for(&self.context, &mut self.camera_images, topic, &[]);
         let message = RawImage {
             timestamp: Some(stamp),
             frame_id: frame_id.to_string(),
@@ -1046,7 +1063,7 @@ impl Recorder {
             data: data.into(),
         };
         channel.log_with_time(&message, t_nanos);
-        self.check_io(&topic)
+        self.check_io(topic)
     }
 
     /// Publishes the calibration on `/sensors/<camera>/calibration` as `foxglove.CameraCalibration`

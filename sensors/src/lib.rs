@@ -13,6 +13,7 @@ pub mod observe;
 pub mod pan;
 pub mod pan_scanner;
 pub mod pan_sensor;
+pub mod person_sample;
 pub mod pose_windows;
 pub mod profile;
 pub mod range;
@@ -37,6 +38,7 @@ pub use pan_scanner::{
     PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerProfile, PanScannerSettings,
 };
 pub use pan_sensor::{PanAim, PanCapture, PanOutput, PanSensor, ScanLineObservation, SwingCapture};
+pub use person_sample::{cast_person_sample, PersonSample, SampleView};
 pub use pose_windows::{PoseWindows, WindowCut};
 pub use profile::{BuiltInProfile, Laser, ProfileError, RotatingLidarProfile};
 pub use range::{RangeDraw, RangeMeasurement};

@@ -33,6 +33,14 @@ pub enum StreamPurpose {
     BodySample = 8,
     /// What a `bodyscan body sample` body wears and carries.
     BodySampleLooks = 9,
+    /// Who a training set's identity is: sex, phenotype, looks, reflectances.
+    DatasetIdentity = 10,
+    /// Which split (train, val, test) each identity of a training set belongs to.
+    DatasetSplits = 11,
+    /// A training sample's scene: identity, posture, placement, sensor, occluders, background.
+    DatasetSample = 12,
+    /// A training sample's range noise and dropout.
+    DatasetNoise = 13,
 }
 
 /// Which stream a draw comes from: one variant per use, with the indices that use needs. Two distinct keys
@@ -93,6 +101,23 @@ pub enum StreamKey {
         /// The IMU's index.
         imu: u64,
     },
+    /// Identity `identity` (from 0) of a training set: sex, age, stature, mass, looks, reflectances.
+    DatasetIdentity {
+        /// The identity's number, from 0.
+        identity: u64,
+    },
+    /// The shuffle of a training set's identities into its splits (one stream for the whole set).
+    DatasetSplits,
+    /// The scene of training sample `sample` (from 0): which identity, posture, placement, occluders.
+    DatasetSample {
+        /// The sample's number, from 0.
+        sample: u64,
+    },
+    /// Dropout and range error of training sample `sample`'s returns, in ray order.
+    DatasetNoise {
+        /// The sample's number, from 0.
+        sample: u64,
+    },
     /// Colour and depth noise of row `row` of frame `frame` of camera `camera` (its index).
     CameraNoise {
         /// The camera's index.
@@ -127,6 +152,10 @@ impl StreamKey {
             StreamKey::RangeNoise { .. } => StreamPurpose::RangeNoise,
             StreamKey::Imu { .. } => StreamPurpose::Imu,
             StreamKey::CameraNoise { .. } => StreamPurpose::CameraNoise,
+            StreamKey::DatasetIdentity { .. } => StreamPurpose::DatasetIdentity,
+            StreamKey::DatasetSplits => StreamPurpose::DatasetSplits,
+            StreamKey::DatasetSample { .. } => StreamPurpose::DatasetSample,
+            StreamKey::DatasetNoise { .. } => StreamPurpose::DatasetNoise,
         }
     }
 
@@ -156,6 +185,11 @@ impl StreamKey {
             } => [sensor, capture, group],
             StreamKey::Imu { imu } => [imu, 0, 0],
             StreamKey::CameraNoise { camera, frame, row } => [camera, frame, row],
+            StreamKey::DatasetIdentity { identity } => [identity, 0, 0],
+            StreamKey::DatasetSplits => [0, 0, 0],
+            StreamKey::DatasetSample { sample } | StreamKey::DatasetNoise { sample } => {
+                [sample, 0, 0]
+            }
         }
     }
 }
@@ -208,11 +242,14 @@ mod tests {
     fn no_two_keys_share_a_stream() {
         let n = 0..4u64;
         let people = || (1..=4).filter_map(PersonId::new);
-        let mut keys = vec![StreamKey::Crowd];
+        let mut keys = vec![StreamKey::Crowd, StreamKey::DatasetSplits];
         for i in n.clone() {
             keys.push(StreamKey::Population { member: i as u32 });
             keys.push(StreamKey::CrowdLooks { member: i as u32 });
             keys.push(StreamKey::Imu { imu: i });
+            keys.push(StreamKey::DatasetIdentity { identity: i });
+            keys.push(StreamKey::DatasetSample { sample: i });
+            keys.push(StreamKey::DatasetNoise { sample: i });
             for sex in [Sex::Female, Sex::Male] {
                 for population in [
                     Population::Ansur2,

@@ -207,6 +207,32 @@ impl Person {
         clothing_reflectance: f32,
     ) -> Person {
         let bvh = Arc::new(RefitBvh::build(&body.positions, &body.triangles));
+        Person::with_tree(
+            id,
+            body,
+            motion,
+            skin_reflectance,
+            clothing_reflectance,
+            bvh,
+        )
+    }
+
+    /// [`Person::new`] with a BVH tree built already, on another body of the same mesh topology (the same
+    /// triangle list): a refit makes it fit this body as it fits every pose, and a pool of many bodies
+    /// from one source builds the tree once instead of once a body. `bvh` must have been built over
+    /// `body.triangles`' list (checked by vertex and triangle count).
+    pub fn with_tree(
+        id: PersonId,
+        body: Arc<BodyModel>,
+        motion: Motion,
+        skin_reflectance: f32,
+        clothing_reflectance: f32,
+        bvh: Arc<RefitBvh>,
+    ) -> Person {
+        assert!(
+            bvh.triangle_count() == body.triangle_count(),
+            "a shared BVH tree must be built over the body's own triangles"
+        );
         let face = FaceLandmarks::of(&body);
         let mut person = Person {
             id,
@@ -221,6 +247,12 @@ impl Person {
         };
         person.update_reflectance();
         person
+    }
+
+    /// The body's BVH tree (built on the rest shape), to share with bodies of the same topology
+    /// ([`Person::with_tree`]).
+    pub fn tree(&self) -> &Arc<RefitBvh> {
+        &self.bvh
     }
 
     /// The same person wearing `looks` (a body already dressed with [`Looks::dress`]): sets the worn

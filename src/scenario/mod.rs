@@ -19,10 +19,12 @@ pub use spec::*;
 
 use locate::{line_column, span_of, Segment};
 
-/// A scenario that cannot be run, with every problem found and where it is.
+/// A scenario (or dataset spec) that cannot be run, with every problem found and where it is.
 #[derive(Debug)]
 pub struct ScenarioError {
-    /// The scenario file.
+    /// What the file is, as messages name it ("scenario", "dataset spec").
+    pub kind: &'static str,
+    /// The file.
     pub file: PathBuf,
     /// Rendered problems, one line each: `file:line:col: key: message`.
     pub lines: Vec<String>,
@@ -33,7 +35,8 @@ impl std::fmt::Display for ScenarioError {
         let n = self.lines.len();
         writeln!(
             f,
-            "scenario {} has {n} problem{}:",
+            "{} {} has {n} problem{}:",
+            self.kind,
             self.file.display(),
             if n == 1 { "" } else { "s" }
         )?;
@@ -78,28 +81,52 @@ impl Override {
     }
 }
 
-/// A scenario read from a file (its keys and types; `setup::resolve` checks the values).
+/// What kind of TOML file is read: how messages name it and where such files live.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FileKind {
+    /// As messages name it: "scenario", "dataset spec".
+    pub name: &'static str,
+    /// Where such files are kept, for a missing file's hint.
+    pub folder: &'static str,
+}
+
+impl FileKind {
+    /// A scenario (`scenes/`).
+    pub const SCENARIO: FileKind = FileKind {
+        name: "scenario",
+        folder: "scenes/",
+    };
+}
+
+/// A scenario read from a file.
+pub type LoadedScenario = Loaded<Scenario>;
+
+/// A TOML file read into its keys `T` (a [`Scenario`], a dataset spec); values are checked where they are
+/// used (`setup::resolve` for a scenario).
 #[derive(Clone, Debug)]
-pub struct LoadedScenario {
+pub struct Loaded<T> {
+    /// What the file is.
+    pub kind: FileKind,
     /// The file.
     pub file: PathBuf,
     /// Folder that relative asset paths are resolved against (the file's folder).
     pub base_dir: PathBuf,
     /// The scenario as run (file + overrides), as TOML text; recorded into the output.
     pub effective_toml: String,
-    /// The scenario's keys.
-    pub scenario: Scenario,
+    /// The file's keys.
+    pub spec: T,
     /// The file's text, to locate problems in.
     text: String,
     /// The overrides applied, to name problems under them as such.
     overrides: Vec<Override>,
 }
 
-impl LoadedScenario {
+impl<T> Loaded<T> {
     /// `problems` with their places: `file:line:col: key: message: fix`, or `--set …` for an override.
     pub fn error(&self, problems: &[Problem]) -> ScenarioError {
         let original = toml_edit::ImDocument::parse(self.text.clone()).ok();
         ScenarioError {
+            kind: self.kind.name,
             file: self.file.clone(),
             lines: problems
                 .iter()
@@ -156,19 +183,34 @@ pub fn load(
     overrides: &[Override],
     seed: Option<u64>,
 ) -> Result<LoadedScenario, ScenarioError> {
+    load_as(FileKind::SCENARIO, file, overrides, seed)
+}
+
+/// [`load`] for any kind of file whose keys are `T` (unknown keys and wrong types are errors, located).
+pub fn load_as<T: serde::de::DeserializeOwned>(
+    kind: FileKind,
+    file: &Path,
+    overrides: &[Override],
+    seed: Option<u64>,
+) -> Result<Loaded<T>, ScenarioError> {
     let fail = |lines: Vec<String>| ScenarioError {
+        kind: kind.name,
         file: file.to_path_buf(),
         lines,
     };
     let bytes = std::fs::read(file).map_err(|e| {
         let hint = if e.kind() == std::io::ErrorKind::NotFound {
-            " (check the path; scenarios live in scenes/)"
+            format!(
+                " (check the path; {} files live in {})",
+                kind.name, kind.folder
+            )
         } else {
-            ""
+            String::new()
         };
         fail(vec![format!(
-            "{}: cannot read the scenario file: {e}{hint}",
-            file.display()
+            "{}: cannot read the {} file: {e}{hint}",
+            file.display(),
+            kind.name
         )])
     })?;
     let text = String::from_utf8(bytes).map_err(|e| {
@@ -178,8 +220,9 @@ pub fn load(
         let prefix = String::from_utf8_lossy(&e.as_bytes()[..valid]);
         let (line, col) = line_column(&prefix, valid);
         fail(vec![format!(
-            "{}:{line}:{col}: byte 0x{bad:02x} is not UTF-8 text: save the scenario as UTF-8",
-            file.display()
+            "{}:{line}:{col}: byte 0x{bad:02x} is not UTF-8 text: save the {} as UTF-8",
+            file.display(),
+            kind.name
         )])
     })?;
     let original = toml_edit::ImDocument::parse(text.clone()).map_err(|e| {
@@ -217,63 +260,64 @@ pub fn load(
     }
     let effective_toml = doc.to_string();
 
-    let scenario: Scenario =
-        match serde_path_to_error::deserialize(toml::Deserializer::new(&effective_toml)) {
-            Ok(s) => s,
-            Err(e) => {
-                let mut path = KeyPath(
-                    e.path()
-                        .iter()
-                        .filter_map(|s| match s {
-                            serde_path_to_error::Segment::Seq { index } => {
-                                Some(Segment::Index(*index))
-                            }
-                            serde_path_to_error::Segment::Map { key } => {
-                                Some(Segment::Key(key.clone()))
-                            }
-                            _ => None,
-                        })
-                        .collect(),
-                );
-                let message = e.inner().message().trim().to_string();
-                // For an unknown key serde reports the table it is in; point at the key itself.
-                if let Some(name) = message
-                    .strip_prefix("unknown field `")
-                    .and_then(|rest| rest.split('`').next())
+    let spec: T = match serde_path_to_error::deserialize(toml::Deserializer::new(&effective_toml)) {
+        Ok(s) => s,
+        Err(e) => {
+            let mut path = KeyPath(
+                e.path()
+                    .iter()
+                    .filter_map(|s| match s {
+                        serde_path_to_error::Segment::Seq { index } => Some(Segment::Index(*index)),
+                        serde_path_to_error::Segment::Map { key } => {
+                            Some(Segment::Key(key.clone()))
+                        }
+                        _ => None,
+                    })
+                    .collect(),
+            );
+            let message = e.inner().message().trim().to_string();
+            // For an unknown key serde reports the table it is in; point at the key itself.
+            if let Some(name) = message
+                .strip_prefix("unknown field `")
+                .and_then(|rest| rest.split('`').next())
+            {
+                if !path
+                    .0
+                    .last()
+                    .is_some_and(|s| *s == Segment::Key(name.to_string()))
                 {
-                    if !path
-                        .0
-                        .last()
-                        .is_some_and(|s| *s == Segment::Key(name.to_string()))
-                    {
-                        path = path.key(name);
-                    }
+                    path = path.key(name);
                 }
-                let fix = if message.starts_with("unknown field") {
-                    "check the spelling; the scenario reference is in README.md"
-                } else {
-                    ""
-                };
-                let problem = Problem::new(path, message, fix);
-                return Err(fail(vec![render(
-                    file,
-                    &text,
-                    Some(&original),
-                    &overrides,
-                    &problem,
-                )]));
             }
-        };
+            let fix = if message.starts_with("unknown field") {
+                format!(
+                    "check the spelling; the {} reference is in README.md",
+                    kind.name
+                )
+            } else {
+                String::new()
+            };
+            let problem = Problem::new(path, message, fix);
+            return Err(fail(vec![render(
+                file,
+                &text,
+                Some(&original),
+                &overrides,
+                &problem,
+            )]));
+        }
+    };
 
     let base_dir = file
         .parent()
         .map(Path::to_path_buf)
         .unwrap_or_else(|| PathBuf::from("."));
-    Ok(LoadedScenario {
+    Ok(Loaded {
+        kind,
         file: file.to_path_buf(),
         base_dir,
         effective_toml,
-        scenario,
+        spec,
         text,
         overrides,
     })

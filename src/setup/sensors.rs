@@ -143,7 +143,7 @@ impl Resolver<'_> {
         people_count: u64,
         max_pose_error_nanos: SimDuration,
     ) -> Option<PanSetup> {
-        let s = &self.loaded.scenario;
+        let s = &self.loaded.spec;
         {
             let path = root("pan_scanners").index(i);
             let pan_key = path.key("pan");
@@ -310,7 +310,7 @@ impl Resolver<'_> {
         platform: &PlatformMotion,
         max_pose_error_nanos: SimDuration,
     ) -> Option<CameraSetup> {
-        let seed = self.loaded.scenario.seed;
+        let seed = self.loaded.spec.seed;
         {
             let path = root("cameras").index(i);
             let before = self.problems.count();
@@ -392,7 +392,7 @@ impl Resolver<'_> {
 
     /// The IMUs: the listed ones, then each set's, in scenario order.
     pub(super) fn imus(&mut self, people_count: u64) -> Vec<Option<ImuSetup>> {
-        let s = &self.loaded.scenario;
+        let s = &self.loaded.spec;
         let mut groups = Vec::new();
         for (i, imu) in s.imus.iter().enumerate() {
             let path = root("imus").index(i);
