@@ -1,5 +1,6 @@
-//! Structure-aware fuzzing of `bodyscan run`: the shipped scenes, mutated value by value, key by key and
-//! byte by byte, must give either a complete MCAP file or a located error — never a panic, never an
+//! Structure-aware fuzzing of `bodyscan run` and `bodyscan generate`: the shipped scenes and the CI
+//! dataset spec, mutated value by value, key by key and byte by byte, must give either a complete output
+//! (an MCAP file; a dataset folder with its manifest) or a located error — never a panic, never an
 //! unlocated error, never a file or `.partial` left behind by a failed run.
 //!
 //! `cargo test --release --test fuzz` runs for `BODYSCAN_FUZZ_SECONDS` (default 60) from the seed
@@ -376,6 +377,114 @@ fn mutated_scenes_give_a_complete_file_or_a_located_error() {
     let total: u64 = tally.values().sum();
     println!(
         "{total} mutated scenarios in {:.0} s:",
+        started.elapsed().as_secs_f64()
+    );
+    for ((kind, outcome), n) in &tally {
+        println!("  {kind:<9} {outcome:?}: {n}");
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+    assert!(total > 0);
+}
+
+/// Runs `bodyscan generate spec` (at most 40 samples); `Err` says what was wrong. A complete run leaves
+/// a manifest naming every shard; a failed one no shard file (the folder may hold the spec it was given).
+fn check_generate(spec: &Path, out: &Path) -> Result<Outcome, String> {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_bodyscan"))
+        .args(["generate", spec.to_str().unwrap_or_default(), "-o"])
+        .arg(out)
+        .args(["--samples", "40", "--quiet"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cannot start bodyscan: {e}"))?;
+    let started = Instant::now();
+    let status = loop {
+        if let Some(status) = child.try_wait().map_err(|e| e.to_string())? {
+            break status;
+        }
+        if started.elapsed() > RUN_TIMEOUT {
+            child.kill().ok();
+            child.wait().ok();
+            return Ok(Outcome::Slow);
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let mut stderr = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        use std::io::Read as _;
+        e.read_to_string(&mut stderr).ok();
+    }
+    let names: Vec<String> = std::fs::read_dir(out)
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
+    match status.code() {
+        Some(0) => {
+            let manifest = std::fs::read_to_string(out.join("manifest.json"))
+                .map_err(|e| format!("exit 0 but no manifest: {e}"))?;
+            let shards = names.iter().filter(|n| n.ends_with(".mcap")).count();
+            if names.iter().any(|n| n.ends_with(".partial")) || shards == 0 {
+                return Err(format!("exit 0 with shards {names:?}"));
+            }
+            if !manifest.contains("\"shards\"") {
+                return Err("a manifest without shards".into());
+            }
+            Ok(Outcome::Complete)
+        }
+        Some(1) => {
+            if stderr.contains("panicked") {
+                return Err(format!("a panic reported as an error:\n{stderr}"));
+            }
+            if names
+                .iter()
+                .any(|n| n.starts_with("shard-") || n == "manifest.json")
+            {
+                return Err(format!("a failed run left {names:?}:\n{stderr}"));
+            }
+            let name = spec
+                .file_name()
+                .and_then(|n| n.to_str())
+                .unwrap_or_default();
+            let located = stderr.lines().skip(1).all(|l| {
+                let l = l.trim();
+                l.is_empty() || l.contains(&format!("{name}:")) || l.starts_with("--set")
+            }) && stderr.contains(name);
+            if !located {
+                return Err(format!("an unlocated error:\n{stderr}"));
+            }
+            Ok(Outcome::LocatedError)
+        }
+        code => Err(format!("exit {code:?} (a panic or a signal):\n{stderr}")),
+    }
+}
+
+#[test]
+fn mutated_dataset_specs_give_a_complete_set_or_a_located_error() {
+    // A third of the scene fuzzing's budget.
+    let budget = Duration::from_secs(env_u64("BODYSCAN_FUZZ_SECONDS", 60) / 3);
+    let mut rng = StdRng::seed_from_u64(env_u64("BODYSCAN_FUZZ_SEED", 1));
+    let text = std::fs::read_to_string(repo().join("datasets/ci_small.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut tally: BTreeMap<(&str, Outcome), u64> = BTreeMap::new();
+    let mut failures = Vec::new();
+    let started = Instant::now();
+    while started.elapsed() < budget && failures.is_empty() {
+        let (mutated, kind, what) = mutate(&text, &mut rng);
+        let spec = dir.path().join("ci_small_mutated.toml");
+        std::fs::write(&spec, &mutated).unwrap();
+        let out = dir.path().join("set");
+        match check_generate(&spec, &out) {
+            Ok(outcome) => *tally.entry((kind, outcome)).or_default() += 1,
+            Err(why) => failures.push(format!("({kind}: {what}): {why}\n--- spec ---\n{mutated}")),
+        }
+        std::fs::remove_dir_all(&out).ok();
+    }
+    let total: u64 = tally.values().sum();
+    println!(
+        "{total} mutated dataset specs in {:.0} s:",
         started.elapsed().as_secs_f64()
     );
     for ((kind, outcome), n) in &tally {

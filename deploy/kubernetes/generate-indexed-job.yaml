@@ -84,7 +84,8 @@ spec:
           image: registry.example.com/bodyscan:latest
           command: [bodyscan]
           # $(NAME) is replaced by Kubernetes with the container's variable NAME (no shell is involved).
-          # Add --resume to make a retried pod keep the shards its predecessor finished.
+          # --resume: a retried pod keeps the shards its predecessor finished and makes the rest again (its
+          # unfinished `.partial` included); on a first run there is nothing to keep, so it is always safe.
           args:
             - generate
             - /spec/spec.toml
@@ -92,6 +93,7 @@ spec:
             - /data/dataset
             - --shard
             - $(JOB_COMPLETION_INDEX)/16
+            - --resume
             - --quiet
           env:
             # The Job controller sets this too; declaring it here makes the $(JOB_COMPLETION_INDEX) above

@@ -130,7 +130,7 @@ def read_samples(ds, fail: Callable[[str], None]) -> Optional[Tuple[Dict[str, Co
             counts["split"][split] += 1
             counts["sex"][labels.get("sex")] += 1
             counts["posture"][labels.get("posture")] += 1
-            counts["distance_m"][bin_of(labels.get("distance_m"), bins)] += 1
+            counts["distance_m"][bin_of(labels.get("ground_distance_m"), bins)] += 1
     except DatasetError as e:
         fail(str(e))
         return None

@@ -26,7 +26,7 @@ use glam::{Affine3A, Vec3};
 
 use bodyscan_sim::geometry::{wrap_angle, Aabb, Ray};
 use bodyscan_sim::rng::SimRng;
-use bodyscan_sim::world::{CastScene, Hit, PosedPerson, StaticScene};
+use bodyscan_sim::world::{CastScene, Hit, PosedPerson, StaticScene, StaticSceneBuilder};
 
 use crate::profile::Spin;
 use crate::range::RangeMeasurement;
@@ -131,10 +131,12 @@ pub fn cast_person_sample(
     target: &PosedPerson,
     others: &[&PosedPerson],
     statics: &StaticScene,
-    empty: &StaticScene,
     view: &SampleView,
     mut noise: Option<&mut SimRng>,
 ) -> PersonSample {
+    // The person is cast alone in a scene with no static geometry.
+    static EMPTY: std::sync::OnceLock<StaticScene> = std::sync::OnceLock::new();
+    let empty = EMPTY.get_or_init(|| StaticSceneBuilder::default().build());
     let reach = reach(target, view);
     let b = reach.sensor_box;
     let columns = lidar.columns() as f64;
@@ -388,7 +390,6 @@ mod tests {
     fn culling_keeps_every_ray_that_meets_the_person() {
         let lidar = hdl32e();
         let range = RangeMeasurement::new(lidar.profile(), false);
-        let empty = StaticSceneBuilder::default().build();
         let statics = floor();
         // In front, to the side, and right behind the sensor (where the revolution starts and ends).
         for (i, (x, y)) in [(3.0, 0.0), (0.5, 4.0), (-2.0, 0.05), (-6.0, -0.02)]
@@ -397,16 +398,22 @@ mod tests {
         {
             let person = person_at(1, Vec2::new(x, y), i as f32);
             let posed = PosedPerson::new(0, &person, SimTime::START);
-            let sample = cast_person_sample(
+            let sample =
+                cast_person_sample(&lidar, &range, &posed, &[], &statics, &view(None), None);
+            // The floor cannot stand in front of a person on it: casting it anyway changes nothing.
+            let floor_cast = cast_person_sample(
                 &lidar,
                 &range,
                 &posed,
                 &[],
                 &statics,
-                &empty,
-                &view(None),
+                &SampleView {
+                    statics_in_front: true,
+                    ..view(None)
+                },
                 None,
             );
+            assert_eq!(floor_cast, sample);
             let all = brute_force_person_hits(&lidar, &posed);
             assert!(all > 20, "the person at ({x}, {y}) gets {all} rays");
             assert_eq!(sample.unoccluded_rays, all, "person at ({x}, {y})");
@@ -426,19 +433,9 @@ mod tests {
     fn points_lie_on_the_person_at_their_true_range_in_the_sensor_frame() {
         let lidar = hdl32e();
         let range = RangeMeasurement::new(lidar.profile(), false);
-        let empty = StaticSceneBuilder::default().build();
         let person = person_at(1, Vec2::new(4.0, 1.0), 0.3);
         let posed = PosedPerson::new(0, &person, SimTime::START);
-        let sample = cast_person_sample(
-            &lidar,
-            &range,
-            &posed,
-            &[],
-            &floor(),
-            &empty,
-            &view(None),
-            None,
-        );
+        let sample = cast_person_sample(&lidar, &range, &posed, &[], &floor(), &view(None), None);
         let bounds = posed.bounds();
         for p in &sample.points {
             // Sensor frame: the sensor is 1.35 m up, so world z = sensor z + 1.35.
@@ -458,7 +455,6 @@ mod tests {
     fn a_person_in_front_occludes_and_background_is_kept_within_the_margin() {
         let lidar = hdl32e();
         let range = RangeMeasurement::new(lidar.profile(), false);
-        let empty = StaticSceneBuilder::default().build();
         let statics = floor();
         let target = person_at(1, Vec2::new(6.0, 0.0), 0.0);
         let blocker = person_at(2, Vec2::new(3.0, 0.1), 0.0);
@@ -470,7 +466,6 @@ mod tests {
             &posed_target,
             &[],
             &statics,
-            &empty,
             &view(Some(0.5)),
             None,
         );
@@ -480,7 +475,6 @@ mod tests {
             &posed_target,
             &[&posed_blocker],
             &statics,
-            &empty,
             &view(Some(0.5)),
             None,
         );
@@ -505,7 +499,6 @@ mod tests {
         let profile = RotatingLidarProfile::built_in("velodyne_hdl32e").unwrap();
         let lidar = hdl32e();
         let range = RangeMeasurement::new(&profile, true);
-        let empty = StaticSceneBuilder::default().build();
         let person = person_at(1, Vec2::new(2.0, -1.0), 1.0);
         let posed = PosedPerson::new(0, &person, SimTime::START);
         let run = |sample: u64| {
@@ -516,7 +509,6 @@ mod tests {
                 &posed,
                 &[],
                 &floor(),
-                &empty,
                 &view(None),
                 Some(&mut rng),
             )

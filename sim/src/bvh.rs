@@ -167,13 +167,6 @@ pub struct RefitBvh {
     /// `mesh_index[slot]` = index in the caller's triangle list.
     mesh_index: Vec<u32>,
     vertex_count: usize,
-    /// The distinct vertices of each leaf's triangles, leaf after leaf: a leaf's box is the box of these,
-    /// the same floats as the union of its triangles' boxes, read with a third of the loads (neighbouring
-    /// triangles share their vertices).
-    leaf_vertices: Vec<u32>,
-    /// `leaf_ranges[first]` = the range of `leaf_vertices` of the leaf whose first primitive slot is
-    /// `first` (leaves partition the slots, so a leaf's first slot names it).
-    leaf_ranges: Vec<[u32; 2]>,
 }
 
 impl RefitBvh {
@@ -186,8 +179,6 @@ impl RefitBvh {
                 ordered: Vec::new(),
                 mesh_index: Vec::new(),
                 vertex_count: positions.len(),
-                leaf_vertices: Vec::new(),
-                leaf_ranges: Vec::new(),
             };
         }
         // No spatial splits: a refit needs each triangle in exactly one leaf.
@@ -197,35 +188,12 @@ impl RefitBvh {
         };
         let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
         let mesh_index = bvh.primitive_indices.clone();
-        let ordered: Vec<[u32; 3]> = mesh_index.iter().map(|&i| triangles[i as usize]).collect();
-        let mut leaf_vertices = Vec::new();
-        let mut leaf_ranges = vec![[0u32; 2]; ordered.len()];
-        for node in &bvh.nodes {
-            for (slot, &meta) in node.child_meta.iter().enumerate() {
-                if meta == 0 || node.imask & (1 << slot) != 0 {
-                    continue;
-                }
-                let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
-                let count = (meta >> 5).count_ones() as usize;
-                let start = leaf_vertices.len();
-                let mut distinct: Vec<u32> = ordered[first..first + count]
-                    .iter()
-                    .flatten()
-                    .copied()
-                    .collect();
-                distinct.sort_unstable();
-                distinct.dedup();
-                leaf_vertices.extend(distinct);
-                leaf_ranges[first] = [start as u32, leaf_vertices.len() as u32];
-            }
-        }
+        let ordered = mesh_index.iter().map(|&i| triangles[i as usize]).collect();
         RefitBvh {
             bvh,
             ordered,
             mesh_index,
             vertex_count: positions.len(),
-            leaf_vertices,
-            leaf_ranges,
         }
     }
 
@@ -248,30 +216,18 @@ impl RefitBvh {
             self.vertex_count,
             "a refit needs the mesh's own vertices"
         );
-        let (mut vertices, mut nodes, mut exact, same_tree) = match spare {
-            Some(s) => {
-                let same = Arc::ptr_eq(&s.template, self);
-                (s.vertices, s.bvh.nodes, s.exact, same)
-            }
-            None => (Vec::new(), Vec::new(), Vec::new(), false),
+        let (mut vertices, mut nodes, mut exact) = match spare {
+            Some(s) => (s.vertices, s.bvh.nodes, s.exact),
+            None => (Vec::new(), Vec::new(), Vec::new()),
         };
         vertices.clear();
         vertices.extend(positions.iter().map(|&p| Vec3A::from(p)));
-        let leaf_box = |first: usize| {
-            let [start, end] = self.leaf_ranges[first];
-            self.leaf_vertices[start as usize..end as usize]
-                .iter()
-                .fold(ObAabb::empty(), |b, &v| {
-                    let p = vertices[v as usize];
-                    ObAabb::new(b.min.min(p), b.max.max(p))
-                })
+        let triangle_box = |t: &[u32; 3]| {
+            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            ObAabb::new(a.min(b).min(c), a.max(b).max(c))
         };
-        // A spare fitted on this same tree already holds its topology; every box and quantised child box
-        // is written below, so only another tree's nodes need copying.
-        if !same_tree {
-            nodes.clear();
-            nodes.extend_from_slice(&self.bvh.nodes);
-        }
+        nodes.clear();
+        nodes.extend_from_slice(&self.bvh.nodes);
         exact.clear();
         exact.resize(nodes.len(), ObAabb::empty());
         // Children always come after their parent, so one backward pass sees every child before its parent.
@@ -288,7 +244,11 @@ impl RefitBvh {
                     let below = (node.imask & ((1u8 << slot) - 1)).count_ones();
                     exact[(node.child_base_idx + below) as usize]
                 } else {
-                    leaf_box((node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize)
+                    let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
+                    let count = (meta >> 5).count_ones() as usize;
+                    self.ordered[first..first + count]
+                        .iter()
+                        .fold(ObAabb::empty(), |b, t| b.union(&triangle_box(t)))
                 };
                 aabb = aabb.union(child);
             }
@@ -344,38 +304,22 @@ fn quantise_children(
     let rcp_e = Vec3A::from_array(e.map(|e| f32::from_bits((254 - e) << 23)));
     node.p = p.into();
     node.e = e.map(|e| e as u8);
-    // A child's box lies inside the node's, so both scaled offsets are ≥ 0 (an empty slot's are +∞):
-    // clamped to [0, 255], floor is a truncation and ceil a truncation plus one where something was cut
-    // off: the same integers as `floor()`/`ceil()`, without their slow SSE2 emulation. Eight slots per
-    // axis in flat arrays let the compiler do all eight at once; this runs for every node of every
-    // posed body.
-    let p_axes = [p.x, p.y, p.z];
-    let r_axes = [rcp_e.x, rcp_e.y, rcp_e.z];
-    let mut q = [[0u8; 8]; 6];
-    for axis in 0..3 {
-        let (p, r) = (p_axes[axis], r_axes[axis]);
-        let mut lo = [0f32; 8];
-        let mut hi = [0f32; 8];
-        for (slot, child) in children.iter().enumerate() {
-            lo[slot] = ((child.min[axis] - p) * r).clamp(0.0, STEPS);
-            hi[slot] = ((child.max[axis] - p) * r).clamp(0.0, STEPS);
-        }
-        for slot in 0..8 {
-            q[axis][slot] = lo[slot] as u8;
-            let t = hi[slot] as u8;
-            q[3 + axis][slot] = t + u8::from(f32::from(t) < hi[slot]);
-        }
-    }
-    for slot in 0..8 {
+    for (slot, child) in children.iter().enumerate() {
         if node.child_meta[slot] == 0 {
             continue;
         }
-        node.child_min_x[slot] = q[0][slot];
-        node.child_min_y[slot] = q[1][slot];
-        node.child_min_z[slot] = q[2][slot];
-        node.child_max_x[slot] = q[3][slot];
-        node.child_max_y[slot] = q[4][slot];
-        node.child_max_z[slot] = q[5][slot];
+        let lo = ((child.min - p) * rcp_e)
+            .floor()
+            .clamp(Vec3A::ZERO, Vec3A::splat(STEPS));
+        let hi = ((child.max - p) * rcp_e)
+            .ceil()
+            .clamp(Vec3A::ZERO, Vec3A::splat(STEPS));
+        node.child_min_x[slot] = lo.x as u8;
+        node.child_min_y[slot] = lo.y as u8;
+        node.child_min_z[slot] = lo.z as u8;
+        node.child_max_x[slot] = hi.x as u8;
+        node.child_max_y[slot] = hi.y as u8;
+        node.child_max_z[slot] = hi.z as u8;
     }
 }
 

@@ -495,3 +495,148 @@ pub fn stopped(signal: i32, dir: &Path) -> std::process::ExitCode {
     );
     std::process::ExitCode::from(signals::exit_status(signal))
 }
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+
+    use glam::Vec3;
+
+    use super::*;
+    use bodyscan_human::Joint;
+    use bodyscan_sim::geometry::wrap_angle;
+
+    /// The CI spec (procedural bodies, every posture, occluders, walls, background, two LiDARs).
+    fn ci_plan() -> DatasetPlan {
+        let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/ci_small.toml");
+        load_plan(&spec, None, None)
+            .expect("the CI spec is valid")
+            .0
+    }
+
+    #[test]
+    fn labels_agree_with_the_points_and_the_geometry() {
+        let plan = ci_plan();
+        let ids = identities(&plan, plan.spec.seed);
+        let pool = BodyPool::build(&plan, &ids, &BodyFactory::new(None), || {}).unwrap();
+        let generator = Generator::new(&plan, plan.spec.seed, &ids, &pool);
+        let mut scratch = Scratch::default();
+        let mut seen_occluded = false;
+        for i in 0..200 {
+            let s = generator.sample(i, &mut scratch);
+            let l = &s.label;
+            assert_eq!(l.sample, i);
+            let on_person: Vec<Vec3> = s
+                .points
+                .iter()
+                .filter(|p| p.instance == 1)
+                .map(|p| p.position)
+                .collect();
+            assert_eq!(on_person.len() as u32, l.num_points, "sample {i}");
+            assert_eq!(
+                (s.points.len() - on_person.len()) as u32,
+                l.num_background_points
+            );
+            // The floor point is mount_height below the sensor, at the labelled distance and bearing.
+            let p = Vec3::from(l.position_m);
+            assert!((p.z + l.mount_height_m).abs() < 1e-5);
+            assert!((p.truncate().length() - l.ground_distance_m).abs() < 1e-4);
+            assert!((p.length() - l.distance_m).abs() < 1e-4);
+            assert!(wrap_angle(p.y.atan2(p.x) - l.bearing_rad).abs() < 1e-4);
+            // Body angle 0 = facing the sensor: the hips' left-to-right axis turned to forward (z × …)
+            // makes the labelled angle with the line of sight back to the sensor.
+            let [left, right] = [Joint::LeftHip, Joint::RightHip]
+                .map(|j| Vec3::from(l.joints[Joint::ALL.iter().position(|&k| k == j).unwrap()]));
+            let forward = (left - right).cross(Vec3::Z).truncate().normalize();
+            let to_sensor = (-p).truncate().normalize();
+            let angle = to_sensor.angle_to(forward);
+            if l.posture != "lying" {
+                assert!(
+                    wrap_angle(angle - l.body_angle_rad).abs() < 0.15,
+                    "sample {i} ({}): hips face {angle:.3} rad from the sensor, label {:.3}",
+                    l.posture,
+                    l.body_angle_rad
+                );
+            }
+            // Every point on the person lies near their joints, in the sensor frame.
+            for q in &on_person {
+                let nearest = l
+                    .joints
+                    .iter()
+                    .map(|&j| Vec3::from(j).distance(*q))
+                    .fold(f32::INFINITY, f32::min);
+                assert!(
+                    nearest < 0.45,
+                    "sample {i}: a point {nearest:.2} m from every joint"
+                );
+            }
+            assert!((0.0..=1.0).contains(&l.visible_fraction));
+            seen_occluded |= l.visible_fraction < 0.9;
+            if let Some(d) = &s.depth_image {
+                assert_eq!((d.width, d.height), (30, 15));
+                assert_eq!(d.pixels.iter().any(|&v| v > 0.0), !on_person.is_empty());
+            }
+        }
+        assert!(seen_occluded, "the CI spec's occluders never hid anyone");
+    }
+
+    #[test]
+    fn a_sample_is_the_same_whatever_came_before_it() {
+        let plan = ci_plan();
+        let ids = identities(&plan, plan.spec.seed);
+        let pool = BodyPool::build(&plan, &ids, &BodyFactory::new(None), || {}).unwrap();
+        let generator = Generator::new(&plan, plan.spec.seed, &ids, &pool);
+        let (mut forward, mut backward) = (Scratch::default(), Scratch::default());
+        let a: Vec<_> = (0..40).map(|i| generator.sample(i, &mut forward)).collect();
+        let b: Vec<_> = (0..40)
+            .rev()
+            .map(|i| generator.sample(i, &mut backward))
+            .collect();
+        for (x, y) in a.iter().zip(b.iter().rev()) {
+            assert_eq!(x.label, y.label);
+            assert_eq!(x.points, y.points);
+            assert_eq!(x.depth_image, y.depth_image);
+        }
+    }
+
+    #[test]
+    fn identities_never_share_a_split_and_every_split_has_some() {
+        let plan = ci_plan();
+        let ids = identities(&plan, plan.spec.seed);
+        let mut seen = BTreeSet::new();
+        for split in pool::Split::ALL {
+            let members: BTreeSet<u32> = ids
+                .iter()
+                .filter(|i| i.split == split)
+                .map(|i| i.index)
+                .collect();
+            assert!(!members.is_empty(), "{} is empty", split.name());
+            assert!(seen.is_disjoint(&members));
+            seen.extend(members);
+        }
+        assert_eq!(seen.len(), ids.len());
+        // 40 identities at 0.7 / 0.15 / 0.15.
+        let count = |s| ids.iter().filter(|i| i.split == s).count();
+        assert_eq!(
+            [
+                count(pool::Split::Train),
+                count(pool::Split::Val),
+                count(pool::Split::Test)
+            ],
+            [28, 6, 6]
+        );
+    }
+
+    #[test]
+    fn shard_selections_parse_from_zero_and_cover_every_shard_once() {
+        assert!(ShardSelection::parse("4/4").is_err());
+        assert!(ShardSelection::parse("0/0").is_err());
+        assert!(ShardSelection::parse("1-4").is_err());
+        let all: Vec<ShardSelection> = (0..3)
+            .map(|i| ShardSelection::parse(&format!("{i}/3")).unwrap())
+            .collect();
+        for shard in 0..10 {
+            assert_eq!(all.iter().filter(|s| s.takes(shard)).count(), 1);
+        }
+    }
+}

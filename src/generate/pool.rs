@@ -188,7 +188,7 @@ impl BodyPool {
                     id.clothing_reflectance,
                     tree,
                 )
-                .with_looks(id.looks.clone()),
+                .with_looks(id.looks),
             );
         }
         let mut by_split: [Vec<u32>; 3] = Default::default();

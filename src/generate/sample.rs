@@ -67,7 +67,6 @@ pub struct Generator<'a> {
     identities: &'a [Identity],
     pool: &'a BodyPool,
     floor: StaticScene,
-    empty: StaticScene,
     depth: Option<DepthImageSpec>,
 }
 
@@ -85,7 +84,6 @@ impl<'a> Generator<'a> {
             identities,
             pool,
             floor: statics(plan, &Placement::default_floor()),
-            empty: StaticSceneBuilder::default().build(),
             depth: plan.spec.outputs.depth_image.then(DepthImageSpec::default),
         }
     }
@@ -141,7 +139,7 @@ impl<'a> Generator<'a> {
                 SamplePosture::Walking => Posture::Walking,
                 SamplePosture::Held(kind) => Posture::Held(kind, 0.0),
             },
-            pose: pose.clone(),
+            pose: *pose,
         };
         let clock = Instant::now();
         let mut target = PosedPerson::from_state_reusing(
@@ -232,7 +230,6 @@ impl<'a> Generator<'a> {
             &target,
             &other_refs,
             statics,
-            &self.empty,
             &view,
             noise.as_mut(),
         );

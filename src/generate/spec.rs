@@ -713,7 +713,7 @@ pub fn resolve(loaded: &Loaded<DatasetSpec>) -> Result<DatasetPlan, Vec<Problem>
     if ok && (sum - 1.0).abs() > 1e-4 {
         pr.push(
             sl.clone(),
-            format!("train + val + test = {sum}, not 1"),
+            format!("train + val + test = {sum:.3}, not 1"),
             "make the three shares sum to 1",
         );
     }

@@ -196,7 +196,7 @@ def make_dataset(directory: Path, samples=13, per_shard=7, depth=True, edit_labe
         counts["split"][labels["split"]] += 1
         counts["sex"][labels["sex"]] = counts["sex"].get(labels["sex"], 0) + 1
         counts["posture"][labels["posture"]] = counts["posture"].get(labels["posture"], 0) + 1
-        k = math.floor(labels["distance_m"])
+        k = math.floor(labels["ground_distance_m"])
         counts["distance_m"][f"{k}-{k + 1}"] = counts["distance_m"].get(f"{k}-{k + 1}", 0) + 1
     manifest = {
         "format": "bodyscan-dataset", "format_version": 1, "spec_file": "scenes/test.toml",
