@@ -267,12 +267,12 @@ enum Outcome {
     Slow,
 }
 
-/// Runs `scenario`; `Err` says what was wrong.
-fn check_run(scenario: &Path, out: &Path) -> Result<Outcome, String> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_bodyscan"))
-        .args(["run", scenario.to_str().unwrap_or_default(), "-o"])
-        .arg(out)
-        .arg("--quiet")
+/// Runs `command` with stdout discarded until it exits or [`RUN_TIMEOUT`] passes: its status and stderr,
+/// or `None` if it was stopped as too slow.
+fn run_bounded(
+    command: &mut Command,
+) -> Result<Option<(std::process::ExitStatus, String)>, String> {
+    let mut child = command
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -285,7 +285,7 @@ fn check_run(scenario: &Path, out: &Path) -> Result<Outcome, String> {
         if started.elapsed() > RUN_TIMEOUT {
             child.kill().ok();
             child.wait().ok();
-            return Ok(Outcome::Slow);
+            return Ok(None);
         }
         std::thread::sleep(Duration::from_millis(5));
     };
@@ -294,6 +294,38 @@ fn check_run(scenario: &Path, out: &Path) -> Result<Outcome, String> {
         use std::io::Read as _;
         e.read_to_string(&mut stderr).ok();
     }
+    Ok(Some((status, stderr)))
+}
+
+/// A failed run's message: every problem line names its place (`file:line:col:`, or the file itself when
+/// it cannot be read).
+fn located_error(file: &Path, stderr: &str) -> Result<Outcome, String> {
+    let name = file
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or_default();
+    let located = stderr.lines().skip(1).all(|l| {
+        let l = l.trim();
+        l.is_empty() || l.contains(&format!("{name}:")) || l.starts_with("--set")
+    }) && stderr.contains(name);
+    if located {
+        Ok(Outcome::LocatedError)
+    } else {
+        Err(format!("an unlocated error:\n{stderr}"))
+    }
+}
+
+/// Runs `scenario`; `Err` says what was wrong.
+fn check_run(scenario: &Path, out: &Path) -> Result<Outcome, String> {
+    let Some((status, stderr)) = run_bounded(
+        Command::new(env!("CARGO_BIN_EXE_bodyscan"))
+            .args(["run", scenario.to_str().unwrap_or_default(), "-o"])
+            .arg(out)
+            .arg("--quiet"),
+    )?
+    else {
+        return Ok(Outcome::Slow);
+    };
     let partial = out.with_extension("mcap.partial");
     match status.code() {
         Some(0) => {
@@ -313,19 +345,7 @@ fn check_run(scenario: &Path, out: &Path) -> Result<Outcome, String> {
             if out.exists() || partial.exists() || out.with_extension("coco.json").exists() {
                 return Err(format!("a failed run left a file behind:\n{stderr}"));
             }
-            let name = scenario
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default();
-            // Every problem line names its place: `file:line:col:`, or the file itself (unreadable).
-            let located = stderr.lines().skip(1).all(|l| {
-                let l = l.trim();
-                l.is_empty() || l.contains(&format!("{name}:")) || l.starts_with("--set")
-            }) && stderr.contains(name);
-            if !located {
-                return Err(format!("an unlocated error:\n{stderr}"));
-            }
-            Ok(Outcome::LocatedError)
+            located_error(scenario, &stderr)
         }
         code => Err(format!("exit {code:?} (a panic or a signal):\n{stderr}")),
     }
@@ -389,31 +409,15 @@ fn mutated_scenes_give_a_complete_file_or_a_located_error() {
 /// Runs `bodyscan generate spec` (at most 40 samples); `Err` says what was wrong. A complete run leaves
 /// a manifest naming every shard; a failed one no shard file (the folder may hold the spec it was given).
 fn check_generate(spec: &Path, out: &Path) -> Result<Outcome, String> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_bodyscan"))
-        .args(["generate", spec.to_str().unwrap_or_default(), "-o"])
-        .arg(out)
-        .args(["--samples", "40", "--quiet"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("cannot start bodyscan: {e}"))?;
-    let started = Instant::now();
-    let status = loop {
-        if let Some(status) = child.try_wait().map_err(|e| e.to_string())? {
-            break status;
-        }
-        if started.elapsed() > RUN_TIMEOUT {
-            child.kill().ok();
-            child.wait().ok();
-            return Ok(Outcome::Slow);
-        }
-        std::thread::sleep(Duration::from_millis(5));
+    let Some((status, stderr)) = run_bounded(
+        Command::new(env!("CARGO_BIN_EXE_bodyscan"))
+            .args(["generate", spec.to_str().unwrap_or_default(), "-o"])
+            .arg(out)
+            .args(["--samples", "40", "--quiet"]),
+    )?
+    else {
+        return Ok(Outcome::Slow);
     };
-    let mut stderr = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        use std::io::Read as _;
-        e.read_to_string(&mut stderr).ok();
-    }
     let names: Vec<String> = std::fs::read_dir(out)
         .map(|d| {
             d.filter_map(|e| e.ok())
@@ -444,18 +448,7 @@ fn check_generate(spec: &Path, out: &Path) -> Result<Outcome, String> {
             {
                 return Err(format!("a failed run left {names:?}:\n{stderr}"));
             }
-            let name = spec
-                .file_name()
-                .and_then(|n| n.to_str())
-                .unwrap_or_default();
-            let located = stderr.lines().skip(1).all(|l| {
-                let l = l.trim();
-                l.is_empty() || l.contains(&format!("{name}:")) || l.starts_with("--set")
-            }) && stderr.contains(name);
-            if !located {
-                return Err(format!("an unlocated error:\n{stderr}"));
-            }
-            Ok(Outcome::LocatedError)
+            located_error(spec, &stderr)
         }
         code => Err(format!("exit {code:?} (a panic or a signal):\n{stderr}")),
     }

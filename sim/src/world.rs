@@ -220,7 +220,7 @@ impl Person {
     /// [`Person::new`] with a BVH tree built already, on another body of the same mesh topology (the same
     /// triangle list): a refit makes it fit this body as it fits every pose, and a pool of many bodies
     /// from one source builds the tree once instead of once a body. `bvh` must have been built over
-    /// `body.triangles`' list (checked by vertex and triangle count).
+    /// `body.triangles`' list (checked by triangle count).
     pub fn with_tree(
         id: PersonId,
         body: Arc<BodyModel>,
