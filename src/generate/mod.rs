@@ -370,8 +370,9 @@ pub fn build_pool(
     };
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} bodies ({per_sec}, {eta} left)",
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} bodies ({rate}/s, {eta} left)",
         )
+        .map(with_rate)
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let pool = BodyPool::build(plan, ids, factory, || bar.inc(1))?;
@@ -387,11 +388,22 @@ fn progress_bar(shown: bool, total: u64) -> indicatif::ProgressBar {
     };
     bar.set_style(
         indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} samples ({per_sec}, {eta} left) {msg}",
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} samples ({rate} samples/s, {eta} left) {msg}",
         )
+        .map(with_rate)
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar
+}
+
+/// A bar style's `{rate}`: items a second, whole.
+fn with_rate(style: indicatif::ProgressStyle) -> indicatif::ProgressStyle {
+    style.with_key(
+        "rate",
+        |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+            let _ = write!(w, "{:.0}", state.per_sec());
+        },
+    )
 }
 
 /// `(first sample, samples)` of shard `s`.
