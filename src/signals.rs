@@ -29,6 +29,8 @@ pub struct Stop {
     /// The first signal's number, 0 for none.
     signal: AtomicI32,
     phase: Mutex<Phase>,
+    /// What a second signal's message tells the user to do with the unfinished output.
+    unfinished_hint: Mutex<&'static str>,
 }
 
 impl Stop {
@@ -38,6 +40,9 @@ impl Stop {
             requested: AtomicBool::new(false),
             signal: AtomicI32::new(0),
             phase: Mutex::new(Phase::SetUp),
+            unfinished_hint: Mutex::new(
+                "`bodyscan recover FILE.mcap.partial -o OUT.mcap` copies what it holds",
+            ),
         });
         platform::install(Arc::clone(&stop))?;
         Ok(stop)
@@ -65,9 +70,13 @@ impl Stop {
             }
             Phase::Writing if first => self.requested.store(true, Ordering::SeqCst),
             Phase::Writing => {
+                let hint = *self
+                    .unfinished_hint
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner());
                 eprintln!(
                     "bodyscan: second signal ({}): stopping at once; the output's unfinished `.partial` file is \
-                     left: `bodyscan recover FILE.mcap.partial -o OUT.mcap` copies what it holds",
+                     left: {hint}",
                     signal_name(signal)
                 );
                 std::process::exit(exit_status(signal).into());
@@ -86,6 +95,14 @@ impl Stop {
                 Ok(())
             }
         }
+    }
+
+    /// Sets what a second signal's message says to do with the unfinished `.partial` output.
+    pub fn set_unfinished_hint(&self, hint: &'static str) {
+        *self
+            .unfinished_hint
+            .lock()
+            .unwrap_or_else(|p| p.into_inner()) = hint;
     }
 
     /// The first signal received, if any.

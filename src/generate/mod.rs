@@ -174,6 +174,9 @@ pub fn generate(request: &GenerateRequest, stop: &Arc<Stop>) -> anyhow::Result<G
         let started = Instant::now();
         let pool = build_pool(&plan, &ids, &factory, request.quiet)?;
         report.pool_s = started.elapsed().as_secs_f64();
+        stop.set_unfinished_hint(
+            "the same command with --resume makes that shard again and keeps the finished ones",
+        );
         if let Err(signal) = stop.begin_writing() {
             report.stopped_by = Some(signal);
             return Ok(report);
