@@ -237,12 +237,10 @@ pub fn sample(factory: &BodyFactory, r: &SampleRequest) -> anyhow::Result<()> {
         factory.makehuman()?;
     }
     // Drawn on stderr when it is a terminal (MakeHuman bodies take ~15 ms each).
-    let bar = indicatif::ProgressBar::new(r.count as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} bodies, {per_sec}, ETA {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    let bar = crate::progress::bar(
+        true,
+        r.count as u64,
+        "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} bodies, {rate}/s, ETA {eta}",
     );
     let entries = (0..r.count)
         .into_par_iter()

@@ -4,6 +4,7 @@ mod bench;
 mod bodies;
 mod body_cmd;
 mod generate;
+mod progress;
 mod run;
 mod scenario;
 mod setup;

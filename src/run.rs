@@ -83,10 +83,14 @@ pub fn run(
     recorder.write_metadata("bodyscan.scenario", meta)?;
     let mut writer = CaptureWriter::new(recorder, &setup.world, setup.capture_options())?;
     let mut scheduler = Scheduler::new(&setup.world, setup.sensors());
-    let bar = progress_bar(
+    let bar = crate::progress::bar(
         progress,
         scheduler.progress_units(),
-        !setup.cameras.is_empty(),
+        if setup.cameras.is_empty() {
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sweeps {msg}"
+        } else {
+            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sweeps and camera frames {msg}"
+        },
     );
     let mut report = RunReport::default();
     let started = Instant::now();
@@ -119,23 +123,6 @@ pub fn run(
     let summary = writer.finish()?;
     report.bytes = summary.bytes;
     Ok(report)
-}
-
-fn progress_bar(shown: bool, total: u64, cameras: bool) -> indicatif::ProgressBar {
-    let bar = if shown {
-        indicatif::ProgressBar::new(total)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(if cameras {
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sweeps and camera frames {msg}"
-        } else {
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} sweeps {msg}"
-        })
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar
 }
 
 impl RunReport {

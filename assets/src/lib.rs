@@ -207,8 +207,9 @@ impl AssetCache {
     }
 }
 
-/// Checks that `path` has the pinned SHA-256.
-pub fn verify_sha256(path: &Path) -> Result<(), AssetError> {
+/// SHA-256 of the file at `path`, lower-case hex (read in 1 MiB blocks): the wheel's check, and the
+/// shard checksums of a training set.
+pub fn sha256_hex(path: &Path) -> Result<String, AssetError> {
     let io = |source| AssetError::Io {
         path: path.to_path_buf(),
         source,
@@ -223,11 +224,21 @@ pub fn verify_sha256(path: &Path) -> Result<(), AssetError> {
         }
         hasher.update(&buffer[..n]);
     }
-    let actual: String = hasher
-        .finalize()
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect();
+    Ok(hex(&hasher.finalize()))
+}
+
+/// SHA-256 of `bytes`, lower-case hex.
+pub fn sha256_hex_of(bytes: &[u8]) -> String {
+    hex(&Sha256::digest(bytes))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Checks that `path` has the pinned SHA-256.
+pub fn verify_sha256(path: &Path) -> Result<(), AssetError> {
+    let actual = sha256_hex(path)?;
     if actual == WHEEL_SHA256 {
         Ok(())
     } else {

@@ -28,7 +28,6 @@ use bodyscan_sim::geometry::{wrap_angle, Aabb, Ray};
 use bodyscan_sim::rng::SimRng;
 use bodyscan_sim::world::{CastScene, Hit, PosedPerson, StaticScene, StaticSceneBuilder};
 
-use crate::profile::Spin;
 use crate::range::RangeMeasurement;
 use crate::rotating::RotatingLidar;
 use crate::sweep::SweepPoint;
@@ -53,8 +52,8 @@ pub struct SampleView {
 /// What one sample measured.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct PersonSample {
-    /// Returns in column then firing order, sensor frame at each column's start, metres: the person's
-    /// (`instance` = the person's id), then, where kept, other people's and the background's (0).
+    /// Returns in column then firing order, sensor frame at each column's start, metres: on the person
+    /// (`instance` = the person's id) and, where kept, on other people (their ids) and the background (0).
     pub points: Vec<SweepPoint>,
     /// Points on the person.
     pub person_points: u32,
@@ -140,12 +139,7 @@ pub fn cast_person_sample(
     let reach = reach(target, view);
     let b = reach.sensor_box;
     let columns = lidar.columns() as f64;
-    let rate = lidar.rate_hz();
-    let spin = match lidar.profile().spin {
-        Spin::Clockwise => -1.0,
-        Spin::CounterClockwise => 1.0,
-    };
-    let column_s = 1.0 / (rate * columns);
+    let column_s = 1.0 / (lidar.rate_hz() * columns);
     let column_rad = std::f64::consts::TAU / columns;
 
     // Columns: those whose head angle comes within the box's azimuth spread (plus the lasers' azimuth
@@ -166,11 +160,9 @@ pub fn cast_person_sample(
         .map(|&(x, y)| wrap_angle(y.atan2(x) - centre_azimuth).abs())
         .fold(0.0f32, f32::max)
     };
-    let firing_turn = lidar.max_firing_offset_nanos().as_secs_f64() * rate * std::f64::consts::TAU;
+    let firing_turn = lidar.head_turn_rad(lidar.max_firing_offset_nanos()).abs();
     let slack = lidar.max_abs_azimuth_offset_rad() as f64 + firing_turn + column_rad;
-    // Column position (fractional) at which the head faces the centre: ψ(k) = π + spin · k · 2π / C.
-    let centre_column =
-        (spin * (centre_azimuth as f64 - std::f64::consts::PI) / column_rad).rem_euclid(columns);
+    let centre_column = lidar.column_facing(centre_azimuth);
     let reach_columns = ((half_width as f64 + slack) / column_rad).ceil();
     let (first, last) = if inside {
         (0, lidar.columns() as i64 - 1)
@@ -184,12 +176,10 @@ pub fn cast_person_sample(
     // Lasers: those whose elevation lies between the lowest and highest the box shows from the laser's own
     // origin height (horizontal distances from the nearest point of the box's footprint to its farthest
     // corner), with a quarter of a degree to spare.
-    let nearest = Vec3::new(
+    let nearest = glam::Vec2::new(
         0.0f32.clamp(b.min.x, b.max.x),
         0.0f32.clamp(b.min.y, b.max.y),
-        0.0,
     )
-    .truncate()
     .length();
     let farthest = [
         b.min.x.abs().max(b.max.x.abs()),
@@ -214,7 +204,7 @@ pub fn cast_person_sample(
         })
         .map(|laser| {
             let fire_s = laser.firing_offset_nanos.as_secs_f64();
-            let turn = (spin * std::f64::consts::TAU * fire_s * rate) as f32;
+            let turn = lidar.head_turn_rad(laser.firing_offset_nanos) as f32;
             let (sin_t, cos_t) = turn.sin_cos();
             let (sin_a, cos_a) = (turn + laser.azimuth_offset_rad).sin_cos();
             let (sin_e, cos_e) = laser.elevation_sin_cos;
@@ -242,9 +232,9 @@ pub fn cast_person_sample(
             ..view.world_from_sensor
         };
         let sensor_from_world = world_from_sensor.inverse();
-        // The head's angle at the column's start, ψ = π + spin · 2π k / C, as a rotation of the beams.
-        let head = wrap_angle((std::f64::consts::PI + spin * column_rad * k as f64) as f32);
-        let world_from_head = world_from_sensor * Affine3A::from_rotation_z(head);
+        // The head's angle at the column's start, as a rotation of the beams.
+        let world_from_head =
+            world_from_sensor * Affine3A::from_rotation_z(lidar.head_angle_at_column(k));
         for &(ring, fire_s, origin, direction) in &beams {
             let ray = Ray::new(
                 world_from_head.transform_point3(origin),
@@ -373,11 +363,9 @@ mod tests {
         let mut n = 0;
         for c in 0..lidar.columns() {
             for laser in lidar.lasers() {
-                // The HDL-32E spins clockwise; each laser fires with the head turned further.
-                let fire_s = laser.firing_offset_nanos.as_secs_f64();
-                let head = std::f64::consts::PI
-                    - std::f64::consts::TAU
-                        * (c as f64 / lidar.columns() as f64 + fire_s * lidar.rate_hz());
+                // Each laser fires with the head turned further than at its column's start.
+                let head = lidar.head_angle_at_column(c as i64) as f64
+                    + lidar.head_turn_rad(laser.firing_offset_nanos);
                 let (o, d) = lidar.beam(laser, wrap_angle(head as f32));
                 let ray = Ray::new(o + Vec3::new(0.0, 0.0, 1.35), d, 100.0);
                 n += u32::from(scene.cast_people(&ray, None).is_some());

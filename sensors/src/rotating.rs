@@ -229,15 +229,42 @@ impl RotatingLidar {
         self.head_angle_in_sweep(t_nanos - self.sweep_start(self.sweep_at(t_nanos)))
     }
 
+    /// +1 for a head that turns counter-clockwise (seen from above), −1 for clockwise.
+    fn spin_sign(&self) -> f64 {
+        match self.profile.spin {
+            Spin::Clockwise => -1.0,
+            Spin::CounterClockwise => 1.0,
+        }
+    }
+
+    /// The (fractional) column of a revolution, in `[0, columns)`, at whose start the head points at
+    /// `azimuth_rad` (sensor frame, counter-clockwise from +x).
+    pub fn column_facing(&self, azimuth_rad: f32) -> f64 {
+        let column_rad = std::f64::consts::TAU / self.columns as f64;
+        (self.spin_sign() * (azimuth_rad as f64 - std::f64::consts::PI) / column_rad)
+            .rem_euclid(self.columns as f64)
+    }
+
+    /// Head angle ψ at the start of column `column` counted from a revolution's start, radians in (−π, π];
+    /// `column` may be negative or past the revolution's end (the head keeps turning).
+    #[inline]
+    pub fn head_angle_at_column(&self, column: i64) -> f32 {
+        let column_rad = std::f64::consts::TAU / self.columns as f64;
+        bodyscan_sim::geometry::wrap_angle(
+            (std::f64::consts::PI + self.spin_sign() * column_rad * column as f64) as f32,
+        )
+    }
+
+    /// How far the head turns in `after`, radians, signed (counter-clockwise positive).
+    pub fn head_turn_rad(&self, after: SimDuration) -> f64 {
+        self.spin_sign() * std::f64::consts::TAU * after.as_secs_f64() * self.rate_hz
+    }
+
     /// Head angle ψ `offset_nanos` after a sweep's start (every sweep starts facing −x).
     #[inline]
     pub fn head_angle_in_sweep(&self, offset_nanos: SimDuration) -> f32 {
         let revs = offset_nanos.as_nanos() as f64 * self.rate_hz / NANOS_PER_SECOND as f64;
-        let signed = match self.profile.spin {
-            Spin::Clockwise => -revs,
-            Spin::CounterClockwise => revs,
-        };
-        let a = std::f64::consts::PI + signed * std::f64::consts::TAU;
+        let a = std::f64::consts::PI + self.spin_sign() * revs * std::f64::consts::TAU;
         bodyscan_sim::geometry::wrap_angle(a as f32)
     }
 

@@ -221,7 +221,11 @@ pub fn make_shards(
     report: &mut GenerateReport,
 ) -> anyhow::Result<()> {
     let total: u64 = todo.iter().map(|&s| shard_range(&plan.spec, s).1).sum();
-    let bar = progress_bar(!quiet, total);
+    let bar = crate::progress::bar(
+        !quiet,
+        total,
+        "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} samples ({rate} samples/s, {eta} left) {msg}",
+    );
     let started = Instant::now();
     let (batches, to_write) = std::sync::mpsc::sync_channel::<Batch>(1);
     let written = std::thread::scope(|scope| {
@@ -366,47 +370,14 @@ pub fn build_pool(
     factory: &BodyFactory,
     quiet: bool,
 ) -> anyhow::Result<BodyPool> {
-    let bar = if quiet {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(ids.len() as u64)
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} bodies ({rate}/s, {eta} left)",
-        )
-        .map(with_rate)
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    let bar = crate::progress::bar(
+        !quiet,
+        ids.len() as u64,
+        "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} bodies ({rate}/s, {eta} left)",
     );
     let pool = BodyPool::build(plan, ids, factory, || bar.inc(1))?;
     bar.finish_and_clear();
     Ok(pool)
-}
-
-fn progress_bar(shown: bool, total: u64) -> indicatif::ProgressBar {
-    let bar = if shown {
-        indicatif::ProgressBar::new(total)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} samples ({rate} samples/s, {eta} left) {msg}",
-        )
-        .map(with_rate)
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar
-}
-
-/// A bar style's `{rate}`: items a second, whole.
-fn with_rate(style: indicatif::ProgressStyle) -> indicatif::ProgressStyle {
-    style.with_key(
-        "rate",
-        |state: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
-            let _ = write!(w, "{:.0}", state.per_sec());
-        },
-    )
 }
 
 /// `(first sample, samples)` of shard `s`.

@@ -12,12 +12,12 @@ use rand::seq::SliceRandom;
 use rand::Rng;
 use rayon::prelude::*;
 
-use bodyscan_human::{BodyModel, Looks, Phenotype, Sex};
+use bodyscan_human::{posture_pose, BodyModel, Looks, Phenotype, Pose, PostureKind, Sex};
 use bodyscan_sim::bvh::RefitBvh;
 use bodyscan_sim::rng::{stream, StreamKey};
 use bodyscan_sim::world::{Motion, Person, PersonId};
 
-use super::spec::{DatasetPlan, Span};
+use super::spec::{DatasetPlan, SamplePosture, Span};
 use crate::bodies::BodyFactory;
 
 /// A split of a training set.
@@ -134,6 +134,10 @@ pub struct BodyPool {
     pub people: Vec<Person>,
     /// Identities of each split, in index order.
     pub by_split: [Vec<u32>; 3],
+    /// Per identity, the held postures a sample may show (the spec's, and standing for occluders),
+    /// settled on the floor once: settling skins the whole body, which per sample would cost as much
+    /// again as posing it.
+    held_poses: Vec<Vec<(PostureKind, Pose)>>,
 }
 
 impl BodyPool {
@@ -161,6 +165,23 @@ impl BodyPool {
                 Ok(id.looks.dress(&body))
             })
             .collect::<anyhow::Result<_>>()?;
+        let mut kinds = vec![PostureKind::Standing];
+        for (posture, _) in &plan.postures {
+            if let SamplePosture::Held(kind) = *posture {
+                if !kinds.contains(&kind) {
+                    kinds.push(kind);
+                }
+            }
+        }
+        let held_poses: Vec<Vec<(PostureKind, Pose)>> = bodies
+            .par_iter()
+            .map(|body| {
+                kinds
+                    .iter()
+                    .map(|&kind| (kind, posture_pose(body, kind, 0.0)))
+                    .collect()
+            })
+            .collect();
         // (person index, tree): one tree per distinct triangle list.
         let mut trees: Vec<(usize, Arc<RefitBvh>)> = Vec::new();
         let mut people: Vec<Person> = Vec::with_capacity(bodies.len());
@@ -195,6 +216,19 @@ impl BodyPool {
         for id in identities {
             by_split[id.split as usize].push(id.index);
         }
-        Ok(BodyPool { people, by_split })
+        Ok(BodyPool {
+            people,
+            by_split,
+            held_poses,
+        })
+    }
+
+    /// Identity `identity` in the held posture `kind` (standing or one of the spec's), on the floor.
+    pub fn held_pose(&self, identity: u32, kind: PostureKind) -> Pose {
+        self.held_poses[identity as usize]
+            .iter()
+            .find(|(k, _)| *k == kind)
+            .map(|(_, pose)| *pose)
+            .unwrap_or_else(|| posture_pose(&self.people[identity as usize].body, kind, 0.0))
     }
 }

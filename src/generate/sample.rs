@@ -7,7 +7,7 @@ use glam::{Affine3A, Vec3};
 
 use bodyscan_estimators::{DepthImage, DepthImageSpec};
 use bodyscan_export::SampleLabel;
-use bodyscan_human::{posture_pose, walking_pose, Pose};
+use bodyscan_human::{walking_pose, Pose, PostureKind};
 use bodyscan_sensors::{cast_person_sample, PersonSample, SampleView, SweepPoint};
 use bodyscan_sim::geometry::{yaw_translation, TriangleMesh};
 use bodyscan_sim::rng::{stream, StreamKey};
@@ -83,7 +83,7 @@ impl<'a> Generator<'a> {
             seed,
             identities,
             pool,
-            floor: statics(plan, &Placement::default_floor()),
+            floor: statics(plan, None),
             depth: plan.spec.outputs.depth_image.then(DepthImageSpec::default),
         }
     }
@@ -99,7 +99,7 @@ impl<'a> Generator<'a> {
                 draw.speed_mps,
                 person.body.phenotype.stature_m,
             ),
-            SamplePosture::Held(kind) => posture_pose(&person.body, kind, 0.0),
+            SamplePosture::Held(kind) => self.pool.held_pose(draw.identity, kind),
         };
         let mut attempt = 0;
         loop {
@@ -171,7 +171,7 @@ impl<'a> Generator<'a> {
                     ),
                     None => (
                         Posture::Standing,
-                        posture_pose(&other.body, bodyscan_human::PostureKind::Standing, 0.0),
+                        self.pool.held_pose(*identity, PostureKind::Standing),
                         0.0,
                     ),
                 };
@@ -203,7 +203,7 @@ impl<'a> Generator<'a> {
         let statics = if floor_only {
             &self.floor
         } else {
-            own_statics = statics(self.plan, placement);
+            own_statics = statics(self.plan, Some(placement));
             &own_statics
         };
         let lidar = &self.plan.lidars[placement.lidar];
@@ -320,30 +320,18 @@ impl<'a> Generator<'a> {
     }
 }
 
-impl Placement {
-    /// A placement with nothing but the floor, for the shared floor-only scene.
-    fn default_floor() -> Placement {
-        Placement {
-            ground_distance_m: 1.0,
-            bearing_rad: 0.0,
-            body_angle_rad: 0.0,
-            lidar: 0,
-            mount_height_m: 1.0,
-            platform_velocity: glam::Vec2::ZERO,
-            occluders: Vec::new(),
-            wall: None,
-        }
-    }
-}
-
-/// The static world of `placement`: the floor, the wall behind the person, the boxes in front.
-fn statics(plan: &DatasetPlan, placement: &Placement) -> StaticScene {
+/// The static world of `placement`: the floor, the wall behind the person, the boxes in front; the
+/// floor alone without one.
+fn statics(plan: &DatasetPlan, placement: Option<&Placement>) -> StaticScene {
     let mut b = StaticSceneBuilder::default();
     b.add(
         &TriangleMesh::floor_rectangle(FLOOR_SIZE_M, FLOOR_SIZE_M),
         &Affine3A::IDENTITY,
         plan.spec.background.floor_reflectance,
     );
+    let Some(placement) = placement else {
+        return b.build();
+    };
     if let Some(wall) = placement.wall {
         let along = placement.ground_distance_m + wall.gap_m + 0.5 * WALL_SIZE_M.x;
         let (s, c) = placement.bearing_rad.sin_cos();

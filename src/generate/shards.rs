@@ -12,12 +12,10 @@
 //! one). Nothing in these files depends on the thread count, the machine or the clock.
 
 use std::collections::BTreeMap;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 
 use super::pool::{Identity, Split};
 use super::spec::DatasetPlan;
@@ -136,29 +134,7 @@ pub fn shard_paths(dir: &Path, index: u64) -> (PathBuf, PathBuf) {
 
 /// SHA-256 of a file, lowercase hex.
 pub fn sha256_file(path: &Path) -> anyhow::Result<String> {
-    let mut file =
-        std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-    let mut hasher = Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = file
-            .read(&mut buf)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        if n == 0 {
-            break;
-        }
-        hasher.update(&buf[..n]);
-    }
-    Ok(hex(&hasher.finalize()))
-}
-
-/// SHA-256 of bytes, lowercase hex.
-pub fn sha256_bytes(bytes: &[u8]) -> String {
-    hex(&Sha256::digest(bytes))
-}
-
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+    Ok(bodyscan_assets::sha256_hex(path)?)
 }
 
 /// Writes `bytes` to `path` through a temporary file renamed into place, so a reader (another shard's
@@ -252,7 +228,7 @@ pub fn manifest(
         format: FORMAT.to_string(),
         format_version: FORMAT_VERSION,
         spec_file: spec_file.to_string(),
-        spec_sha256: sha256_bytes(spec_toml.as_bytes()),
+        spec_sha256: bodyscan_assets::sha256_hex_of(spec_toml.as_bytes()),
         seed: plan.spec.seed,
         samples: plan.spec.samples,
         samples_per_shard: plan.spec.samples_per_shard,
