@@ -4,6 +4,8 @@ mod bench;
 mod bodies;
 mod body_cmd;
 mod generate;
+mod learn;
+mod plot;
 mod progress;
 mod run;
 mod scenario;
@@ -81,6 +83,53 @@ enum Command {
         /// Folder of the MakeHuman asset cache (default: BODYSCAN_CACHE_DIR, else ~/.cache/bodyscan).
         #[arg(long)]
         cache_dir: Option<PathBuf>,
+    },
+    /// Trains one of seed 001's CNNs on a training set's depth images (README: Estimators and evaluation).
+    Train {
+        /// seed001_angle (body angle) or seed001_gender.
+        #[arg(long)]
+        estimator: String,
+        /// Dataset folder (`bodyscan generate` with `depth_image = true`).
+        dataset: PathBuf,
+        /// Model file to write (safetensors), e.g. models/angle.safetensors; its training record and
+        /// curves go beside it.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Most epochs (the paper: 200).
+        #[arg(long, default_value_t = 200)]
+        epochs: usize,
+        /// Stops after this many epochs without a better validation loss (the paper: 10).
+        #[arg(long, default_value_t = 10)]
+        patience: usize,
+        /// Examples per step (the paper: 512).
+        #[arg(long, default_value_t = 512)]
+        batch_size: usize,
+        /// Seed of the initial weights, the example order and dropout.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (default: every core this process may use).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Scores trained estimators on a training set's test identities; writes a report folder.
+    Eval {
+        /// Dataset folder.
+        dataset: PathBuf,
+        /// Body-angle model (`bodyscan train --estimator seed001_angle`).
+        #[arg(long)]
+        angle_model: Option<PathBuf>,
+        /// Gender model (`bodyscan train --estimator seed001_gender`).
+        #[arg(long)]
+        gender_model: Option<PathBuf>,
+        /// The split to score.
+        #[arg(long, default_value = "test")]
+        split: String,
+        /// Report folder: metrics.json, summary.md and the plots.
+        #[arg(short, long)]
+        output: PathBuf,
     },
     /// Training sets on disk.
     Dataset {
@@ -510,6 +559,78 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 ),
                 None => println!("manifest: {}", output.join("manifest.json").display()),
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Train {
+            estimator,
+            dataset,
+            output,
+            epochs,
+            patience,
+            batch_size,
+            seed,
+            threads,
+            quiet,
+        } => {
+            let target = learn::parse_estimator(&estimator)?;
+            if batch_size < 2 {
+                anyhow::bail!("--batch-size {batch_size}: batch normalisation needs at least 2");
+            }
+            if let Some(n) = threads {
+                if n == 0 {
+                    anyhow::bail!("--threads 0: give at least 1");
+                }
+                // candle sizes its own worker pool from these, once, before its first operation.
+                std::env::set_var("RAYON_NUM_THREADS", n.to_string());
+                std::env::set_var("CANDLE_NUM_THREADS", n.to_string());
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build_global()
+                    .context("cannot start the worker threads")?;
+            }
+            learn::train(&learn::TrainRequest {
+                target,
+                dataset,
+                output,
+                options: bodyscan_estimators::seed001::TrainingOptions {
+                    max_epochs: epochs,
+                    patience,
+                    batch_size,
+                    seed,
+                    ..Default::default()
+                },
+                quiet,
+            })?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval {
+            dataset,
+            angle_model,
+            gender_model,
+            split,
+            output,
+        } => {
+            let m = learn::eval::eval(&learn::eval::EvalRequest {
+                dataset,
+                split,
+                angle_model,
+                gender_model,
+                output: output.clone(),
+            })?;
+            let mut line = format!("{}: {} identities", output.display(), m.identities);
+            if let Some(a) = &m.angle {
+                line += &format!(
+                    ", body-angle MAE {:.1}° over {} samples",
+                    a.mae_deg, a.samples
+                );
+            }
+            if let Some(g) = &m.gender {
+                line += &format!(
+                    ", gender accuracy {:.3} over {} samples",
+                    g.accuracy, g.samples
+                );
+            }
+            println!("{line}; report in {}", output.join("summary.md").display());
             Ok(ExitCode::SUCCESS)
         }
         Command::Dataset {

@@ -216,3 +216,87 @@ impl ShardWriter {
         self.recorder.finish()
     }
 }
+
+/// One sample of a shard as [`read_shard`] returns it: its label and, when the dataset has them, its depth
+/// image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShardSample {
+    /// The ground truth.
+    pub label: SampleLabel,
+    /// Seed 001's depth image: (width, height, pixels row-major top row first), values in [0, 1].
+    pub depth_image: Option<(u32, u32, Vec<f32>)>,
+}
+
+/// Reads a shard's labels and depth images, in sample order. The points are left unread: training and
+/// evaluation from depth images do not need them.
+///
+/// Fails naming the file on anything that does not read back as a shard `bodyscan generate` wrote: a
+/// corrupt file, a label that does not parse, a depth image that is not `32FC1` or not `width · height`
+/// values, or one whose log time matches no label.
+pub fn read_shard(path: &std::path::Path) -> Result<Vec<ShardSample>, ExportError> {
+    use foxglove::Decode;
+    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
+    let read_error = |source| ExportError::McapRead {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut labels = Vec::new();
+    let mut images: std::collections::HashMap<u64, (u32, u32, Vec<f32>)> = Default::default();
+    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
+        let message = message.map_err(read_error)?;
+        match message.channel.topic.as_str() {
+            SAMPLE_LABELS_TOPIC => {
+                let label: SampleLabel = serde_json::from_slice(&message.data).map_err(|e| {
+                    ExportError::invalid(
+                        path,
+                        format!(
+                            "the label at log time {} ns does not parse: {e}",
+                            message.log_time
+                        ),
+                    )
+                })?;
+                labels.push(label);
+            }
+            SAMPLE_DEPTH_TOPIC => {
+                let image =
+                    foxglove::messages::RawImage::decode(&message.data[..]).map_err(|e| {
+                        ExportError::invalid(path, format!("a depth image does not decode: {e}"))
+                    })?;
+                let (w, h) = (image.width, image.height);
+                if image.encoding != "32FC1" || image.data.len() != (w * h * 4) as usize {
+                    return Err(ExportError::invalid(
+                        path,
+                        format!(
+                            "the depth image at log time {} ns is {} bytes of {}, not {w}×{h} 32FC1",
+                            message.log_time,
+                            image.data.len(),
+                            image.encoding
+                        ),
+                    ));
+                }
+                let pixels = image
+                    .data
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect();
+                images.insert(message.log_time, (w, h, pixels));
+            }
+            _ => {}
+        }
+    }
+    labels.sort_by_key(|l| l.sample);
+    let samples: Vec<ShardSample> = labels
+        .into_iter()
+        .map(|label| {
+            let depth_image = images.remove(&(label.sample * SAMPLE_PERIOD_NS));
+            ShardSample { label, depth_image }
+        })
+        .collect();
+    if let Some(&t) = images.keys().min() {
+        return Err(ExportError::invalid(
+            path,
+            format!("a depth image at log time {t} ns has no label"),
+        ));
+    }
+    Ok(samples)
+}

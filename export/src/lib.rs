@@ -53,8 +53,8 @@ pub use camera::{
 pub use capture::{CaptureOptions, CaptureWriter, PLATFORM_FRAME};
 pub use cloud::{POINT_FIELDS, POINT_STRIDE_BYTES};
 pub use dataset::{
-    sample_label_json_schema, SampleLabel, SampleRecord, ShardWriter, SAMPLE_DEPTH_TOPIC,
-    SAMPLE_LABELS_TOPIC, SAMPLE_POINTS_TOPIC,
+    read_shard, sample_label_json_schema, SampleLabel, SampleRecord, ShardSample, ShardWriter,
+    SAMPLE_DEPTH_TOPIC, SAMPLE_LABELS_TOPIC, SAMPLE_POINTS_TOPIC,
 };
 pub use error::ExportError;
 pub use glb::{world_to_gltf, write_glb};

@@ -223,7 +223,7 @@ impl RefitBvh {
         vertices.clear();
         vertices.extend(positions.iter().map(|&p| Vec3A::from(p)));
         let triangle_box = |t: &[u32; 3]| {
-            let [a, b, c] = t.map(|i| vertices[i as usize]);
+            let (a, b, c) = corners(&vertices, t);
             ObAabb::new(a.min(b).min(c), a.max(b).max(c))
         };
         nodes.clear();
@@ -276,6 +276,17 @@ impl RefitBvh {
             bounds,
         }
     }
+}
+
+/// A triangle's three corners. Written out rather than `[u32; 3]::map`, which the compiler leaves as a
+/// call in these loops (a tenth of a training sample's time went to it).
+#[inline(always)]
+fn corners(vertices: &[Vec3A], t: &[u32; 3]) -> (Vec3A, Vec3A, Vec3A) {
+    (
+        vertices[t[0] as usize],
+        vertices[t[1] as usize],
+        vertices[t[2] as usize],
+    )
 }
 
 /// Sets a CWBVH node's origin, exponents and 8-bit child boxes for its box `aabb` and its children's boxes
@@ -349,7 +360,7 @@ impl PosedBvh {
             return None;
         }
         let triangle = |id: usize| {
-            let [v0, v1, v2] = self.template.ordered[id].map(|i| self.vertices[i as usize]);
+            let (v0, v1, v2) = corners(&self.vertices, &self.template.ordered[id]);
             Triangle { v0, v1, v2 }
         };
         let mut hit = RayHit::none();

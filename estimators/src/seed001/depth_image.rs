@@ -14,7 +14,7 @@ use glam::{DVec3, Vec2, Vec3};
 /// The paper gives the size, the resolution and the depth range; "slightly above the highest point" is
 /// all it says of the top, and 0.05 m is this crate's reading. With the defaults a pixel is 1/30 m wide
 /// and 0.04 m tall, so the highest point lands in row 1 and row 0 is always empty.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DepthImageSpec {
     /// Columns (the paper's 30).
     pub width_px: usize,
