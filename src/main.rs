@@ -114,22 +114,32 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
-    /// Scores trained estimators on a training set's test identities; writes a report folder.
+    /// Scores trained estimators on a training set's test identities, or per person per sweep on a recorded
+    /// scenario (with the sequential filters); writes a report folder.
     Eval {
-        /// Dataset folder.
-        dataset: PathBuf,
+        /// Dataset folder, or a scenario recording (.mcap) of `bodyscan run`.
+        input: PathBuf,
         /// Body-angle model (`bodyscan train --estimator seed001_angle`).
         #[arg(long)]
         angle_model: Option<PathBuf>,
         /// Gender model (`bodyscan train --estimator seed001_gender`).
         #[arg(long)]
         gender_model: Option<PathBuf>,
-        /// The split to score.
+        /// The split of a dataset to score (train, val, test, or all).
         #[arg(long, default_value = "test")]
         split: String,
         /// Report folder: metrics.json, summary.md and the plots.
         #[arg(short, long)]
         output: PathBuf,
+        /// Recordings: the angle Kalman filter's process noise Q per sweep, rad² (the paper: 0.04).
+        #[arg(long, default_value_t = 0.04)]
+        angle_q: f32,
+        /// Recordings: its measurement noise R, rad² (the paper: 1).
+        #[arg(long, default_value_t = 1.0)]
+        angle_r: f32,
+        /// Recordings: the gender Bayes filter's pull back to 0.5 per sweep (the paper: 0.01).
+        #[arg(long, default_value_t = 0.01)]
+        gender_alpha: f32,
     },
     /// Training sets on disk.
     Dataset {
@@ -604,31 +614,65 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval {
-            dataset,
+            input,
             angle_model,
             gender_model,
             split,
             output,
+            angle_q,
+            angle_r,
+            gender_alpha,
         } => {
-            let m = learn::eval::eval(&learn::eval::EvalRequest {
-                dataset,
+            if !(angle_q >= 0.0 && angle_r > 0.0 && (0.0..=1.0).contains(&gender_alpha)) {
+                anyhow::bail!(
+                    "--angle-q {angle_q} --angle-r {angle_r} --gender-alpha {gender_alpha}: Q must be ≥ 0, R > 0 and \
+                     α in [0, 1]"
+                );
+            }
+            let evaluation = learn::eval::eval(&learn::eval::EvalRequest {
+                input,
                 split,
                 angle_model,
                 gender_model,
                 output: output.clone(),
+                filters: learn::eval::FilterSettings {
+                    angle_q,
+                    angle_r,
+                    gender_alpha,
+                },
             })?;
-            let mut line = format!("{}: {} identities", output.display(), m.identities);
-            if let Some(a) = &m.angle {
-                line += &format!(
-                    ", body-angle MAE {:.1}° over {} samples",
-                    a.mae_deg, a.samples
-                );
-            }
-            if let Some(g) = &m.gender {
-                line += &format!(
-                    ", gender accuracy {:.3} over {} samples",
-                    g.accuracy, g.samples
-                );
+            let mut line = output.display().to_string();
+            match evaluation {
+                learn::eval::Evaluation::Dataset(m) => {
+                    line += &format!(": {} identities", m.identities);
+                    if let Some(a) = &m.angle {
+                        line += &format!(
+                            ", body-angle MAE {:.1}° over {} samples",
+                            a.mae_deg, a.samples
+                        );
+                    }
+                    if let Some(g) = &m.gender {
+                        line += &format!(
+                            ", gender accuracy {:.3} over {} samples",
+                            g.accuracy, g.samples
+                        );
+                    }
+                }
+                learn::eval::Evaluation::Recording(m) => {
+                    line += &format!(": {} sweeps, {} people", m.sweeps, m.people);
+                    if let Some(a) = &m.angle {
+                        line += &format!(
+                            ", body-angle MAE {:.1}° instantaneous, {:.1}° sequential over {} measurements",
+                            a.instantaneous_mae_deg, a.sequential_mae_deg, a.measurements
+                        );
+                    }
+                    if let Some(g) = &m.gender {
+                        line += &format!(
+                            ", gender accuracy {:.3} instantaneous, {:.3} sequential",
+                            g.instantaneous_accuracy, g.sequential_accuracy
+                        );
+                    }
+                }
             }
             println!("{line}; report in {}", output.join("summary.md").display());
             Ok(ExitCode::SUCCESS)

@@ -135,6 +135,68 @@ fn train_then_eval_writes_models_curves_and_a_report_the_same_at_any_thread_coun
     let mae = m["angle"]["mae_deg"].as_f64().unwrap();
     assert!((0.0..=180.0).contains(&mae));
 
+    // A recorded scenario: each person tracked by instance id, measured when they return 20 points.
+    let recording = tmp.path().join("quickstart.mcap");
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/quickstart.toml");
+    ok(&bodyscan()
+        .arg("run")
+        .arg(scene)
+        .arg("-o")
+        .arg(&recording)
+        .arg("--quiet")
+        .output()
+        .unwrap());
+    let sweeps = bodyscan_export::read_people_sweeps(&recording).unwrap();
+    let sweeps = &sweeps["hdl32e"];
+    let mut expected = 0;
+    for sweep in sweeps {
+        for person in &sweep.labels.people {
+            let points = sweep.points.get(&person.id).map_or(0, |p| p.len());
+            assert_eq!(points, person.num_points as usize, "person {}", person.id);
+            expected += usize::from(points >= 20);
+        }
+    }
+    let tracked = tmp.path().join("tracked");
+    let said = ok(&bodyscan()
+        .arg("eval")
+        .arg(&recording)
+        .arg("--angle-model")
+        .arg(&angle)
+        .arg("--gender-model")
+        .arg(&gender)
+        .arg("-o")
+        .arg(&tracked)
+        .output()
+        .unwrap());
+    assert!(said.contains("sequential"), "{said}");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tracked.join("metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(m["sweeps"].as_u64().unwrap() as usize, sweeps.len());
+    assert_eq!(
+        m["angle"]["measurements"].as_u64().unwrap() as usize,
+        expected
+    );
+    for key in ["instantaneous_by_distance", "sequential_by_distance"] {
+        let n: u64 = m["angle"][key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b["count"].as_u64().unwrap())
+            .sum();
+        assert_eq!(n as usize, expected, "{key}");
+    }
+    assert!((0.0..=180.0).contains(&m["angle"]["sequential_mae_deg"].as_f64().unwrap()));
+    for f in [
+        "summary.md",
+        "angle_mae_vs_distance.png",
+        "angle_error_histogram.png",
+        "gender_accuracy_vs_distance.png",
+        "gender_confusion.png",
+    ] {
+        assert!(tracked.join(f).is_file(), "{f} missing");
+    }
+
     // A model of the other kind is refused by name.
     let e = failed(
         &bodyscan()

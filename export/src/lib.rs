@@ -43,6 +43,7 @@ pub mod labels;
 mod output;
 mod pan;
 mod recorder;
+mod recording;
 mod recover;
 mod skinned;
 
@@ -71,5 +72,6 @@ pub use recorder::{
     FrameTransformRecord, PersonGeometry, Recorder, RecorderOptions, RecordingSummary,
     PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
+pub use recording::{read_people_sweeps, PeopleSweep};
 pub use recover::{recover, Recovery};
 pub use skinned::{body_to_gltf, write_skinned_glb, SkinJoint, SkinnedMesh};

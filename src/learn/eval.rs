@@ -17,8 +17,8 @@ use crate::plot::{bar_chart, confusion_matrix, line_chart, Bar, Line, PALETTE};
 
 /// What `bodyscan eval` was asked.
 pub struct EvalRequest {
-    /// The dataset folder.
-    pub dataset: PathBuf,
+    /// A dataset folder, or a recorded scenario (`.mcap`, see [`super::recording_eval`]).
+    pub input: PathBuf,
     /// The split to score (normally `test`).
     pub split: String,
     /// The body-angle model, if any.
@@ -27,6 +27,30 @@ pub struct EvalRequest {
     pub gender_model: Option<PathBuf>,
     /// The report folder.
     pub output: PathBuf,
+    /// The sequential filters' constants (recordings only).
+    pub filters: FilterSettings,
+}
+
+/// Constants of seed 001's sequential filters (§4.3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FilterSettings {
+    /// Kalman process noise Q per sweep, rad².
+    pub angle_q: f32,
+    /// Kalman measurement noise R, rad².
+    pub angle_r: f32,
+    /// Bayes filter's pull back to 0.5 per sweep.
+    pub gender_alpha: f32,
+}
+
+impl Default for FilterSettings {
+    /// The paper's grid-searched values: Q = 0.04, R = 1, α = 0.01.
+    fn default() -> Self {
+        FilterSettings {
+            angle_q: 0.04,
+            angle_r: 1.0,
+            gender_alpha: 0.01,
+        }
+    }
 }
 
 /// One bin of a binned metric.
@@ -93,23 +117,62 @@ pub struct Metrics {
     pub gender: Option<GenderMetrics>,
 }
 
-/// Runs the models on the split and writes the report; returns the metrics.
-pub fn eval(request: &EvalRequest) -> anyhow::Result<Metrics> {
+/// What `eval` measured: on a dataset's split, or on a recording.
+pub enum Evaluation {
+    /// A dataset's split.
+    Dataset(Metrics),
+    /// A recorded scenario, with sequential estimates.
+    Recording(super::recording_eval::RecordingMetrics),
+}
+
+/// Runs the models on a dataset's split or a recording and writes the report.
+pub fn eval(request: &EvalRequest) -> anyhow::Result<Evaluation> {
     if request.angle_model.is_none() && request.gender_model.is_none() {
         bail!("nothing to evaluate: give --angle-model and/or --gender-model");
     }
     keep_freed_memory();
-    let data = load_dataset(&request.dataset)?;
+    if request.input.is_file() {
+        return super::recording_eval::eval_recording(request).map(Evaluation::Recording);
+    }
+    eval_dataset(request).map(Evaluation::Dataset)
+}
+
+/// A model of `want`'s kind that reads `spec`'s images, or why not.
+pub(super) fn load_model(
+    path: &Path,
+    want: Seed001Target,
+    spec: &bodyscan_estimators::seed001::DepthImageSpec,
+) -> anyhow::Result<Seed001Cnn> {
+    let cnn = Seed001Cnn::load(path)?;
+    if cnn.card().target != want {
+        bail!(
+            "{}: a {} model, not a {} one",
+            path.display(),
+            cnn.card().target.estimator_name(),
+            want.estimator_name()
+        );
+    }
+    if *spec != cnn.card().input {
+        bail!(
+            "{}: the model reads another depth image than the input's",
+            path.display()
+        );
+    }
+    Ok(cnn)
+}
+
+fn eval_dataset(request: &EvalRequest) -> anyhow::Result<Metrics> {
+    let data = load_dataset(&request.input)?;
     let spec = input_spec(&data)?;
     let samples: Vec<_> = data
         .samples
         .iter()
-        .filter(|s| s.label.split == request.split)
+        .filter(|s| request.split == "all" || s.label.split == request.split)
         .collect();
     if samples.is_empty() {
         bail!(
             "{}: no sample in split `{}` (the splits are train, val and test)",
-            request.dataset.display(),
+            request.input.display(),
             request.split
         );
     }
@@ -129,31 +192,13 @@ pub fn eval(request: &EvalRequest) -> anyhow::Result<Metrics> {
     std::fs::create_dir_all(&request.output)
         .with_context(|| format!("cannot make {}", request.output.display()))?;
 
-    let load = |path: &Path, want: Seed001Target| -> anyhow::Result<Seed001Cnn> {
-        let cnn = Seed001Cnn::load(path)?;
-        if cnn.card().target != want {
-            bail!(
-                "{}: a {} model, not a {} one",
-                path.display(),
-                cnn.card().target.estimator_name(),
-                want.estimator_name()
-            );
-        }
-        if spec != cnn.card().input {
-            bail!(
-                "{}: the model reads another depth image than the dataset's",
-                path.display()
-            );
-        }
-        Ok(cnn)
-    };
     let distance = |i: usize| f64::from(samples[i].label.ground_distance_m);
     let body_angle_deg = |i: usize| f64::from(samples[i].label.body_angle_rad.to_degrees());
 
     let angle = match &request.angle_model {
         None => None,
         Some(path) => {
-            let cnn = load(path, Seed001Target::BodyAngle)?;
+            let cnn = load_model(path, Seed001Target::BodyAngle, &spec)?;
             let estimates = cnn.predict(&images)?;
             let errors: Vec<f64> = estimates
                 .iter()
@@ -181,7 +226,7 @@ pub fn eval(request: &EvalRequest) -> anyhow::Result<Metrics> {
     let gender = match &request.gender_model {
         None => None,
         Some(path) => {
-            let cnn = load(path, Seed001Target::Sex)?;
+            let cnn = load_model(path, Seed001Target::Sex, &spec)?;
             let p_male = cnn.predict(&images)?;
             let mut confusion = [[0u64; 2]; 2];
             let correct: Vec<f64> = p_male
@@ -205,7 +250,7 @@ pub fn eval(request: &EvalRequest) -> anyhow::Result<Metrics> {
         }
     };
     let metrics = Metrics {
-        dataset: request.dataset.display().to_string(),
+        dataset: request.input.display().to_string(),
         spec_sha256: data.manifest.spec_sha256.clone(),
         split: request.split.clone(),
         identities: identities.len(),
@@ -216,13 +261,13 @@ pub fn eval(request: &EvalRequest) -> anyhow::Result<Metrics> {
     Ok(metrics)
 }
 
-fn mean(v: &[f64]) -> f64 {
+pub(super) fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
 }
 
 /// Mean of `value(i)` over the samples, in bins of `width` of `key(i)` (bins start at multiples of
 /// `width`); empty bins are left out.
-fn binned(
+pub(super) fn binned(
     n: usize,
     width: f64,
     key: impl Fn(usize) -> f64,
@@ -246,7 +291,7 @@ fn binned(
 }
 
 /// Share of `values` per bin of `width` over `[lo, hi)`, every bin listed.
-fn histogram(values: &[f64], lo: f64, hi: f64, width: f64) -> Vec<BinMetric> {
+pub(super) fn histogram(values: &[f64], lo: f64, hi: f64, width: f64) -> Vec<BinMetric> {
     let bins = ((hi - lo) / width).round() as usize;
     let mut counts = vec![0usize; bins];
     for &v in values {

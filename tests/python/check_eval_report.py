@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """Checks a `bodyscan eval` report folder: every file is there, the PNGs are PNGs, the binned tables
 partition the scored samples, and the estimators beat chance (body angle: MAE 90 degrees; gender: 0.5).
+A report on a recording (with sequential estimates) must also have the sequential body-angle MAE below the
+instantaneous one.
 
     python3 tests/python/check_eval_report.py REPORT_DIR --max-angle-mae 45 --min-gender-accuracy 0.56
 """
@@ -19,6 +21,9 @@ def main() -> int:
     parser.add_argument("--min-gender-accuracy", type=float, required=True)
     args = parser.parse_args()
     problems = []
+    metrics = json.loads((args.report / "metrics.json").read_text())
+    if "sweeps" in metrics:
+        return check_recording(args, metrics)
     for name in [
         "summary.md",
         "angle_mae_vs_distance.png",
@@ -32,7 +37,6 @@ def main() -> int:
             problems.append(f"{path} is missing")
         elif name.endswith(".png") and path.read_bytes()[:8] != PNG_MAGIC:
             problems.append(f"{path} is not a PNG file")
-    metrics = json.loads((args.report / "metrics.json").read_text())
     angle, gender = metrics["angle"], metrics["gender"]
     for what, bins, n in [
         ("angle MAE by distance", angle["mae_by_distance"], angle["samples"]),
@@ -52,6 +56,33 @@ def main() -> int:
         problems.append(f"body-angle MAE {angle['mae_deg']:.1f} deg is above {args.max_angle_mae}")
     if not gender["accuracy"] >= args.min_gender_accuracy:
         problems.append(f"gender accuracy {gender['accuracy']:.3f} is below {args.min_gender_accuracy}")
+    for p in problems:
+        print("FAIL:", p, file=sys.stderr)
+    return 1 if problems else 0
+
+
+def check_recording(args, metrics) -> int:
+    problems = []
+    for name in ["summary.md", "angle_mae_vs_distance.png", "angle_error_histogram.png",
+                 "gender_accuracy_vs_distance.png", "gender_confusion.png"]:
+        if not (args.report / name).is_file():
+            problems.append(f"{args.report / name} is missing")
+    angle, gender = metrics["angle"], metrics["gender"]
+    for key in ["instantaneous_by_distance", "sequential_by_distance"]:
+        if sum(b["count"] for b in angle[key]) != angle["measurements"]:
+            problems.append(f"the bins of angle {key} do not add up to its measurements")
+    inst, seq = angle["instantaneous_mae_deg"], angle["sequential_mae_deg"]
+    print(
+        f"{metrics['sweeps']} sweeps, {metrics['people']} people, {angle['measurements']} measurements: "
+        f"body-angle MAE {inst:.1f} deg instantaneous, {seq:.1f} sequential; gender accuracy "
+        f"{gender['instantaneous_accuracy']:.3f} instantaneous, {gender['sequential_accuracy']:.3f} sequential"
+    )
+    if not inst <= args.max_angle_mae:
+        problems.append(f"instantaneous body-angle MAE {inst:.1f} deg is above {args.max_angle_mae}")
+    if not seq < inst:
+        problems.append(f"the sequential body-angle MAE {seq:.1f} is not below the instantaneous {inst:.1f}")
+    if not gender["instantaneous_accuracy"] >= args.min_gender_accuracy:
+        problems.append(f"gender accuracy {gender['instantaneous_accuracy']:.3f} is below {args.min_gender_accuracy}")
     for p in problems:
         print("FAIL:", p, file=sys.stderr)
     return 1 if problems else 0
