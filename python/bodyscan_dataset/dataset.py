@@ -39,8 +39,8 @@ class Sample:
     sweep started), `instance` (1 = the sampled person, 2.. = occluding people, 0 = background), `ring`
     and `part` (body part id, 0 = none). It holds returns only and is a read-only view of the message
     bytes. `labels` is the decoded JSON label (positions and joints in m, sensor frame; angles in rad).
-    `depth_image` is the (height, width) float32 depth image in m, top row first, or None when the
-    dataset has no depth topic.
+    `depth_image` is seed 001's (height, width) float32 depth image, top row first, values in [0, 1]
+    (0 = no point, 0.5 = on the image plane), or None when the dataset has no depth topic.
     """
 
     index: int
