@@ -22,8 +22,8 @@ pub const FONT_PATHS: &[&str] = &[
 
 const SIZE: (u32, u32) = (900, 560);
 
-/// Registers the font once; the error says how to get one.
-fn font() -> anyhow::Result<()> {
+/// Registers the font once; the error says how to get one. Commands that plot call it before their work.
+pub fn check_font() -> anyhow::Result<()> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
         let candidates: Vec<String> = match std::env::var("BODYSCAN_FONT") {
@@ -111,7 +111,7 @@ type Chart<'a, 'b> =
 
 /// Draws one picture on a white page and writes it as a PNG.
 fn draw_png(path: &Path, draw: impl FnOnce(&Area) -> anyhow::Result<()>) -> anyhow::Result<()> {
-    font()?;
+    check_font()?;
     let mut buffer = vec![0u8; (SIZE.0 * SIZE.1 * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buffer, SIZE).into_drawing_area();

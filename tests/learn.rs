@@ -233,5 +233,19 @@ fn train_and_eval_refuse_bad_requests_with_the_fix() {
             .unwrap(),
     );
     assert!(e.contains("--angle-model"), "{e}");
-    assert!(!model.exists());
+    // No font for the plots: said before any work, with the fix.
+    let e = failed(
+        &bodyscan()
+            .arg("eval")
+            .arg(tmp.path())
+            .arg("--angle-model")
+            .arg(&model)
+            .arg("-o")
+            .arg(tmp.path().join("r"))
+            .env("BODYSCAN_FONT", tmp.path().join("no-such-font.ttf"))
+            .output()
+            .unwrap(),
+    );
+    assert!(e.contains("BODYSCAN_FONT") && e.contains("fonts-dejavu-core"), "{e}");
+    assert!(!model.exists() && !tmp.path().join("r").exists());
 }

@@ -130,6 +130,7 @@ pub fn eval(request: &EvalRequest) -> anyhow::Result<Evaluation> {
     if request.angle_model.is_none() && request.gender_model.is_none() {
         bail!("nothing to evaluate: give --angle-model and/or --gender-model");
     }
+    crate::plot::check_font()?;
     keep_freed_memory();
     if request.input.is_file() {
         return super::recording_eval::eval_recording(request).map(Evaluation::Recording);

@@ -74,17 +74,20 @@ pub fn load_dataset(dir: &Path) -> anyhow::Result<LoadedDataset> {
     })
 }
 
-/// The depth-image geometry of a dataset's images: the default one, checked against the images' size.
+/// The depth-image geometry of a dataset's images: the default one, checked against every image's size.
 pub fn input_spec(data: &LoadedDataset) -> anyhow::Result<DepthImageSpec> {
     let spec = DepthImageSpec::default();
-    if let Some((w, h, _)) = data.samples.first().and_then(|s| s.depth_image.as_ref()) {
-        if (*w as usize, *h as usize) != (spec.width_px, spec.height_px) {
-            bail!(
-                "{}: its depth images are {w}×{h}, seed 001's CNNs read {}×{}",
-                data.dir.display(),
-                spec.width_px,
-                spec.height_px
-            );
+    for s in &data.samples {
+        if let Some((w, h, _)) = &s.depth_image {
+            if (*w as usize, *h as usize) != (spec.width_px, spec.height_px) {
+                bail!(
+                    "{}: sample {}'s depth image is {w}×{h}, seed 001's CNNs read {}×{}",
+                    data.dir.display(),
+                    s.label.sample,
+                    spec.width_px,
+                    spec.height_px
+                );
+            }
         }
     }
     Ok(spec)
@@ -161,6 +164,8 @@ struct TrainingRecord<'a> {
 
 /// Trains one network and writes the model, its training record and its training curve.
 pub fn train(request: &TrainRequest) -> anyhow::Result<()> {
+    // The curves need a font: find out before the training, not after.
+    crate::plot::check_font()?;
     keep_freed_memory();
     let started = Instant::now();
     if let Some(parent) = request

@@ -572,7 +572,8 @@ impl Seed001Cnn {
         Ok(estimates)
     }
 
-    /// Saves the weights and the [`ModelCard`] as one safetensors file.
+    /// Saves the weights and the [`ModelCard`] as one safetensors file (written as `path.partial`, then
+    /// renamed).
     pub fn save(&self, path: &Path) -> Result<(), CnnError> {
         let file_error = |message: String| CnnError::File {
             path: path.display().to_string(),
@@ -584,7 +585,12 @@ impl Seed001Cnn {
         let metadata = HashMap::from([(MODEL_CARD_KEY.to_string(), card)]);
         let bytes = safetensors::serialize(tensors.iter().map(|(n, t)| (n, t)), Some(metadata))
             .map_err(|e| file_error(e.to_string()))?;
-        std::fs::write(path, bytes).map_err(|e| file_error(e.to_string()))
+        // Written beside and renamed into place, so a file at `path` is always a whole model.
+        let mut partial = path.as_os_str().to_owned();
+        partial.push(".partial");
+        let partial = std::path::PathBuf::from(partial);
+        std::fs::write(&partial, bytes).map_err(|e| file_error(e.to_string()))?;
+        std::fs::rename(&partial, path).map_err(|e| file_error(e.to_string()))
     }
 
     /// Loads a model [`Seed001Cnn::save`] wrote.
