@@ -246,6 +246,9 @@ fn train_and_eval_refuse_bad_requests_with_the_fix() {
             .output()
             .unwrap(),
     );
-    assert!(e.contains("BODYSCAN_FONT") && e.contains("fonts-dejavu-core"), "{e}");
+    assert!(
+        e.contains("BODYSCAN_FONT") && e.contains("fonts-dejavu-core"),
+        "{e}"
+    );
     assert!(!model.exists() && !tmp.path().join("r").exists());
 }
