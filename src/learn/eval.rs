@@ -323,30 +323,50 @@ fn table(md: &mut String, key: &str, metric: &str, bins: &[BinMetric], digits: u
     md.push('\n');
 }
 
-/// A binned metric as one line through its bins' centres.
-fn binned_chart(
+/// Binned metrics as lines through their bins' centres, one line per `(legend, bins)`, in palette order.
+pub(super) fn binned_chart(
     path: &Path,
     title: &str,
     axes: (&str, &str),
-    bins: &[BinMetric],
+    lines: &[(&str, &[BinMetric])],
     y_range: (f64, f64),
 ) -> anyhow::Result<()> {
-    line_chart(
-        path,
-        title,
-        axes,
-        &[Line {
-            name: "instantaneous (one sample)".into(),
+    let lines: Vec<Line> = lines
+        .iter()
+        .zip(PALETTE.iter().cycle())
+        .map(|(&(name, bins), &color)| Line {
+            name: name.to_string(),
             points: bins
                 .iter()
                 .map(|b| (0.5 * (b.lo + b.hi), b.value))
                 .collect(),
-            color: PALETTE[0],
+            color,
             markers: true,
-        }],
-        Some(y_range),
-    )
+        })
+        .collect();
+    line_chart(path, title, axes, &lines, Some(y_range))
 }
+
+/// A histogram of signed body-angle errors: one bar per bin, its share of the samples.
+pub(super) fn error_histogram_chart(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    bins: &[BinMetric],
+) -> anyhow::Result<()> {
+    let bars: Vec<Bar> = bins
+        .iter()
+        .map(|b| Bar {
+            lo: b.lo,
+            hi: b.hi,
+            value: b.value,
+        })
+        .collect();
+    bar_chart(path, title, ("error (degrees)", y_label), &bars, None)
+}
+
+/// Legend of the per-sample line.
+const INSTANTANEOUS: &str = "instantaneous (one sample)";
 
 fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result<()> {
     let json_path = dir.join("metrics.json");
@@ -373,25 +393,17 @@ fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result
             a.model, a.samples, a.mae_deg, a.median_abs_error_deg
         );
         table(&mut md, "distance (m)", "MAE (°)", &a.mae_by_distance, 1);
-        bar_chart(
+        error_histogram_chart(
             &dir.join("angle_error_histogram.png"),
             "Body-angle error (estimate − truth)",
-            ("error (degrees)", "share of samples"),
-            &a.error_histogram
-                .iter()
-                .map(|b| Bar {
-                    lo: b.lo,
-                    hi: b.hi,
-                    value: b.value,
-                })
-                .collect::<Vec<_>>(),
-            None,
+            "share of samples",
+            &a.error_histogram,
         )?;
         binned_chart(
             &dir.join("angle_mae_vs_distance.png"),
             "Body-angle MAE versus distance",
             ("ground distance (m, bin centre)", "MAE (degrees)"),
-            &a.mae_by_distance,
+            &[(INSTANTANEOUS, &a.mae_by_distance)],
             (0.0, 100.0),
         )?;
     }
@@ -430,14 +442,14 @@ fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result
             &dir.join("gender_accuracy_vs_distance.png"),
             "Gender accuracy versus distance",
             ("ground distance (m, bin centre)", "accuracy"),
-            &g.accuracy_by_distance,
+            &[(INSTANTANEOUS, &g.accuracy_by_distance)],
             (0.0, 1.0),
         )?;
         binned_chart(
             &dir.join("gender_accuracy_vs_body_angle.png"),
             "Gender accuracy versus body angle (0 = facing the sensor)",
             ("body angle (degrees, bin centre)", "accuracy"),
-            &g.accuracy_by_body_angle,
+            &[(INSTANTANEOUS, &g.accuracy_by_body_angle)],
             (0.0, 1.0),
         )?;
         confusion_matrix(

@@ -19,8 +19,11 @@ use bodyscan_estimators::seed001::{
 };
 use bodyscan_export::read_people_sweeps;
 
-use super::eval::{binned, histogram, load_model, mean, BinMetric, EvalRequest, FilterSettings};
-use crate::plot::{bar_chart, confusion_matrix, line_chart, Bar, Line, PALETTE};
+use super::eval::{
+    binned, binned_chart, error_histogram_chart, histogram, load_model, mean, BinMetric,
+    EvalRequest, FilterSettings,
+};
+use crate::plot::confusion_matrix;
 
 /// Fewest points of a person that make a measurement.
 pub const MIN_POINTS: usize = 20;
@@ -225,25 +228,14 @@ pub fn eval_recording(request: &EvalRequest) -> anyhow::Result<RecordingMetrics>
     Ok(metrics)
 }
 
-fn two_lines(instant: &[BinMetric], sequential: &[BinMetric]) -> [Line; 2] {
-    let centres = |bins: &[BinMetric]| {
-        bins.iter()
-            .map(|b| (0.5 * (b.lo + b.hi), b.value))
-            .collect()
-    };
+/// The legends of a recording's two lines.
+fn both<'a>(
+    instant: &'a [BinMetric],
+    sequential: &'a [BinMetric],
+) -> [(&'static str, &'a [BinMetric]); 2] {
     [
-        Line {
-            name: "instantaneous (one sweep)".into(),
-            points: centres(instant),
-            color: PALETTE[0],
-            markers: true,
-        },
-        Line {
-            name: "sequential (filtered per person)".into(),
-            points: centres(sequential),
-            color: PALETTE[1],
-            markers: true,
-        },
+        ("instantaneous (one sweep)", instant),
+        ("sequential (filtered per person)", sequential),
     ]
 }
 
@@ -286,26 +278,18 @@ fn write_report(dir: &Path, m: &RecordingMetrics) -> anyhow::Result<()> {
             &a.sequential_by_distance,
             1,
         );
-        line_chart(
+        binned_chart(
             &dir.join("angle_mae_vs_distance.png"),
             "Body-angle MAE versus distance",
             ("ground distance (m, bin centre)", "MAE (degrees)"),
-            &two_lines(&a.instantaneous_by_distance, &a.sequential_by_distance),
-            Some((0.0, 100.0)),
+            &both(&a.instantaneous_by_distance, &a.sequential_by_distance),
+            (0.0, 100.0),
         )?;
-        bar_chart(
+        error_histogram_chart(
             &dir.join("angle_error_histogram.png"),
             "Body-angle error of one sweep (estimate − truth)",
-            ("error (degrees)", "share of measurements"),
-            &a.instantaneous_error_histogram
-                .iter()
-                .map(|b| Bar {
-                    lo: b.lo,
-                    hi: b.hi,
-                    value: b.value,
-                })
-                .collect::<Vec<_>>(),
-            None,
+            "share of measurements",
+            &a.instantaneous_error_histogram,
         )?;
     }
     if let Some(g) = &m.gender {
@@ -322,12 +306,12 @@ fn write_report(dir: &Path, m: &RecordingMetrics) -> anyhow::Result<()> {
             &g.sequential_by_distance,
             3,
         );
-        line_chart(
+        binned_chart(
             &dir.join("gender_accuracy_vs_distance.png"),
             "Gender accuracy versus distance",
             ("ground distance (m, bin centre)", "accuracy"),
-            &two_lines(&g.instantaneous_by_distance, &g.sequential_by_distance),
-            Some((0.0, 1.0)),
+            &both(&g.instantaneous_by_distance, &g.sequential_by_distance),
+            (0.0, 1.0),
         )?;
         confusion_matrix(
             &dir.join("gender_confusion.png"),
