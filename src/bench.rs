@@ -363,9 +363,19 @@ pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
                 let posed = PosedPerson::from_state_reusing(0, &person, SimTime::START, state, spare.take());
                 spare = Some(std::hint::black_box(posed));
             }
+            let posing_ms = t.elapsed().as_secs_f64() * 1e3 / n as f64;
+            // The same poses skinned only: what of the posing time is the BVH refit.
+            let mut positions = Vec::new();
+            let t = Instant::now();
+            for k in 0..n {
+                let skeleton = person.body.pose_skeleton(&walking_pose(k as f32 / n as f32, 1.4, stature));
+                person.body.skin_into(&skeleton, &glam::Affine3A::IDENTITY, &mut positions);
+                std::hint::black_box(&positions);
+            }
+            let skinning_ms = t.elapsed().as_secs_f64() * 1e3 / n as f64;
             println!(
-                "{label} body ({triangles} triangles): first BVH build {bvh_ms:.2} ms; posing it and refitting its BVH, one core: {:.3} ms",
-                t.elapsed().as_secs_f64() * 1e3 / n as f64
+                "{label} body ({triangles} triangles): first BVH build {bvh_ms:.2} ms; posing it and refitting its BVH, one core: {posing_ms:.3} ms (skinning {skinning_ms:.3} ms, refit {:.3} ms)",
+                posing_ms - skinning_ms
             );
         }
         Ok(())
