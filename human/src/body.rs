@@ -113,10 +113,16 @@ impl BodyModel {
 
 /// Volume enclosed by a closed, outward-wound triangle mesh, m³.
 pub(crate) fn volume_m3(positions: &[Vec3], triangles: &[[u32; 3]]) -> f32 {
+    // Indexed one by one: inlined into the MakeHuman mass fit (a dozen volumes a body), `[u32; 3]::map`
+    // was left a call per triangle there and made the fit take twice as long.
     let sum: f64 = triangles
         .iter()
         .map(|t| {
-            let [a, b, c] = t.map(|i| positions[i as usize]);
+            let (a, b, c) = (
+                positions[t[0] as usize],
+                positions[t[1] as usize],
+                positions[t[2] as usize],
+            );
             f64::from(a.dot(b.cross(c)))
         })
         .sum();

@@ -3,7 +3,7 @@
 //!
 //! It knows nothing of sensors, worlds or time stamps (it depends on no other bodyscan crate) and fetches
 //! nothing: a MakeHuman body is read from a wheel file the caller names (`bodyscan-assets` finds or
-//! downloads it).
+//! downloads it), or from the decoded copy of it that `makehuman::MakeHumanAssets::open` keeps beside it.
 //!
 //! Body frame: metres, origin on the floor midway between the feet, +x forward (the way the person
 //! faces), +y the person's left, +z up. A [`BodyModel`] is a rest-pose skin in that frame; a [`Pose`]

@@ -3,7 +3,8 @@
 //! [`MakeHumanAssets::load`] checks a given wheel file against the pinned SHA-256 and reads what a body
 //! needs out of it once (the hm08 base mesh, every macro target, the default rig and its weights); where
 //! the file comes from (the user's cache, a pip download) is `bodyscan-assets`' business, not the
-//! model's; [`MakeHumanAssets::open`] reads the wheel of an `AssetCache`. [`MakeHumanBody`]
+//! model's; [`MakeHumanAssets::open`] reads the wheel of an `AssetCache` once and from then on a decoded
+//! copy it keeps beside it (`cache.rs`: a checksummed file read in about 30 ms). [`MakeHumanBody`]
 //! builds a [`crate::BodyModel`] from [`MacroParameters`] in a few milliseconds, and
 //! [`MakeHumanBody::fit`] finds the parameters whose body has a requested stature and mass.
 //!
@@ -11,6 +12,7 @@
 //! to the body frame (metres, +z up, facing +x, left +y, origin on the floor midway between the feet).
 
 pub(crate) mod build;
+mod cache;
 pub(crate) mod rig;
 mod targets;
 #[cfg(test)]
@@ -51,6 +53,7 @@ pub enum MakeHumanError {
 }
 
 /// Everything a MakeHuman body is made from, read once from the wheel and shared by every body.
+#[derive(PartialEq)]
 pub struct MakeHumanAssets {
     /// Every base-mesh vertex (body, helpers, joint cubes), body frame, metres, MakeHuman's origin.
     base: Vec<Vec3>,
@@ -68,13 +71,35 @@ pub struct MakeHumanAssets {
 }
 
 impl MakeHumanAssets {
-    /// The assets from the wheel in `cache`, fetching it there first if the cache has none (`on_fetch`
-    /// is told the destination before the download starts).
+    /// The assets of the wheel in `cache`: from its decoded copy ([`MakeHumanAssets::cache_file`], about
+    /// 30 ms) when that is valid, else read from the wheel (about a second; fetching it there first if the
+    /// cache has none, `on_fetch` told the destination before the download starts) and the decoded copy
+    /// written for the next run. Both ways give the same assets, bit for bit.
+    ///
+    /// A valid decoded copy is used without opening the wheel: it records the SHA-256 of the wheel it was
+    /// made from, checked when it was made. One that is damaged, of another format or bodyscan, or of
+    /// another wheel is replaced; one that cannot be written (a read-only cache) only costs the next run
+    /// the same second again.
     pub fn open(
         cache: &bodyscan_assets::AssetCache,
         on_fetch: impl FnOnce(&Path),
     ) -> Result<MakeHumanAssets, MakeHumanError> {
-        MakeHumanAssets::load(&cache.wheel(on_fetch)?)
+        let decoded = MakeHumanAssets::cache_file(cache);
+        if let Some(assets) = std::fs::read(&decoded)
+            .ok()
+            .and_then(|file| cache::decode(file).ok())
+        {
+            return Ok(assets);
+        }
+        let assets = MakeHumanAssets::load(&cache.wheel(on_fetch)?)?;
+        let _ = cache::write_atomically(&decoded, &cache::encode(&assets));
+        Ok(assets)
+    }
+
+    /// Where [`MakeHumanAssets::open`] keeps the decoded assets of `cache`'s wheel
+    /// (`makehuman-anny-0.6.2.v1.bin` beside it; safe to delete).
+    pub fn cache_file(cache: &bodyscan_assets::AssetCache) -> PathBuf {
+        cache::file_path(cache.dir())
     }
 
     /// Reads the assets out of the wheel at `path` after checking its SHA-256 against

@@ -14,6 +14,7 @@ use std::collections::BTreeMap;
 use glam::Vec3;
 use serde::Deserialize;
 
+use super::cache::{le_u32s, Reader, Rejected, Writer};
 use super::wheel::{BaseMesh, Wheel};
 use super::MakeHumanError;
 use crate::skeleton::{BodyPart, Joint};
@@ -52,7 +53,7 @@ pub struct Bone {
 }
 
 /// The MakeHuman default rig, its weights mapped onto the canonical skeleton.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Rig {
     /// Bones, parents before children.
     pub bones: Vec<Bone>,
@@ -169,7 +170,7 @@ struct WeightsFile {
 
 /// Canonical skinning of every vertex of the base mesh: up to four joints, decreasing weights summing
 /// to 1, and the part label. Independent of the body's shape.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub(crate) struct CanonicalSkin {
     pub joints: Vec<[u8; 4]>,
     pub weights: Vec<[f32; 4]>,
@@ -247,6 +248,88 @@ impl Rig {
             joint_bones[joint.index()] = *index.get(name).ok_or_else(|| {
                 wheel.error(FILE, format!("no bone `{name}` for {}", joint.name()))
             })?;
+        }
+        Ok(Rig { bones, joint_bones })
+    }
+
+    /// Appends the rig to a cache payload: a bone count, then per bone its name (a count and UTF-8
+    /// bytes), its parent (`u64::MAX` for none), its joint index (one byte) and its head and tail; then
+    /// the bone of each canonical joint. A placement is a tag byte, then a vertex (`u32`, tag 0) or a
+    /// counted list of them (tag 1).
+    pub(crate) fn encode(&self, w: &mut Writer) {
+        w.count(self.bones.len());
+        for b in &self.bones {
+            w.count(b.name.len());
+            w.bytes(b.name.as_bytes());
+            w.u64(b.parent.map_or(u64::MAX, |p| p as u64));
+            w.u8(b.joint.index() as u8);
+            for placement in [&b.head, &b.tail] {
+                match placement {
+                    Placement::Vertex(v) => {
+                        w.u8(0);
+                        w.u32s(&[*v]);
+                    }
+                    Placement::Mean(vs) => {
+                        w.u8(1);
+                        w.count(vs.len());
+                        w.u32s(vs);
+                    }
+                }
+            }
+        }
+        for &b in &self.joint_bones {
+            w.count(b);
+        }
+    }
+
+    /// The rig [`Rig::encode`] wrote, for a base mesh of `vertex_count` vertices (every index is checked
+    /// against it, and every parent comes before its child).
+    pub(crate) fn decode(r: &mut Reader, vertex_count: usize) -> Result<Rig, Rejected> {
+        let count = r.count(8 + 8 + 1 + 2 * 5)?;
+        let mut bones: Vec<Bone> = Vec::with_capacity(count);
+        let placement = |r: &mut Reader| -> Result<Placement, Rejected> {
+            let p = match r.u8()? {
+                0 => Placement::Vertex(le_u32s::<1>(r.take(4)?)[0]),
+                1 => Placement::Mean(r.array(4, |b| le_u32s::<1>(b)[0])?),
+                _ => return Err(Rejected::Payload("a placement tag")),
+            };
+            let in_range = match &p {
+                Placement::Vertex(v) => (*v as usize) < vertex_count,
+                Placement::Mean(vs) => {
+                    !vs.is_empty() && vs.iter().all(|&v| (v as usize) < vertex_count)
+                }
+            };
+            in_range
+                .then_some(p)
+                .ok_or(Rejected::Payload("a placement out of range"))
+        };
+        for i in 0..count {
+            let name = String::from_utf8(r.array(1, |b| b[0])?)
+                .map_err(|_| Rejected::Payload("a bone name"))?;
+            let parent = match r.u64()? {
+                u64::MAX => None,
+                p if p < i as u64 => Some(p as usize),
+                _ => return Err(Rejected::Payload("a bone parent")),
+            };
+            let joint = *Joint::ALL
+                .get(usize::from(r.u8()?))
+                .ok_or(Rejected::Payload("a bone joint"))?;
+            let head = placement(r)?;
+            let tail = placement(r)?;
+            bones.push(Bone {
+                name,
+                parent,
+                joint,
+                head,
+                tail,
+            });
+        }
+        let mut joint_bones = [0; Joint::COUNT];
+        for b in &mut joint_bones {
+            *b = r.count(0)?;
+            if *b >= bones.len() {
+                return Err(Rejected::Payload("a joint's bone"));
+            }
         }
         Ok(Rig { bones, joint_bones })
     }

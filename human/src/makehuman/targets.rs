@@ -6,11 +6,13 @@
 //! plus the sum of weight × offset over every target.
 
 use std::io::Read;
+use std::ops::Range;
 
 use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::cache::{Reader, Rejected, Writer};
 use super::wheel::{body_frame, Wheel};
 use super::MakeHumanError;
 
@@ -184,6 +186,40 @@ enum Factor {
 impl Factor {
     const COUNT: usize = Factor::Unused as usize + 1;
 
+    /// Every factor, indexed by `Factor as usize`.
+    const ALL: [Factor; Factor::COUNT] = {
+        use Factor::*;
+        [
+            Universal,
+            Female,
+            Male,
+            Baby,
+            Child,
+            Young,
+            Old,
+            MinMuscle,
+            AverageMuscle,
+            MaxMuscle,
+            MinWeight,
+            AverageWeight,
+            MaxWeight,
+            MinHeight,
+            MaxHeight,
+            IdealProportions,
+            UncommonProportions,
+            African,
+            Asian,
+            Caucasian,
+            MinCup,
+            AverageCup,
+            MaxCup,
+            MinFirmness,
+            AverageFirmness,
+            MaxFirmness,
+            Unused,
+        ]
+    };
+
     fn from_token(token: &str) -> Option<Factor> {
         use Factor::*;
         Some(match token {
@@ -222,18 +258,33 @@ impl Factor {
 /// decimetre, so 0.1 mm loses nothing and takes a third of the memory of `f32` triples.
 const OFFSET_UNIT_M: f32 = 1e-4;
 
-/// One target: the factors its weight is the product of, and its offsets.
+/// Bytes of one target entry: the vertex (`u16`) and its offset (three `i16`, [`OFFSET_UNIT_M`], body
+/// frame), little-endian. hm08 has 19,158 vertices, so 16 bits index them all; 8-byte entries keep the
+/// targets at 46 MB and each one a single stream for [`MacroTargets::blend_into`].
+const ENTRY_BYTES: usize = 8;
+
+/// One target: the factors its weight is the product of, and which entries are its own.
+#[derive(Clone, PartialEq)]
 struct Target {
     factors: Vec<Factor>,
-    /// Vertex indices, increasing.
-    vertices: Vec<u32>,
-    /// Offsets in [`OFFSET_UNIT_M`], body frame.
-    offsets: Vec<[i16; 3]>,
+    /// Indices of its entries in [`MacroTargets::entries`]; their vertices increase.
+    entries: Range<usize>,
 }
 
 /// Every macro target: `targets/macrodetails/**` and the breast targets `targets/breast/{gender}-*`.
 pub struct MacroTargets {
     targets: Vec<Target>,
+    /// Holds every target's entries, back to back in target order, at `entries`: either just those, or
+    /// the whole cache file they were read from (kept as it is rather than copied out).
+    storage: Vec<u8>,
+    /// Where the entries are in `storage`, bytes.
+    entries: Range<usize>,
+}
+
+impl PartialEq for MacroTargets {
+    fn eq(&self, other: &MacroTargets) -> bool {
+        self.targets == other.targets && self.entries() == other.entries()
+    }
 }
 
 impl MacroTargets {
@@ -257,12 +308,105 @@ impl MacroTargets {
             let bytes = wheel.read(&name)?;
             packed.push((name, bytes));
         }
-        let targets = packed
+        let parsed = packed
             .into_par_iter()
             .map(|(name, bytes)| parse_target(&name, &bytes).map_err(|e| (name, e)))
-            .collect::<Result<Vec<Target>, (String, String)>>()
+            .collect::<Result<Vec<_>, (String, String)>>()
             .map_err(|(name, e)| wheel.error(&name, e))?;
-        Ok(MacroTargets { targets })
+        let total: usize = parsed.iter().map(|(_, entries)| entries.len()).sum();
+        let mut storage = Vec::with_capacity(total * ENTRY_BYTES);
+        let mut targets = Vec::with_capacity(parsed.len());
+        for (factors, entries) in parsed {
+            let first = storage.len() / ENTRY_BYTES;
+            storage.extend_from_slice(entries.as_flattened());
+            targets.push(Target {
+                factors,
+                entries: first..first + entries.len(),
+            });
+        }
+        Ok(MacroTargets {
+            targets,
+            entries: 0..storage.len(),
+            storage,
+        })
+    }
+
+    /// Every target's entries, back to back.
+    fn entries(&self) -> &[u8] {
+        &self.storage[self.entries.clone()]
+    }
+
+    /// The entries of `target`.
+    fn entries_of(&self, target: &Target) -> &[u8] {
+        let r = &target.entries;
+        &self.entries()[r.start * ENTRY_BYTES..r.end * ENTRY_BYTES]
+    }
+
+    /// Appends the targets to a cache payload: a target count; per target its factor count, its
+    /// factors (a byte each) and its entry count; then the byte count of every entry and the entries
+    /// ([`ENTRY_BYTES`] each), target after target.
+    pub(crate) fn encode(&self, w: &mut Writer) {
+        w.count(self.targets.len());
+        for t in &self.targets {
+            w.count(t.factors.len());
+            for &f in &t.factors {
+                w.u8(f as u8);
+            }
+            w.count(t.entries.len());
+        }
+        w.count(self.entries().len());
+        w.bytes(self.entries());
+    }
+
+    /// The targets [`MacroTargets::encode`] wrote, whose entries are left in the payload: at
+    /// [`MacroTargets::entries`], as a byte range of the reader's bytes, for
+    /// [`MacroTargets::with_storage`] to attach them to.
+    pub(crate) fn decode(r: &mut Reader) -> Result<MacroTargets, Rejected> {
+        let count = r.count(16)?;
+        let mut targets = Vec::with_capacity(count);
+        let mut next = 0usize;
+        for _ in 0..count {
+            let factors = r
+                .array(1, |b| Factor::ALL.get(usize::from(b[0])).copied())?
+                .into_iter()
+                .collect::<Option<Vec<_>>>()
+                .ok_or(Rejected::Payload("a target factor out of range"))?;
+            let n = r.count(0)?;
+            let end = next
+                .checked_add(n)
+                .ok_or(Rejected::Payload("a target's entry count"))?;
+            targets.push(Target {
+                factors,
+                entries: next..end,
+            });
+            next = end;
+        }
+        let bytes = r.count(1)?;
+        if next.checked_mul(ENTRY_BYTES) != Some(bytes) {
+            return Err(Rejected::Payload("the entries are not the targets' own"));
+        }
+        let at = r.position();
+        r.take(bytes)?;
+        Ok(MacroTargets {
+            targets,
+            storage: Vec::new(),
+            entries: at..at + bytes,
+        })
+    }
+
+    /// These targets with their entries in `storage` (at the byte range [`MacroTargets::decode`] gave).
+    pub(crate) fn with_storage(self, storage: Vec<u8>) -> MacroTargets {
+        MacroTargets { storage, ..self }
+    }
+
+    /// These targets with their entries copied into a storage of their own.
+    pub(crate) fn copied_from(self, storage: &[u8]) -> MacroTargets {
+        let own = storage[self.entries.clone()].to_vec();
+        MacroTargets {
+            entries: 0..own.len(),
+            storage: own,
+            targets: self.targets,
+        }
     }
 
     /// Number of targets.
@@ -278,25 +422,28 @@ impl MacroTargets {
     /// The targets restricted to `vertices` (increasing), renumbered `0..vertices.len()`.
     pub(crate) fn restricted(&self, vertices: &[u32]) -> MacroTargets {
         debug_assert!(vertices.windows(2).all(|w| w[0] < w[1]));
-        let targets = self
-            .targets
-            .iter()
-            .map(|t| {
-                let mut out = Target {
-                    factors: t.factors.clone(),
-                    vertices: Vec::new(),
-                    offsets: Vec::new(),
-                };
-                for (&v, &o) in t.vertices.iter().zip(&t.offsets) {
-                    if let Ok(k) = vertices.binary_search(&v) {
-                        out.vertices.push(k as u32);
-                        out.offsets.push(o);
-                    }
+        let mut storage = Vec::new();
+        let mut targets = Vec::with_capacity(self.targets.len());
+        for t in &self.targets {
+            let first = storage.len() / ENTRY_BYTES;
+            for e in self.entries_of(t).chunks_exact(ENTRY_BYTES) {
+                let v = u32::from(u16::from_le_bytes([e[0], e[1]]));
+                if let Ok(k) = vertices.binary_search(&v) {
+                    // `k` is below `v`, so it fits in the same 16 bits.
+                    storage.extend_from_slice(&(k as u16).to_le_bytes());
+                    storage.extend_from_slice(&e[2..]);
                 }
-                out
-            })
-            .collect();
-        MacroTargets { targets }
+            }
+            targets.push(Target {
+                factors: t.factors.clone(),
+                entries: first..storage.len() / ENTRY_BYTES,
+            });
+        }
+        MacroTargets {
+            targets,
+            entries: 0..storage.len(),
+            storage,
+        }
     }
 
     /// `base` morphed by `params`, for the vertices below `vertex_limit` (the rest are copied): clears
@@ -321,11 +468,18 @@ impl MacroTargets {
                 continue;
             }
             let scale = weight * OFFSET_UNIT_M;
-            let end = target
-                .vertices
-                .partition_point(|&v| (v as usize) < vertex_limit);
-            for (&v, o) in target.vertices[..end].iter().zip(&target.offsets) {
-                if let Some(p) = out.get_mut(v as usize) {
+            let entries = self.entries_of(target);
+            let vertex = |e: &[u8]| usize::from(u16::from_le_bytes([e[0], e[1]]));
+            let end = partition_point(entries.len() / ENTRY_BYTES, |k| {
+                vertex(&entries[k * ENTRY_BYTES..]) < vertex_limit
+            });
+            for e in entries[..end * ENTRY_BYTES].chunks_exact(ENTRY_BYTES) {
+                if let Some(p) = out.get_mut(vertex(e)) {
+                    let o = [
+                        i16::from_le_bytes([e[2], e[3]]),
+                        i16::from_le_bytes([e[4], e[5]]),
+                        i16::from_le_bytes([e[6], e[7]]),
+                    ];
                     *p += Vec3::new(f32::from(o[0]), f32::from(o[1]), f32::from(o[2])) * scale;
                 }
             }
@@ -333,8 +487,23 @@ impl MacroTargets {
     }
 }
 
-/// Parses one gzipped target file `name` (its tokens give the factors).
-fn parse_target(name: &str, gz: &[u8]) -> Result<Target, String> {
+/// The first of `0..n` where `pred` is false (`pred` true before it, false after).
+fn partition_point(n: usize, pred: impl Fn(usize) -> bool) -> usize {
+    let (mut lo, mut hi) = (0, n);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if pred(mid) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// Parses one gzipped target file `name` (its tokens give the factors): its factors and its entries,
+/// sorted by vertex.
+fn parse_target(name: &str, gz: &[u8]) -> Result<(Vec<Factor>, Vec<[u8; ENTRY_BYTES]>), String> {
     let stem = name
         .rsplit('/')
         .next()
@@ -348,7 +517,7 @@ fn parse_target(name: &str, gz: &[u8]) -> Result<Target, String> {
     flate2::read::GzDecoder::new(gz)
         .read_to_string(&mut text)
         .map_err(|e| format!("cannot decompress: {e}"))?;
-    let mut entries: Vec<(u32, [i16; 3])> = Vec::new();
+    let mut entries: Vec<(u16, [i16; 3])> = Vec::new();
     for (line_no, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -357,6 +526,12 @@ fn parse_target(name: &str, gz: &[u8]) -> Result<Target, String> {
         let bad = || format!("line {}: cannot read `{line}`", line_no + 1);
         let mut words = line.split_ascii_whitespace();
         let vertex: u32 = words.next().and_then(|w| w.parse().ok()).ok_or_else(bad)?;
+        let vertex = u16::try_from(vertex).map_err(|_| {
+            format!(
+                "line {}: vertex {vertex} is beyond the 65,536 a target can name",
+                line_no + 1
+            )
+        })?;
         let mut d = [0f32; 3];
         for c in &mut d {
             *c = words.next().and_then(|w| w.parse().ok()).ok_or_else(bad)?;
@@ -368,16 +543,30 @@ fn parse_target(name: &str, gz: &[u8]) -> Result<Target, String> {
         entries.push((vertex, offset.round().to_array().map(|c| c as i16)));
     }
     entries.sort_by_key(|e| e.0);
-    Ok(Target {
-        factors,
-        vertices: entries.iter().map(|e| e.0).collect(),
-        offsets: entries.iter().map(|e| e.1).collect(),
-    })
+    let packed = entries
+        .iter()
+        .map(|(v, o)| {
+            let mut e = [0u8; ENTRY_BYTES];
+            e[..2].copy_from_slice(&v.to_le_bytes());
+            for (k, c) in o.iter().enumerate() {
+                e[2 + 2 * k..4 + 2 * k].copy_from_slice(&c.to_le_bytes());
+            }
+            e
+        })
+        .collect();
+    Ok((factors, packed))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_factor_is_listed_at_its_index() {
+        for (i, f) in Factor::ALL.into_iter().enumerate() {
+            assert_eq!(f as usize, i, "{f:?}");
+        }
+    }
 
     #[test]
     fn factors_follow_makehumans_formulas() {

@@ -240,3 +240,220 @@ fn a_corrupted_wheel_is_rejected() {
     assert!(err.to_string().contains(&path.display().to_string()));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A fresh cache folder `name` holding (a hard link to, where it can) the user's wheel: never write to it.
+fn cache_with_wheel(name: &str) -> AssetCache {
+    let _ = assets();
+    let wheel = AssetCache::from_env().unwrap().wheel_path();
+    let dir = std::env::temp_dir().join(format!("bodyscan-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let cache = AssetCache::new(&dir);
+    std::fs::hard_link(&wheel, cache.wheel_path())
+        .or_else(|_| std::fs::copy(&wheel, cache.wheel_path()).map(|_| ()))
+        .unwrap();
+    cache
+}
+
+/// Whether every `f32` of `a` has the bits of the same `f32` of `b`.
+fn same_bits(a: &[Vec3], b: &[Vec3]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(p, q)| p.to_array().map(f32::to_bits) == q.to_array().map(f32::to_bits))
+}
+
+#[test]
+fn assets_decoded_from_the_cache_file_are_the_wheels_bit_for_bit() {
+    let _ = assets();
+    let wheel = AssetCache::from_env().unwrap().wheel_path();
+    let from_wheel = MakeHumanAssets::load(&wheel).unwrap();
+    let file = cache::encode(&from_wheel);
+    let dir = std::env::temp_dir().join(format!("bodyscan-mh-exact-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = cache::file_path(&dir);
+    cache::write_atomically(&path, &file).unwrap();
+    let read = std::fs::read(&path).unwrap();
+    assert!(read == file, "the file on disk is not what was encoded");
+    let decoded = cache::decode(read).unwrap();
+
+    // Field by field, so that a failure names the field (the targets are too large to print).
+    assert!(same_bits(&decoded.base, &from_wheel.base), "base positions");
+    assert_eq!(decoded.body_vertices, from_wheel.body_vertices);
+    assert_eq!(decoded.body_triangles, from_wheel.body_triangles);
+    assert!(decoded.targets == from_wheel.targets, "macro targets");
+    assert!(
+        decoded.probe_targets == from_wheel.probe_targets,
+        "probe targets"
+    );
+    assert_eq!(decoded.probe, from_wheel.probe);
+    assert_eq!(decoded.rig, from_wheel.rig);
+    assert_eq!(decoded.skin.joints, from_wheel.skin.joints);
+    assert_eq!(decoded.skin.parts, from_wheel.skin.parts);
+    let bits = |s: &CanonicalSkin| -> Vec<[u32; 4]> {
+        s.weights.iter().map(|w| w.map(f32::to_bits)).collect()
+    };
+    assert_eq!(bits(&decoded.skin), bits(&from_wheel.skin), "skin weights");
+    assert!(decoded == from_wheel);
+    // Every f32 is encoded as its bits, so equal encodings are equal bits everywhere.
+    assert!(cache::encode(&decoded) == file, "re-encoding differs");
+    // What `open` handed the other tests (from the user's cache file after the first run).
+    assert!(
+        *assets() == from_wheel,
+        "the shared assets differ from the wheel's"
+    );
+
+    // A body made from either is the same to the bit.
+    let params = MacroParameters {
+        gender: 0.3,
+        age: 0.62,
+        weight: 0.8,
+        ..MacroParameters::default()
+    };
+    let a = MakeHumanBody::build_scaled(&from_wheel, &params, 1.03);
+    let b = MakeHumanBody::build_scaled(&decoded, &params, 1.03);
+    assert!(same_bits(&a.positions, &b.positions) && same_bits(&a.normals, &b.normals));
+    assert_eq!(a, b);
+    let fit = |assets| MakeHumanBody::fit(assets, &params, Sex::Male, 44.0, 1.81, Some(83.0));
+    let (fa, fb) = (fit(&from_wheel).unwrap(), fit(&decoded).unwrap());
+    assert_eq!(
+        (fa.params, fa.scale.to_bits()),
+        (fb.params, fb.scale.to_bits())
+    );
+    assert!(same_bits(&fa.body.positions, &fb.body.positions));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Writes the user's cache file damaged by `damage` into a fresh cache folder, checks that it is
+/// rejected for `reason`, and that `open` replaces it with a good one.
+fn rejected_and_rebuilt(name: &str, damage: impl FnOnce(&mut Vec<u8>), reason: cache::Rejected) {
+    let cache = cache_with_wheel(name);
+    let path = MakeHumanAssets::cache_file(&cache);
+    let good = cache::encode(assets());
+    let mut bad = good.clone();
+    damage(&mut bad);
+    assert_eq!(cache::decode(bad.clone()).err(), Some(reason));
+    std::fs::write(&path, &bad).unwrap();
+    let opened = MakeHumanAssets::open(&cache, |_| panic!("the wheel is there")).unwrap();
+    assert!(opened == *assets());
+    let rebuilt = std::fs::read(&path).unwrap();
+    assert!(
+        rebuilt == good,
+        "the damaged file was not replaced by a good one"
+    );
+    std::fs::remove_dir_all(cache.dir()).unwrap();
+}
+
+#[test]
+fn a_truncated_cache_file_is_rejected_and_rebuilt() {
+    rejected_and_rebuilt(
+        "mh-truncated",
+        |file| file.truncate(file.len() - 1000),
+        cache::Rejected::Length,
+    );
+}
+
+#[test]
+fn a_cache_file_with_a_flipped_byte_is_rejected_and_rebuilt() {
+    rejected_and_rebuilt(
+        "mh-flipped",
+        |file| {
+            let middle = file.len() / 2;
+            file[middle] ^= 0x10;
+        },
+        cache::Rejected::Checksum,
+    );
+}
+
+#[test]
+fn a_cache_file_of_another_version_is_rejected_and_rebuilt() {
+    rejected_and_rebuilt(
+        "mh-version",
+        |file| file[16..20].copy_from_slice(&(cache::FORMAT_VERSION + 1).to_le_bytes()),
+        cache::Rejected::Version(cache::FORMAT_VERSION + 1),
+    );
+}
+
+#[test]
+fn a_damaged_cache_file_is_an_error_never_a_panic() {
+    use cache::Rejected;
+    let good = cache::encode(assets());
+    let reject = |f: &dyn Fn(&mut Vec<u8>)| {
+        let mut file = good.clone();
+        f(&mut file);
+        cache::decode(file).err()
+    };
+    assert_eq!(reject(&|f| f.truncate(40)), Some(Rejected::NotACacheFile));
+    assert_eq!(reject(&|f| f[3] ^= 1), Some(Rejected::NotACacheFile));
+    assert_eq!(reject(&|f| f[22] ^= 1), Some(Rejected::Fingerprint));
+    assert_eq!(reject(&|f| f[40] ^= 1), Some(Rejected::Wheel));
+    assert_eq!(reject(&|f| f.push(0)), Some(Rejected::Length));
+    assert_eq!(
+        reject(&|f| f[cache::HEADER_LEN] ^= 1),
+        Some(Rejected::Checksum)
+    );
+    let last = good.len() - 1;
+    assert_eq!(reject(&|f| f[last] ^= 1), Some(Rejected::Checksum));
+    // A payload cut or damaged behind a matching checksum (a writer's bug, not a disk's) still never
+    // panics the reader, and almost always fails to parse.
+    let resealed = |payload: &[u8]| {
+        let mut file = good[..cache::HEADER_LEN].to_vec();
+        file[60..68].copy_from_slice(&(payload.len() as u64).to_le_bytes());
+        file[68..76].copy_from_slice(&cache::checksum(payload).to_le_bytes());
+        file.extend_from_slice(payload);
+        cache::decode(file)
+    };
+    let payload = &good[cache::HEADER_LEN..];
+    assert!(resealed(payload).is_ok());
+    for cut in [
+        0,
+        7,
+        8,
+        100,
+        payload.len() / 3,
+        payload.len() / 2,
+        payload.len() - 1,
+    ] {
+        assert!(
+            matches!(resealed(&payload[..cut]), Err(Rejected::Payload(_))),
+            "cut at {cut}"
+        );
+    }
+    // Counts and tags at the start of the payload set to all ones.
+    for at in [0, 5, 7, 12 * assets().base.len() + 8 + 7] {
+        let mut p = payload.to_vec();
+        p[at] = 0xff;
+        assert!(resealed(&p).is_err(), "byte {at}");
+    }
+}
+
+#[test]
+fn a_valid_cache_file_is_used_without_the_wheel() {
+    let dir = std::env::temp_dir().join(format!("bodyscan-mh-nowheel-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let cache = AssetCache::new(&dir);
+    cache::write_atomically(
+        &MakeHumanAssets::cache_file(&cache),
+        &cache::encode(assets()),
+    )
+    .unwrap();
+    assert!(!cache.has_wheel());
+    let opened = MakeHumanAssets::open(&cache, |_| panic!("the wheel was asked for")).unwrap();
+    assert!(opened == *assets());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_cache_file_that_cannot_be_written_still_gives_the_assets() {
+    let cache = cache_with_wheel("mh-unwritable");
+    // A folder where the file belongs: it can be neither read nor replaced (whoever runs the test).
+    std::fs::create_dir(MakeHumanAssets::cache_file(&cache)).unwrap();
+    let opened = MakeHumanAssets::open(&cache, |_| panic!("the wheel is there")).unwrap();
+    assert!(opened == *assets());
+    let names: Vec<_> = std::fs::read_dir(cache.dir())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 2, "a partial file was left behind: {names:?}");
+    std::fs::remove_dir_all(cache.dir()).unwrap();
+}
