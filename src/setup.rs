@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use glam::{Affine3A, Quat, Vec2, Vec3};
+use rayon::prelude::*;
 use rand::Rng;
 use rand_distr::StandardNormal;
 
@@ -193,9 +194,20 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
     if problems.count() > 0 {
         return Err(problems.0);
     }
+    // Bodies and their trees are built in parallel (a MakeHuman person takes ~20 ms, most of a run's
+    // start-up), once the MakeHuman assets are loaded: loading them is one job, not one per person.
+    let needs_makehuman = plans
+        .iter()
+        .any(|p| matches!(p.body, BodyPlan::Build(BodySource::Makehuman)));
+    let parallel = !needs_makehuman || bodies.makehuman().is_ok();
+    let built: Vec<Result<Person, Problem>> = if parallel {
+        plans.into_par_iter().map(|plan| plan.build(bodies)).collect()
+    } else {
+        plans.into_iter().map(|plan| plan.build(bodies)).collect()
+    };
     let mut people = Vec::new();
-    for plan in plans {
-        match plan.build(bodies) {
+    for person in built {
+        match person {
             Ok(person) => people.push(person),
             Err(problem) => problems.0.push(problem),
         }
