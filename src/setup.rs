@@ -10,9 +10,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use glam::{Affine3A, Quat, Vec2, Vec3};
-use rayon::prelude::*;
 use rand::Rng;
 use rand_distr::StandardNormal;
+use rayon::prelude::*;
 
 use bodyscan_human::{
     Arms, Exercise, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle, ScheduleStep, Sex,
@@ -201,7 +201,10 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         .any(|p| matches!(p.body, BodyPlan::Build(BodySource::Makehuman)));
     let parallel = !needs_makehuman || bodies.makehuman().is_ok();
     let built: Vec<Result<Person, Problem>> = if parallel {
-        plans.into_par_iter().map(|plan| plan.build(bodies)).collect()
+        plans
+            .into_par_iter()
+            .map(|plan| plan.build(bodies))
+            .collect()
     } else {
         plans.into_iter().map(|plan| plan.build(bodies)).collect()
     };

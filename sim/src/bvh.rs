@@ -13,7 +13,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 use obvhs::{
     aabb::Aabb as ObAabb,
     cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
@@ -315,23 +315,78 @@ fn quantise_children(
     let rcp_e = Vec3A::from_array(e.map(|e| f32::from_bits((254 - e) << 23)));
     node.p = p.into();
     node.e = e.map(|e| e as u8);
+    // The children's bounds in the node's grid, axis by axis, so that the rounding runs over four lanes
+    // at once (lane by lane it was half a refit's time).
+    let mut lo = [[0.0f32; 8]; 3];
+    let mut hi = [[0.0f32; 8]; 3];
     for (slot, child) in children.iter().enumerate() {
+        let a = ((child.min - p) * rcp_e).to_array();
+        let b = ((child.max - p) * rcp_e).to_array();
+        for axis in 0..3 {
+            lo[axis][slot] = a[axis];
+            hi[axis][slot] = b[axis];
+        }
+    }
+    let grid = |v: &[f32; 8], up: bool| -> [u8; 8] {
+        let half = |k: usize| Vec4::from_slice(&v[k..k + 4]);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: SSE2 is part of every x86-64 processor (the baseline the target assumes).
+        unsafe {
+            grid_steps([half(0), half(4)], up)
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        grid_steps([half(0), half(4)], up)
+    };
+    let q_lo = lo.each_ref().map(|v| grid(v, false));
+    let q_hi = hi.each_ref().map(|v| grid(v, true));
+    for slot in 0..8 {
         if node.child_meta[slot] == 0 {
             continue;
         }
-        let lo = ((child.min - p) * rcp_e)
-            .floor()
-            .clamp(Vec3A::ZERO, Vec3A::splat(STEPS));
-        let hi = ((child.max - p) * rcp_e)
-            .ceil()
-            .clamp(Vec3A::ZERO, Vec3A::splat(STEPS));
-        node.child_min_x[slot] = lo.x as u8;
-        node.child_min_y[slot] = lo.y as u8;
-        node.child_min_z[slot] = lo.z as u8;
-        node.child_max_x[slot] = hi.x as u8;
-        node.child_max_y[slot] = hi.y as u8;
-        node.child_max_z[slot] = hi.z as u8;
+        node.child_min_x[slot] = q_lo[0][slot];
+        node.child_min_y[slot] = q_lo[1][slot];
+        node.child_min_z[slot] = q_lo[2][slot];
+        node.child_max_x[slot] = q_hi[0][slot];
+        node.child_max_y[slot] = q_hi[1][slot];
+        node.child_max_z[slot] = q_hi[2][slot];
     }
+}
+
+/// Eight positions on a node's 8-bit grid rounded down (`up` false) or up, clamped to [0, 255]: what
+/// `floor` (or `ceil`) then `clamp` gives. Clamping first gives the same (the bounds are whole numbers),
+/// and on [0, 255] truncation is the floor and the truncation plus one where it fell short the ceiling.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse2")]
+#[inline]
+fn grid_steps(v: [Vec4; 2], up: bool) -> [u8; 8] {
+    use std::arch::x86_64::*;
+    let steps = |v: Vec4| {
+        let v: __m128 = v.clamp(Vec4::ZERO, Vec4::splat(255.0)).into();
+        let t = _mm_cvttps_epi32(v);
+        if up {
+            // All ones (−1) in the lanes the truncation fell short in.
+            let short = _mm_castps_si128(_mm_cmplt_ps(_mm_cvtepi32_ps(t), v));
+            _mm_sub_epi32(t, short)
+        } else {
+            t
+        }
+    };
+    let words = _mm_packs_epi32(steps(v[0]), steps(v[1]));
+    (_mm_cvtsi128_si64(_mm_packus_epi16(words, words)) as u64).to_le_bytes()
+}
+
+/// [`grid_steps`] lane by lane, where there is no SSE2.
+#[cfg(not(target_arch = "x86_64"))]
+fn grid_steps(v: [Vec4; 2], up: bool) -> [u8; 8] {
+    let lanes = [v[0].to_array(), v[1].to_array()].concat();
+    std::array::from_fn(|k| {
+        let x = if up {
+            lanes[k].ceil()
+        } else {
+            lanes[k].floor()
+        };
+        x.clamp(0.0, 255.0) as u8
+    })
 }
 
 /// A [`RefitBvh`] fitted to one shape of its mesh.
@@ -505,6 +560,43 @@ mod tests {
             }
         }
         assert_eq!(misses, 0);
+    }
+
+    #[test]
+    fn grid_rounding_is_floor_and_ceil_clamped_to_a_byte() {
+        let values = [
+            -3.5f32,
+            -0.0,
+            0.0,
+            0.25,
+            1.0,
+            1.000_001,
+            127.5,
+            254.0,
+            254.9,
+            255.0,
+            255.5,
+            1e9,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            7.0 - f32::EPSILON * 4.0,
+            3.999_999_8,
+        ];
+        for chunk in values.chunks(8) {
+            let mut v = [0.0f32; 8];
+            v[..chunk.len()].copy_from_slice(chunk);
+            let halves = [Vec4::from_slice(&v[..4]), Vec4::from_slice(&v[4..])];
+            for up in [false, true] {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: SSE2 is part of every x86-64 processor.
+                let got = unsafe { grid_steps(halves, up) };
+                #[cfg(not(target_arch = "x86_64"))]
+                let got = grid_steps(halves, up);
+                let want =
+                    v.map(|x| (if up { x.ceil() } else { x.floor() }).clamp(0.0, 255.0) as u8);
+                assert_eq!(got, want, "{v:?}, up = {up}");
+            }
+        }
     }
 
     #[test]
