@@ -47,6 +47,10 @@ enum Command {
         /// Also writes every triangle of the world, people posed at T seconds, to a binary glTF file.
         #[arg(long, num_args = 2, value_names = ["T", "OUT.glb"])]
         dump_world: Vec<String>,
+        /// Message schemas of the recording, as the scenario key output.profile (which this overrides):
+        /// foxglove (the default) or ros2, a ROS 2 bag (README: ROS 2 output).
+        #[arg(long, value_parser = bodyscan_export::Profile::NAMES)]
+        profile: Option<String>,
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
@@ -382,6 +386,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             seed,
             set,
             dump_world,
+            profile,
             quiet,
             cache_dir,
         } => {
@@ -389,9 +394,12 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             let stop = signals::Stop::install()?;
             // A path that cannot be written is an error now, not after the set-up.
             bodyscan_export::resolve_output(&output)?;
+            // `--profile` is `--set output.profile=…` given last, so it wins over the file and `--set`.
             let overrides = set
                 .iter()
-                .map(|s| scenario::Override::parse(s))
+                .cloned()
+                .chain(profile.map(|p| format!("output.profile={p}")))
+                .map(|s| scenario::Override::parse(&s))
                 .collect::<Result<Vec<_>, _>>()
                 .map_err(anyhow::Error::msg)?;
             let dump_world = match dump_world.as_slice() {

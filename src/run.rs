@@ -68,7 +68,11 @@ pub fn run(
     stop: &AtomicBool,
     progress: bool,
 ) -> anyhow::Result<RunReport> {
-    let mut recorder = Recorder::create(output, &RecorderOptions::default())?;
+    let options = RecorderOptions {
+        profile: setup.profile,
+        ..RecorderOptions::default()
+    };
+    let mut recorder = Recorder::create(output, &options)?;
     let mut meta = BTreeMap::new();
     meta.insert(
         "scenario_file".to_string(),

@@ -10,9 +10,9 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use glam::{Affine3A, Quat, Vec2, Vec3};
-use rayon::prelude::*;
 use rand::Rng;
 use rand_distr::StandardNormal;
+use rayon::prelude::*;
 
 use bodyscan_human::{
     Arms, Exercise, Looks, Phenotype, PostureKind, PostureSchedule, PostureStyle, ScheduleStep, Sex,
@@ -74,6 +74,8 @@ pub struct ImuSetup {
     pub name: String,
     /// The IMU.
     pub imu: SegmentImu,
+    /// Its per-sample noise as the ros2 profile's `sensor_msgs/Imu` states it (zeros without noise).
+    pub covariance: bodyscan_export::ImuCovariance,
 }
 
 /// Everything a run needs.
@@ -98,6 +100,8 @@ pub struct Setup {
     pub max_pose_error_nanos: SimDuration,
     /// Write `/scene`.
     pub scene: bool,
+    /// Message schemas of the recording.
+    pub profile: bodyscan_export::Profile,
 }
 
 /// ANSUR II (2012) means and standard deviations: stature (m) and BMI (kg/m²); see shared facts.
@@ -127,7 +131,10 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
     let mut r = Resolver {
         loaded,
         problems: Problems::default(),
-        names: Names::new(),
+        names: match s.output.profile {
+            bodyscan_export::Profile::Foxglove => Names::new(),
+            bodyscan_export::Profile::Ros2 => Names::for_ros2(),
+        },
     };
     r.problems
         .range(root("duration_s"), s.duration_s, 0.001, 86_400.0, " s");
@@ -201,7 +208,10 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         .any(|p| matches!(p.body, BodyPlan::Build(BodySource::Makehuman)));
     let parallel = !needs_makehuman || bodies.makehuman().is_ok();
     let built: Vec<Result<Person, Problem>> = if parallel {
-        plans.into_par_iter().map(|plan| plan.build(bodies)).collect()
+        plans
+            .into_par_iter()
+            .map(|plan| plan.build(bodies))
+            .collect()
     } else {
         plans.into_iter().map(|plan| plan.build(bodies)).collect()
     };
@@ -226,6 +236,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         seed: s.seed,
         max_pose_error_nanos,
         scene: s.output.scene,
+        profile: s.output.profile,
     })
 }
 

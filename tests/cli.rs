@@ -1702,3 +1702,75 @@ fn without_pip_the_asset_error_says_where_to_put_the_wheel() {
         );
     }
 }
+
+#[test]
+fn the_ros2_profile_is_chosen_by_key_or_flag_and_a_wrong_one_is_a_located_error() {
+    rejects(
+        &format!("{SMALL}\n[output]\nprofile = \"ros3\"\n"),
+        &[],
+        &[
+            "bad.toml:",
+            "output.profile",
+            "ros3",
+            "`foxglove` or `ros2`",
+        ],
+    );
+    rejects(
+        SMALL,
+        &["--profile", "ros1"],
+        &["--profile", "foxglove, ros2"],
+    );
+    // A name that is a fine Foxglove topic but no ROS 2 name: located before anything is written.
+    rejects(
+        &SMALL.replace("name = \"front\"", "name = \"front-lidar\""),
+        &["--profile", "ros2"],
+        &["bad.toml:", "sensors[0].name", "not a ROS 2 name"],
+    );
+
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "small.toml", SMALL);
+    let by_flag = dir.path().join("flag.mcap");
+    let by_key = dir.path().join("key.mcap");
+    let o = run_scenario(&scenario, &by_flag, &["--profile", "ros2"], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run_scenario(&scenario, &by_key, &["--set", "output.profile=ros2"], None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read(&by_flag).unwrap(),
+        std::fs::read(&by_key).unwrap()
+    );
+    let counts = topic_counts(&by_flag);
+    for topic in [
+        "/tf",
+        "/tf_static",
+        "/sensors/front/points",
+        "/labels/people",
+        "/sensors/imu_pelvis/imu",
+        "/sensors/imu_pelvis/imu_labels",
+    ] {
+        assert!(counts.contains_key(topic), "{topic} missing: {counts:?}");
+    }
+    assert_eq!(counts["/tf_static"], 1, "the one mount is published once");
+    assert!(!counts.contains_key("/scene"));
+    let bytes = std::fs::read(&by_flag).unwrap();
+    let summary = mcap::read::Summary::read(&bytes).unwrap().unwrap();
+    let types: std::collections::BTreeMap<&str, &str> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let schema = c.schema.as_ref().unwrap();
+            assert_eq!(
+                (c.message_encoding.as_str(), schema.encoding.as_str()),
+                ("cdr", "ros2msg")
+            );
+            (c.topic.as_str(), schema.name.as_str())
+        })
+        .collect();
+    assert_eq!(
+        types["/sensors/front/points"],
+        "sensor_msgs/msg/PointCloud2"
+    );
+    assert_eq!(types["/tf_static"], "tf2_msgs/msg/TFMessage");
+    assert_eq!(types["/sensors/imu_pelvis/imu"], "sensor_msgs/msg/Imu");
+    assert_eq!(types["/labels/people"], "std_msgs/msg/String");
+}

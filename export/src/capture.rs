@@ -2,7 +2,7 @@
 //!
 //! | capture | records |
 //! |---|---|
-//! | LiDAR sweep | `/tf` (`world → platform → <sensor>`), `/sensors/<sensor>/points`, a planar scanner's `/sensors/<sensor>/scan`, `/labels/people`, and `/scene` on the scene sensor's sweeps |
+//! | LiDAR sweep | `/tf` (`world → platform → <sensor>`; in the ros2 profile the mount on `/tf_static`), `/sensors/<sensor>/points`, a planar scanner's `/sensors/<sensor>/scan`, `/labels/people`, and `/scene` on the scene sensor's sweeps |
 //! | pan scan | `/tf` (… `→ <pan> → <pan>_scanner` at the scan's middle pan), `/sensors/<pan>/points`, `/sensors/<pan>/scan`, `/sensors/<pan>/scan_labels` |
 //! | swing | `/sensors/<pan>/swing` |
 //! | camera frame | `/tf` (… `→ <cam> → <cam>_optical`), calibration, the chosen image streams, annotations and labels; its COCO entry and, if asked, image files |
@@ -28,9 +28,10 @@ use bodyscan_sim::world::World;
 use crate::camera::{CameraLabels, CameraStream, CocoDataset};
 use crate::pan::PanCloud;
 use crate::recorder::{
-    CameraCalibrationRecord, CameraImage, FrameTransformRecord, PersonGeometry, Recorder,
-    RecordingSummary, WORLD_FRAME,
+    CameraCalibrationRecord, CameraImage, FrameTransformRecord, LaserScanRecord, PersonGeometry,
+    Recorder, RecordingSummary, WORLD_FRAME,
 };
+use crate::ros2::Profile;
 use crate::{image, ExportError, ImuMessage, PeopleLabels, ScanLineLabels, ScanLinePerson};
 
 /// Frame of the platform that carries the sensors.
@@ -45,6 +46,11 @@ pub struct CaptureOptions {
     pub camera_streams: BTreeMap<String, Vec<CameraStream>>,
     /// Also write each camera frame as PNG / EXR files in `OUT_frames/<camera>/`.
     pub camera_files: bool,
+    /// Minimum and maximum range of each planar scanner and pan scanner, metres, by sensor name (the ros2
+    /// profile's `LaserScan` states them; absent = 0 and +∞).
+    pub scan_range_limits_m: BTreeMap<String, (f32, f32)>,
+    /// Each IMU's per-sample noise, by IMU name (the ros2 profile's `Imu` states it; absent = unknown).
+    pub imu_covariances: BTreeMap<String, crate::ImuCovariance>,
 }
 
 /// Writes the captures of one run to its MCAP file (and a camera run's COCO dataset and image files).
@@ -107,7 +113,13 @@ impl<'w> CaptureWriter<'w> {
             Capture::PanScan(c) => self.write_pan_scan(c),
             Capture::Swing(c) => self.write_swing(c),
             Capture::Frame(c) => self.write_frame(c),
-            Capture::Imu(c) => self.recorder.log_imu(&ImuMessage::new(c)),
+            Capture::Imu(c) => self.recorder.log_imu_with_covariance(
+                &ImuMessage::new(c),
+                self.options
+                    .imu_covariances
+                    .get(c.sensor)
+                    .unwrap_or(&crate::ImuCovariance::default()),
+            ),
         }
     }
 
@@ -123,8 +135,13 @@ impl<'w> CaptureWriter<'w> {
         let sweep = &c.sweep;
         let t = sweep.t_start;
         log_mount(&mut self.recorder, c.track, c.sensor, t, None)?;
-        self.recorder
-            .log_point_cloud(c.sensor, c.sensor, t.as_nanos(), &sweep.points)?;
+        self.recorder.log_organised_cloud(
+            c.sensor,
+            c.sensor,
+            t.as_nanos(),
+            sweep.rings,
+            &sweep.points,
+        )?;
         if sweep.rings == 1 {
             // A planar scanner: its scan line too, as Foxglove and ROS tools expect one.
             let ranges: Vec<f32> = sweep.points.iter().map(|p| p.range_m).collect();
@@ -133,9 +150,14 @@ impl<'w> CaptureWriter<'w> {
                 c.sensor,
                 c.sensor,
                 t.as_nanos(),
-                sweep.angle_span_rad,
-                &ranges,
-                &intensities,
+                &LaserScanRecord {
+                    angle_span_rad: sweep.angle_span_rad,
+                    ranges_m: &ranges,
+                    intensities: &intensities,
+                    time_increment_s: time_increment(sweep.points.iter().map(|p| p.time_s)),
+                    scan_time_s: (sweep.t_end - sweep.t_start).as_secs_f64() as f32,
+                    range_limits_m: self.range_limits(c.sensor),
+                },
             )?;
         }
         self.recorder
@@ -180,6 +202,15 @@ impl<'w> CaptureWriter<'w> {
         self.recorder.log_scene(t.as_nanos(), &geometry)
     }
 
+    /// A scanner's range limits for `LaserScan`, metres.
+    fn range_limits(&self, sensor: &str) -> (f32, f32) {
+        self.options
+            .scan_range_limits_m
+            .get(sensor)
+            .copied()
+            .unwrap_or((0.0, f32::INFINITY))
+    }
+
     fn write_pan_scan(&mut self, c: &PanCapture) -> Result<(), ExportError> {
         let (scan, device, name) = (&c.scan, c.device, c.sensor);
         let t = scan.t_start;
@@ -190,10 +221,11 @@ impl<'w> CaptureWriter<'w> {
             c.track,
             name,
             t,
-            Some((
-                &scanner_frame,
-                Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
-            )),
+            Some(Turned {
+                frame: &scanner_frame,
+                rotation: Quat::from_rotation_z(middle_pan) * PanScanner::head_from_scanner(),
+                fixed: false,
+            }),
         )?;
         self.recorder
             .log_pan_points(name, PanCloud::Scan, name, t.as_nanos(), &scan.points)?;
@@ -205,12 +237,17 @@ impl<'w> CaptureWriter<'w> {
             name,
             &scanner_frame,
             t.as_nanos(),
-            (
-                device.step_angle_rad(0),
-                device.step_angle_rad(device.steps() - 1),
-            ),
-            &ranges,
-            &intensities,
+            &LaserScanRecord {
+                angle_span_rad: (
+                    device.step_angle_rad(0),
+                    device.step_angle_rad(device.steps() - 1),
+                ),
+                ranges_m: &ranges,
+                intensities: &intensities,
+                time_increment_s: time_increment(scan.points.iter().map(|p| p.time_s)),
+                scan_time_s: (scan.t_end - scan.t_start).as_secs_f64() as f32,
+                range_limits_m: self.range_limits(name),
+            },
         )?;
         self.recorder.log_scan_labels(
             t.as_nanos(),
@@ -257,7 +294,11 @@ impl<'w> CaptureWriter<'w> {
             c.track,
             name,
             t,
-            Some((&optical, body_from_optical())),
+            Some(Turned {
+                frame: &optical,
+                rotation: body_from_optical(),
+                fixed: true,
+            }),
         )?;
         let k = camera.intrinsics();
         self.recorder.log_camera_calibration(
@@ -341,15 +382,24 @@ impl<'w> CaptureWriter<'w> {
     }
 }
 
-/// `world → platform → <sensor>` at `t` on `/tf`, and below the sensor, if given, a frame `(child,
-/// sensor_from_child)` that shares its origin and is only turned (a pan scanner's scanner frame, a camera's
-/// optical frame).
+/// A frame below a sensor's that shares its origin and is only turned: a pan scanner's scanner frame (which
+/// turns with the pan), a camera's optical frame (fixed).
+struct Turned<'a> {
+    frame: &'a str,
+    /// `sensor_from_frame`.
+    rotation: Quat,
+    /// Whether it never changes (a static transform in the ros2 profile).
+    fixed: bool,
+}
+
+/// `world → platform → <sensor>` at `t` on `/tf`, and below the sensor the `turned` frame if given. In the
+/// ros2 profile what never changes (the mount, a fixed turned frame) goes to `/tf_static` instead, once.
 fn log_mount(
     recorder: &mut Recorder,
     track: &SensorTrack,
     sensor: &str,
     t: SimTime,
-    turned: Option<(&str, Quat)>,
+    turned: Option<Turned>,
 ) -> Result<(), ExportError> {
     let (_, q_wp, p_wp) = track
         .platform
@@ -373,13 +423,38 @@ fn log_mount(
             rotation: q_ps,
         },
     ];
-    transforms.extend(turned.map(|(child, rotation)| FrameTransformRecord {
-        parent: sensor,
-        child,
-        translation: Vec3::ZERO,
-        rotation,
-    }));
+    let turned = turned.map(|f| {
+        let record = FrameTransformRecord {
+            parent: sensor,
+            child: f.frame,
+            translation: Vec3::ZERO,
+            rotation: f.rotation,
+        };
+        (record, f.fixed)
+    });
+    if recorder.profile() == Profile::Foxglove {
+        transforms.extend(turned.map(|(record, _)| record));
+        return recorder.log_transforms(t.as_nanos(), &transforms);
+    }
+    // The platform moves, its mount does not: `platform → sensor` (and a fixed turned frame) are static.
+    let mut fixed = transforms.split_off(1);
+    match turned {
+        Some((record, true)) => fixed.push(record),
+        Some((record, false)) => transforms.push(record),
+        None => {}
+    }
+    recorder.log_static_transforms(t.as_nanos(), &fixed)?;
     recorder.log_transforms(t.as_nanos(), &transforms)
+}
+
+/// Seconds from one measurement of a scan line to the next, from the measurements' times (seconds since the
+/// scan's start); 0 for a single measurement.
+fn time_increment(times: impl ExactSizeIterator<Item = f32> + Clone) -> f32 {
+    let n = times.len();
+    match (times.clone().next(), times.last()) {
+        (Some(first), Some(last)) if n > 1 => (last - first) / (n - 1) as f32,
+        _ => 0.0,
+    }
 }
 
 /// A box around a person's joints in the body's heading (10 cm of flesh around the joint centres), floor to

@@ -189,6 +189,7 @@ impl ShardWriter {
             SAMPLE_POINTS_TOPIC,
             SAMPLE_FRAME,
             t,
+            1,
             (POINT_STRIDE_BYTES, packed_fields()),
             pack_points(sample.points),
             &[],

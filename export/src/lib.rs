@@ -12,6 +12,8 @@
 //!   layout of [`PAN_POINT_FIELDS`], `/sensors/<name>/scan` (`foxglove.LaserScan`) and
 //!   `/sensors/<name>/scan_labels` ([`ScanLineLabels`]).
 //! - [`inspect`] lists what an MCAP file holds, from its summary.
+//! - [`ros2`]: the `ros2` profile ([`RecorderOptions::profile`]): the same records as ROS 2 messages
+//!   (CDR, `ros2msg` schemas), a bag `ros2 bag play` replays; `/tf_static` for the mounts.
 //! - Cameras: `/sensors/<camera>/image`, `depth`, `instance`, `part` (`foxglove.RawImage`),
 //!   `calibration` (`foxglove.CameraCalibration`), `annotations` (`foxglove.ImageAnnotations`) and
 //!   `labels` ([`CameraLabels`] as JSON); [`CocoDataset`] and [`image`] write the same as COCO JSON,
@@ -45,6 +47,7 @@ mod pan;
 mod recorder;
 mod recording;
 mod recover;
+pub mod ros2;
 mod skinned;
 
 pub use camera::{
@@ -69,9 +72,10 @@ pub use pan::{
 };
 pub use recorder::{
     camera_topic, points_topic, CameraCalibrationRecord, CameraImage, ChunkCompression,
-    FrameTransformRecord, PersonGeometry, Recorder, RecorderOptions, RecordingSummary,
-    PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
+    FrameTransformRecord, LaserScanRecord, PersonGeometry, Recorder, RecorderOptions,
+    RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
 pub use recording::{read_people_sweeps, PeopleSweep};
 pub use recover::{recover, Recovery};
+pub use ros2::{ImuCovariance, Profile, TF_STATIC_TOPIC};
 pub use skinned::{body_to_gltf, write_skinned_glb, SkinJoint, SkinnedMesh};

@@ -207,7 +207,7 @@ impl Recorder {
         t_nanos: u64,
         points: &[PanPoint],
     ) -> Result<(), ExportError> {
-        self.log_packed_cloud(topic, frame_id, t_nanos, pan_fields(), pack(points), &[])
+        self.log_packed_cloud(topic, frame_id, t_nanos, 1, pan_fields(), pack(points), &[])
     }
 
     /// Publishes a scan line's labels on `/sensors/<sensor>/scan_labels` (JSON, schema

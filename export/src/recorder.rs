@@ -13,6 +13,9 @@
 //! | `/sensors/<camera>/annotations` | `foxglove.ImageAnnotations` | image pixels, top-left corner origin |
 //! | `/sensors/<camera>/labels` | `bodyscan.CameraLabels` (JSON schema) | see [`crate::camera`] |
 //!
+//! This is the Foxglove profile, the default. With [`RecorderOptions::profile`] = [`Profile::Ros2`] the same
+//! calls write ROS 2 messages instead ([`crate::ros2`] has that profile's table).
+//!
 //! Times: every `t_nanos` is nanoseconds since the scenario start. It is used as the message's
 //! log time *and* publish time *and* the timestamp inside the message, so a viewer shows the
 //! scenario start as 1970-01-01T00:00:00Z. Wall-clock time is never read, so the same calls
@@ -44,6 +47,7 @@ use crate::labels::{
     PEOPLE_LABELS_SCHEMA_VERSION,
 };
 use crate::output::{resolve_output, OutputKind, OutputTarget};
+use crate::ros2::{Profile, Ros2State};
 use crate::ExportError;
 
 /// Topic of the transform tree.
@@ -72,6 +76,23 @@ pub struct FrameTransformRecord<'a> {
     pub translation: glam::Vec3,
     /// Orientation of the child frame in the parent frame (unit quaternion).
     pub rotation: glam::Quat,
+}
+
+/// One planar scan line: ranges at equal angle steps, and what the ros2 profile's `LaserScan` also says.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LaserScanRecord<'a> {
+    /// Angle of the first and of the last range, radians counter-clockwise about the frame's z from +x.
+    pub angle_span_rad: (f32, f32),
+    /// Ranges, metres; NaN where nothing returned (the ros2 profile writes +∞ there, as REP-117 asks).
+    pub ranges_m: &'a [f32],
+    /// Return intensities (sensor-model units), one per range.
+    pub intensities: &'a [f32],
+    /// Time from one range to the next, seconds.
+    pub time_increment_s: f32,
+    /// Time from this scan to the next, seconds.
+    pub scan_time_s: f32,
+    /// The scanner's minimum and maximum range, metres.
+    pub range_limits_m: (f32, f32),
 }
 
 /// One person's ground-truth geometry for the 3D scene view, all in the `world` frame (+Z up),
@@ -117,6 +138,8 @@ pub struct RecorderOptions {
     /// depend on the machine (zstd's output with 0 workers differs from its output with ≥ 1),
     /// so bodyscan pins it. Only with zstd.
     pub compression_threads: u32,
+    /// Which message schemas: Foxglove's (the default) or ROS 2's ([`crate::ros2`]).
+    pub profile: Profile,
 }
 
 impl Default for RecorderOptions {
@@ -125,6 +148,7 @@ impl Default for RecorderOptions {
             chunk_size_bytes: None,
             compression: ChunkCompression::Zstd { level: 0 },
             compression_threads: 0,
+            profile: Profile::Foxglove,
         }
     }
 }
@@ -232,9 +256,13 @@ pub struct Recorder {
     kind: OutputKind,
     writer: McapWriterHandle<TrackedFile>,
     io_error: IoErrorSlot,
-    tf: Channel<FrameTransforms>,
-    scene: Channel<SceneUpdate>,
-    people: Arc<RawChannel>,
+    /// The Foxglove profile's fixed channels (`None` in the ros2 profile, whose channels are all made on
+    /// first use, so no topic has two channels).
+    tf: Option<Channel<FrameTransforms>>,
+    scene: Option<Channel<SceneUpdate>>,
+    people: Option<Arc<RawChannel>>,
+    /// The ros2 profile's channels and static transforms; `None` in the Foxglove profile.
+    pub(crate) ros2: Option<Ros2State>,
     /// Point-cloud channels (every layout) by topic, made on first use.
     clouds: BTreeMap<String, Channel<PointCloud>>,
     /// Laser-scan channels by topic, made on a sensor's first scan.
@@ -246,7 +274,7 @@ pub struct Recorder {
     calibrations: BTreeMap<String, Channel<CameraCalibration>>,
     image_annotations: BTreeMap<String, Channel<ImageAnnotations>>,
     counts: BTreeMap<String, u64>,
-    context: Arc<Context>,
+    pub(crate) context: Arc<Context>,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -499,6 +527,10 @@ impl Recorder {
                 .compression_level(level),
             ChunkCompression::Uncompressed => mcap_options.compression(None),
         };
+        if options.profile == Profile::Ros2 {
+            // rosbag2 writes this header profile, and ROS 2 readers (rosbags) refuse a file without it.
+            mcap_options = mcap_options.profile("ros2");
+        }
 
         // A context of our own: the global default context is shared by everything in the
         // process, so parallel recorders would write each other's messages.
@@ -508,25 +540,34 @@ impl Recorder {
             .create(tracked)
             .map_err(|source| Self::write_error(path, &io_error, source))?;
 
-        let tf = context.channel_builder(TF_TOPIC).build::<FrameTransforms>();
-        let scene = context.channel_builder(SCENE_TOPIC).build::<SceneUpdate>();
-        let schema_text = serde_json::to_vec(&people_labels_json_schema()).map_err(|source| {
-            ExportError::Json {
-                path: path.to_path_buf(),
-                source,
+        let (mut tf, mut scene, mut people, mut ros2) = (None, None, None, None);
+        match options.profile {
+            Profile::Foxglove => {
+                tf = Some(context.channel_builder(TF_TOPIC).build::<FrameTransforms>());
+                scene = Some(context.channel_builder(SCENE_TOPIC).build::<SceneUpdate>());
+                let schema_text =
+                    serde_json::to_vec(&people_labels_json_schema()).map_err(|source| {
+                        ExportError::Json {
+                            path: path.to_path_buf(),
+                            source,
+                        }
+                    })?;
+                people = Some(
+                    context
+                        .channel_builder(PEOPLE_TOPIC)
+                        .message_encoding("json")
+                        .schema(Schema::new(
+                            PEOPLE_LABELS_SCHEMA_NAME,
+                            "jsonschema",
+                            schema_text,
+                        ))
+                        .add_metadata("schema_version", &PEOPLE_LABELS_SCHEMA_VERSION.to_string())
+                        .build_raw()
+                        .map_err(|source| Self::write_error(path, &io_error, source))?,
+                );
             }
-        })?;
-        let people = context
-            .channel_builder(PEOPLE_TOPIC)
-            .message_encoding("json")
-            .schema(Schema::new(
-                PEOPLE_LABELS_SCHEMA_NAME,
-                "jsonschema",
-                schema_text,
-            ))
-            .add_metadata("schema_version", &PEOPLE_LABELS_SCHEMA_VERSION.to_string())
-            .build_raw()
-            .map_err(|source| Self::write_error(path, &io_error, source))?;
+            Profile::Ros2 => ros2 = Some(Ros2State::default()),
+        }
 
         Ok(Recorder {
             path: path.to_path_buf(),
@@ -537,6 +578,7 @@ impl Recorder {
             tf,
             scene,
             people,
+            ros2,
             clouds: BTreeMap::new(),
             scans: BTreeMap::new(),
             topic_json: BTreeMap::new(),
@@ -556,6 +598,20 @@ impl Recorder {
     /// Whether the recording goes to a regular file or straight into a stream (a FIFO, a device).
     pub fn output_kind(&self) -> OutputKind {
         self.kind
+    }
+
+    /// The message schemas this recording uses.
+    pub fn profile(&self) -> Profile {
+        if self.ros2.is_some() {
+            Profile::Ros2
+        } else {
+            Profile::Foxglove
+        }
+    }
+
+    /// An SDK error of this recording (or the file's own error, if it failed first).
+    pub(crate) fn sdk_error(&self, source: foxglove::FoxgloveError) -> ExportError {
+        Self::write_error(&self.path, &self.io_error, source)
     }
 
     /// Messages written so far, per topic.
@@ -580,7 +636,7 @@ impl Recorder {
 
     /// After a log call: did the file write fail? The error is sticky, because the mcap writer
     /// cannot recover from a failed write.
-    fn check_io(&mut self, topic: &str) -> Result<(), ExportError> {
+    pub(crate) fn check_io(&mut self, topic: &str) -> Result<(), ExportError> {
         if let Some((kind, msg)) = lock(&self.io_error).as_ref() {
             return Err(ExportError::io(
                 &*self.partial_path,
@@ -600,9 +656,47 @@ impl Recorder {
         transforms: &[FrameTransformRecord],
     ) -> Result<(), ExportError> {
         let stamp = timestamp(&self.path, t_nanos)?;
+        self.check_transforms(transforms)?;
+        if self.ros2.is_some() {
+            return self.ros2_transforms(t_nanos, transforms);
+        }
         let mut message = FrameTransforms {
             transforms: Vec::with_capacity(transforms.len()),
         };
+        for t in transforms {
+            message.transforms.push(FrameTransform {
+                timestamp: Some(stamp),
+                parent_frame_id: t.parent.to_string(),
+                child_frame_id: t.child.to_string(),
+                translation: Some(vector3(t.translation)),
+                rotation: Some(quaternion(t.rotation)),
+            });
+        }
+        self.tf
+            .as_ref()
+            .expect("the Foxglove profile has /tf")
+            .log_with_time(&message, t_nanos);
+        self.check_io(TF_TOPIC)
+    }
+
+    /// Publishes transforms that never change (a sensor's mount): in the ros2 profile on `/tf_static`, each
+    /// once ([`crate::ros2`]); in the Foxglove profile on `/tf` like any other, where viewers keep the
+    /// last transform of each frame.
+    pub fn log_static_transforms(
+        &mut self,
+        t_nanos: u64,
+        transforms: &[FrameTransformRecord],
+    ) -> Result<(), ExportError> {
+        if self.ros2.is_none() {
+            return self.log_transforms(t_nanos, transforms);
+        }
+        timestamp(&self.path, t_nanos)?;
+        self.check_transforms(transforms)?;
+        self.ros2_static_transforms(t_nanos, transforms)
+    }
+
+    /// Frame names non-empty, numbers finite.
+    fn check_transforms(&self, transforms: &[FrameTransformRecord]) -> Result<(), ExportError> {
         for (i, t) in transforms.iter().enumerate() {
             if t.parent.is_empty() || t.child.is_empty() {
                 return Err(ExportError::invalid(
@@ -613,16 +707,8 @@ impl Recorder {
             let what = || format!("transform {} ← {}", t.parent, t.child);
             check_finite(&self.path, what, &t.translation.to_array())?;
             check_finite(&self.path, what, &t.rotation.to_array())?;
-            message.transforms.push(FrameTransform {
-                timestamp: Some(stamp),
-                parent_frame_id: t.parent.to_string(),
-                child_frame_id: t.child.to_string(),
-                translation: Some(vector3(t.translation)),
-                rotation: Some(quaternion(t.rotation)),
-            });
         }
-        self.tf.log_with_time(&message, t_nanos);
-        self.check_io(TF_TOPIC)
+        Ok(())
     }
 
     /// Publishes one sweep on `/sensors/<sensor>/points` as `foxglove.PointCloud` in `frame_id`,
@@ -637,11 +723,26 @@ impl Recorder {
         t_nanos: u64,
         points: &[bodyscan_sensors::SweepPoint],
     ) -> Result<(), ExportError> {
+        self.log_organised_cloud(sensor, frame_id, t_nanos, 1, points)
+    }
+
+    /// [`Recorder::log_point_cloud`] for an organised cloud of `rows` rows (a LiDAR's rings, points
+    /// ring-major): the ros2 profile's `PointCloud2` has `height = rows`, `width = points / rows`; the
+    /// Foxglove profile's `PointCloud` has no shape and is the same as with one row.
+    pub fn log_organised_cloud(
+        &mut self,
+        sensor: &str,
+        frame_id: &str,
+        t_nanos: u64,
+        rows: usize,
+        points: &[bodyscan_sensors::SweepPoint],
+    ) -> Result<(), ExportError> {
         check_name(&self.path, "sensor name", sensor)?;
         self.log_packed_cloud(
             &points_topic(sensor),
             frame_id,
             t_nanos,
+            rows,
             (POINT_STRIDE_BYTES, packed_fields()),
             pack_points(points),
             &[("sensor", sensor)],
@@ -656,13 +757,20 @@ impl Recorder {
         sensor: &str,
         frame_id: &str,
         t_nanos: u64,
-        (start_angle_rad, end_angle_rad): (f32, f32),
-        ranges_m: &[f32],
-        intensities: &[f32],
+        scan: &LaserScanRecord,
     ) -> Result<(), ExportError> {
         check_name(&self.path, "sensor name", sensor)?;
         let stamp = timestamp(&self.path, t_nanos)?;
         let topic = format!("/sensors/{sensor}/scan");
+        if self.ros2.is_some() {
+            return self.ros2_laser_scan(&topic, frame_id, t_nanos, scan);
+        }
+        let LaserScanRecord {
+            angle_span_rad: (start_angle_rad, end_angle_rad),
+            ranges_m,
+            intensities,
+            ..
+        } = *scan;
         let channel = channel_for(&self.context, &mut self.scans, &topic, &[]);
         let message = LaserScan {
             timestamp: Some(stamp),
@@ -679,11 +787,15 @@ impl Recorder {
 
     /// Publishes a `foxglove.PointCloud` of any packed layout on `topic` in `frame_id` (identity pose),
     /// timestamp = log time = `t_nanos`; the channel gets `metadata` when it is made.
+    ///
+    /// `rows` is the cloud's height in the ros2 profile (`data` holds `rows` equal rows of points).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn log_packed_cloud(
         &mut self,
         topic: &str,
         frame_id: &str,
         t_nanos: u64,
+        rows: usize,
         (point_stride, fields): (u32, Vec<foxglove::messages::PackedElementField>),
         data: Vec<u8>,
         metadata: &[(&str, &str)],
@@ -692,6 +804,17 @@ impl Recorder {
             return Err(ExportError::invalid(&self.path, "empty frame id"));
         }
         let stamp = timestamp(&self.path, t_nanos)?;
+        if self.ros2.is_some() {
+            return self.ros2_cloud(
+                topic,
+                frame_id,
+                t_nanos,
+                rows,
+                (point_stride, &fields),
+                &data,
+                metadata,
+            );
+        }
         let channel = channel_for(&self.context, &mut self.clouds, topic, metadata);
         let message = PointCloud {
             timestamp: Some(stamp),
@@ -718,6 +841,10 @@ impl Recorder {
             let path = path.to_path_buf();
             move |source| ExportError::Json { path, source }
         };
+        if self.ros2.is_some() {
+            let json = serde_json::to_vec(value).map_err(json_error(&self.path))?;
+            return self.ros2_json(topic, (schema_name, schema), t_nanos, &json);
+        }
         if !self.topic_json.contains_key(topic) {
             let schema = serde_json::to_vec(schema).map_err(json_error(&self.path))?;
             let channel = self
@@ -737,6 +864,16 @@ impl Recorder {
     /// Publishes one IMU sample on `/sensors/<frame_id>/imu`: JSON, schema [`crate::imu_json_schema`],
     /// log time = the sample time.
     pub fn log_imu(&mut self, sample: &crate::ImuMessage) -> Result<(), ExportError> {
+        self.log_imu_with_covariance(sample, &crate::ImuCovariance::default())
+    }
+
+    /// [`Recorder::log_imu`] with the noise the ros2 profile's `sensor_msgs/Imu` states (the Foxglove
+    /// profile's JSON has none); in the ros2 profile the JSON goes to `/sensors/<frame_id>/imu_labels`.
+    pub fn log_imu_with_covariance(
+        &mut self,
+        sample: &crate::ImuMessage,
+        covariance: &crate::ImuCovariance,
+    ) -> Result<(), ExportError> {
         check_name(&self.path, "IMU name", &sample.frame_id)?;
         if !sample.is_finite() {
             return Err(ExportError::invalid(
@@ -748,6 +885,9 @@ impl Recorder {
             ));
         }
         let topic = format!("/sensors/{}/imu", sample.frame_id);
+        if self.ros2.is_some() {
+            return self.ros2_imu(&topic, sample, covariance);
+        }
         self.log_json(
             &topic,
             (crate::IMU_SCHEMA_NAME, &crate::imu_json_schema()),
@@ -774,7 +914,17 @@ impl Recorder {
             path: self.path.clone(),
             source,
         })?;
+        if self.ros2.is_some() {
+            return self.ros2_json(
+                PEOPLE_TOPIC,
+                (PEOPLE_LABELS_SCHEMA_NAME, &people_labels_json_schema()),
+                t_nanos,
+                &json,
+            );
+        }
         self.people
+            .as_ref()
+            .expect("the Foxglove profile has /labels/people")
             .log_with_meta(&json, PartialMetadata::with_log_time(t_nanos));
         self.check_io(PEOPLE_TOPIC)
     }
@@ -876,6 +1026,10 @@ impl Recorder {
                 ..Default::default()
             });
         }
+        if self.ros2.is_some() {
+            // No `/scene` in the ros2 profile yet (checked, not written): see `crate::ros2`.
+            return Ok(());
+        }
         let message = SceneUpdate {
             deletions: vec![SceneEntityDeletion {
                 timestamp: Some(stamp),
@@ -884,7 +1038,10 @@ impl Recorder {
             }],
             entities,
         };
-        self.scene.log_with_time(&message, t_nanos);
+        self.scene
+            .as_ref()
+            .expect("the Foxglove profile has /scene")
+            .log_with_time(&message, t_nanos);
         self.check_io(SCENE_TOPIC)
     }
 
@@ -1052,6 +1209,16 @@ impl Recorder {
                 format!("{topic}: {len} pixels for a {width} × {height} image"),
             ));
         }
+        if self.ros2.is_some() {
+            return self.ros2_image(
+                topic,
+                frame_id,
+                t_nanos,
+                (width, height, step),
+                encoding,
+                &data,
+            );
+        }
         let channel = channel_for(&self.context, &mut self.camera_images, topic, &[]);
         let message = RawImage {
             timestamp: Some(stamp),
@@ -1085,6 +1252,9 @@ impl Recorder {
                 .map(|&v| v as f32)
                 .collect();
         check_finite(&self.path, || format!("camera {camera} calibration"), &all)?;
+        if self.ros2.is_some() {
+            return self.ros2_camera_info(camera, frame_id, t_nanos, calibration);
+        }
         let topic = camera_topic(camera, "calibration");
         let channel = channel_for(&self.context, &mut self.calibrations, &topic, &[]);
         let message = CameraCalibration {
@@ -1224,6 +1394,11 @@ impl Recorder {
                     ..Default::default()
                 });
             }
+        }
+        if self.ros2.is_some() {
+            // No 2D annotations in the ros2 profile (no message type for them that every ROS 2
+            // distribution has): the camera's labels carry the same boxes and keypoints.
+            return Ok(());
         }
         let topic = camera_topic(&labels.camera, "annotations");
         let channel = channel_for(&self.context, &mut self.image_annotations, &topic, &[]);

@@ -37,6 +37,8 @@ pub struct Entry<'a> {
 pub struct Names {
     frames: BTreeMap<String, Owner>,
     topics: BTreeMap<String, Owner>,
+    /// Names must also be ROS 2 name tokens (`output.profile = "ros2"`).
+    ros2: bool,
 }
 
 impl Names {
@@ -58,6 +60,15 @@ impl Names {
                 .into_iter()
                 .map(|t| (t.to_string(), owner("", "a topic of every run")))
                 .collect(),
+            ros2: false,
+        }
+    }
+
+    /// [`Names::new`] for a recording in the ros2 profile, where every name is also a ROS 2 name token.
+    pub fn for_ros2() -> Names {
+        Names {
+            ros2: true,
+            ..Names::new()
         }
     }
 
@@ -81,6 +92,17 @@ impl Names {
     /// Returns whether it was free (and valid).
     pub fn register(&mut self, problems: &mut Problems, key: &KeyPath, entry: &Entry) -> bool {
         if !Names::valid(problems, key, entry.name) {
+            return false;
+        }
+        if self.ros2 && !bodyscan_export::ros2::is_ros_name_token(entry.name) {
+            problems.push(
+                key.clone(),
+                format!(
+                    "{:?} is not a ROS 2 name, which its topics need with output.profile = \"ros2\"",
+                    entry.name
+                ),
+                "start it with a letter or _ and use letters, digits and _ only (no -)",
+            );
             return false;
         }
         let Entry {

@@ -588,7 +588,14 @@ pub struct OutputSpec {
     /// Also write every camera frame as files beside the MCAP (PNG colour and masks, EXR depth).
     #[serde(default)]
     pub camera_files: bool,
+    /// Message schemas: `foxglove` (Foxglove's, the default) or `ros2` (a ROS 2 bag: CDR messages,
+    /// `ros2msg` schemas, `/tf_static`; README: ROS 2 output).
+    #[serde(default)]
+    pub profile: OutputProfile,
 }
+
+/// The value of `output.profile` (export owns what each profile writes).
+pub use bodyscan_export::Profile as OutputProfile;
 
 impl Default for OutputSpec {
     fn default() -> Self {
@@ -596,6 +603,7 @@ impl Default for OutputSpec {
             max_pose_error_ms: default_pose_error(),
             scene: true,
             camera_files: false,
+            profile: OutputProfile::Foxglove,
         }
     }
 }

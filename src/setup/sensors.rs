@@ -489,6 +489,15 @@ impl Resolver<'_> {
                     (Some(profile), Some(joint), true) => {
                         let rate = rate_hz.unwrap_or(profile.rate_hz);
                         Some(ImuSetup {
+                            covariance: if noise {
+                                bodyscan_export::ImuCovariance::from_densities(
+                                    profile.gyro_noise_density,
+                                    profile.accel_noise_density,
+                                    rate,
+                                )
+                            } else {
+                                bodyscan_export::ImuCovariance::default()
+                            },
                             name: member.name,
                             imu: SegmentImu::new(
                                 profile.clone(),

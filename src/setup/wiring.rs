@@ -82,7 +82,8 @@ impl Setup {
     }
 
     /// What export writes besides each capture's records: `/scene` on the first LiDAR's sweeps, each
-    /// camera's streams, image files.
+    /// camera's streams, image files, and what the ros2 profile's scans and IMU samples state (range
+    /// limits, noise).
     pub fn capture_options(&self) -> CaptureOptions {
         CaptureOptions {
             scene_sensor: self
@@ -96,6 +97,22 @@ impl Setup {
                 .map(|c| (c.name.clone(), c.streams.clone()))
                 .collect(),
             camera_files: self.camera_files,
+            scan_range_limits_m: self
+                .sensors
+                .iter()
+                .map(|s| (s.name.clone(), s.lidar.profile()))
+                .chain(
+                    self.pan_scanners
+                        .iter()
+                        .map(|p| (p.name.clone(), p.device.scanner().profile())),
+                )
+                .map(|(name, p)| (name, (p.min_range_m, p.max_range_m)))
+                .collect(),
+            imu_covariances: self
+                .imus
+                .iter()
+                .map(|i| (i.name.clone(), i.covariance))
+                .collect(),
         }
     }
 }
