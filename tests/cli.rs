@@ -1751,7 +1751,6 @@ fn the_ros2_profile_is_chosen_by_key_or_flag_and_a_wrong_one_is_a_located_error(
         assert!(counts.contains_key(topic), "{topic} missing: {counts:?}");
     }
     assert_eq!(counts["/tf_static"], 1, "the one mount is published once");
-    assert!(!counts.contains_key("/scene"));
     let bytes = std::fs::read(&by_flag).unwrap();
     let summary = mcap::read::Summary::read(&bytes).unwrap().unwrap();
     let types: std::collections::BTreeMap<&str, &str> = summary
@@ -1773,4 +1772,5 @@ fn the_ros2_profile_is_chosen_by_key_or_flag_and_a_wrong_one_is_a_located_error(
     assert_eq!(types["/tf_static"], "tf2_msgs/msg/TFMessage");
     assert_eq!(types["/sensors/imu_pelvis/imu"], "sensor_msgs/msg/Imu");
     assert_eq!(types["/labels/people"], "std_msgs/msg/String");
+    assert_eq!(types["/scene"], "visualization_msgs/msg/MarkerArray");
 }

@@ -419,7 +419,7 @@ fn identity_pose() -> Pose {
 }
 
 /// A fixed colour per person id, so a person keeps their colour through a recording.
-fn person_color(id: u32, alpha: f64) -> Color {
+pub(crate) fn person_color(id: u32, alpha: f64) -> Color {
     // Tableau 10, which stays distinguishable for the colour-blind in its first few entries.
     const PALETTE: [(f64, f64, f64); 10] = [
         (0.122, 0.467, 0.706),
@@ -438,9 +438,9 @@ fn person_color(id: u32, alpha: f64) -> Color {
 }
 
 /// Skeleton line thickness in the scene view, metres.
-const BONE_THICKNESS_M: f64 = 0.02;
+pub(crate) const BONE_THICKNESS_M: f64 = 0.02;
 /// Opacity of the person boxes (0 = invisible, 1 = opaque).
-const BOX_ALPHA: f64 = 0.25;
+pub(crate) const BOX_ALPHA: f64 = 0.25;
 
 /// The channel of `topic` in `channels`, made with `metadata` on its first message.
 fn channel_for<'c, T: foxglove::Encode>(
@@ -1027,8 +1027,7 @@ impl Recorder {
             });
         }
         if self.ros2.is_some() {
-            // No `/scene` in the ros2 profile yet (checked, not written): see `crate::ros2`.
-            return Ok(());
+            return self.ros2_scene(t_nanos, people);
         }
         let message = SceneUpdate {
             deletions: vec![SceneEntityDeletion {

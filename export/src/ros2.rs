@@ -16,14 +16,15 @@
 //! | `/sensors/<camera>/image`, `depth`, `instance`, `part`, `normals` | `sensor_msgs/msg/Image` | `<camera>_optical` |
 //! | `/sensors/<camera>/camera_info` | `sensor_msgs/msg/CameraInfo` | `<camera>_optical` |
 //! | `/sensors/<imu>/imu` | `sensor_msgs/msg/Imu` | the IMU's name |
+//! | `/scene` | `visualization_msgs/msg/MarkerArray` | `world` |
 //! | `/labels/people`, `/sensors/<camera>/labels`, `/sensors/<pan>/scan_labels`, `/sensors/<imu>/imu_labels` | `std_msgs/msg/String` (the Foxglove profile's JSON) | — |
 //!
 //! Times: `header.stamp` is the sensor time of the measurement (a sweep's or scan's start, a frame's
 //! exposure, an IMU sample) in nanoseconds since the scenario start, so a bag starts at the epoch as the
 //! Foxglove profile's files do; log and publish time are the same instant. Frames follow REP-103 (x forward,
 //! y left, z up; an optical frame z forward, x right, y down) and keep the Foxglove profile's names, so a tf
-//! chain composes to the same pose in either file. Not written in this profile: `/scene` and a camera's
-//! `annotations` (their content is in the labels), which have no message type every ROS 2 distribution shares.
+//! chain composes to the same pose in either file. Not written in this profile: a camera's `annotations`
+//! (no standard ROS 2 message for 2D annotations; the camera's labels carry the same boxes and keypoints).
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -194,6 +195,80 @@ pub mod defs {
                float64[] d\nfloat64[9]  k\nfloat64[9]  r\nfloat64[12] p\nuint32 binning_x\n\
                uint32 binning_y\nRegionOfInterest roi\n",
         deps: &[&HEADER, &REGION_OF_INTEREST],
+    };
+    /// `builtin_interfaces/msg/Duration`.
+    pub static DURATION: MsgDef = MsgDef {
+        name: "builtin_interfaces/msg/Duration",
+        text: "int32 sec\nuint32 nanosec\n",
+        deps: &[],
+    };
+    /// `geometry_msgs/msg/Point`.
+    pub static POINT: MsgDef = MsgDef {
+        name: "geometry_msgs/msg/Point",
+        text: "float64 x\nfloat64 y\nfloat64 z\n",
+        deps: &[],
+    };
+    /// `geometry_msgs/msg/Pose`.
+    pub static POSE: MsgDef = MsgDef {
+        name: "geometry_msgs/msg/Pose",
+        text: "Point position\nQuaternion orientation\n",
+        deps: &[&POINT, &QUATERNION],
+    };
+    /// `std_msgs/msg/ColorRGBA`.
+    pub static COLOR_RGBA: MsgDef = MsgDef {
+        name: "std_msgs/msg/ColorRGBA",
+        text: "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
+        deps: &[],
+    };
+    /// `sensor_msgs/msg/CompressedImage`.
+    pub static COMPRESSED_IMAGE: MsgDef = MsgDef {
+        name: "sensor_msgs/msg/CompressedImage",
+        text: "std_msgs/Header header\nstring format\nuint8[] data\n",
+        deps: &[&HEADER],
+    };
+    /// `visualization_msgs/msg/UVCoordinate`.
+    pub static UV_COORDINATE: MsgDef = MsgDef {
+        name: "visualization_msgs/msg/UVCoordinate",
+        text: "float32 u\nfloat32 v\n",
+        deps: &[],
+    };
+    /// `visualization_msgs/msg/MeshFile`.
+    pub static MESH_FILE: MsgDef = MsgDef {
+        name: "visualization_msgs/msg/MeshFile",
+        text: "string filename\nuint8[] data\n",
+        deps: &[],
+    };
+    /// `visualization_msgs/msg/Marker`: the fields of current Humble and Jazzy (the texture and mesh-file
+    /// fields included); the constants both have (Jazzy adds `ARROW_STRIP = 12`, which bodyscan does not use,
+    /// and constants are not on the wire).
+    pub static MARKER: MsgDef = MsgDef {
+        name: "visualization_msgs/msg/Marker",
+        text: "int32 ARROW=0\nint32 CUBE=1\nint32 SPHERE=2\nint32 CYLINDER=3\nint32 LINE_STRIP=4\n\
+               int32 LINE_LIST=5\nint32 CUBE_LIST=6\nint32 SPHERE_LIST=7\nint32 POINTS=8\n\
+               int32 TEXT_VIEW_FACING=9\nint32 MESH_RESOURCE=10\nint32 TRIANGLE_LIST=11\n\
+               int32 ADD=0\nint32 MODIFY=0\nint32 DELETE=2\nint32 DELETEALL=3\n\
+               std_msgs/Header header\nstring ns\nint32 id\nint32 type\nint32 action\n\
+               geometry_msgs/Pose pose\ngeometry_msgs/Vector3 scale\nstd_msgs/ColorRGBA color\n\
+               builtin_interfaces/Duration lifetime\nbool frame_locked\ngeometry_msgs/Point[] points\n\
+               std_msgs/ColorRGBA[] colors\nstring texture_resource\nsensor_msgs/CompressedImage texture\n\
+               UVCoordinate[] uv_coordinates\nstring text\nstring mesh_resource\nMeshFile mesh_file\n\
+               bool mesh_use_embedded_materials\n",
+        deps: &[
+            &HEADER,
+            &POSE,
+            &VECTOR3,
+            &COLOR_RGBA,
+            &DURATION,
+            &COMPRESSED_IMAGE,
+            &UV_COORDINATE,
+            &MESH_FILE,
+        ],
+    };
+    /// `visualization_msgs/msg/MarkerArray`.
+    pub static MARKER_ARRAY: MsgDef = MsgDef {
+        name: "visualization_msgs/msg/MarkerArray",
+        text: "Marker[] markers\n",
+        deps: &[&MARKER],
     };
     /// `sensor_msgs/msg/Imu`.
     pub static IMU: MsgDef = MsgDef {
@@ -411,6 +486,109 @@ pub mod msg {
         pub binning_y: u32,
         /// Region of interest (all zeros = the full image).
         pub roi: RegionOfInterest,
+    }
+
+    /// `geometry_msgs/msg/Pose`.
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+    pub struct Pose {
+        /// Position, metres (a `geometry_msgs/Point`: the same layout as [`Vector3`]).
+        pub position: Vector3,
+        /// Orientation.
+        pub orientation: Quaternion,
+    }
+
+    /// `std_msgs/msg/ColorRGBA`, each in [0, 1].
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+    pub struct ColorRgba {
+        /// Red.
+        pub r: f32,
+        /// Green.
+        pub g: f32,
+        /// Blue.
+        pub b: f32,
+        /// Opacity.
+        pub a: f32,
+    }
+
+    /// `sensor_msgs/msg/CompressedImage` (empty here: a marker's unused texture).
+    #[derive(Clone, Debug, PartialEq, Serialize)]
+    pub struct CompressedImage {
+        /// Header.
+        pub header: Header,
+        /// Image format.
+        pub format: String,
+        /// Bytes.
+        #[serde(with = "serde_bytes")]
+        pub data: Vec<u8>,
+    }
+
+    /// `visualization_msgs/msg/UVCoordinate`.
+    #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+    pub struct UvCoordinate {
+        /// u.
+        pub u: f32,
+        /// v.
+        pub v: f32,
+    }
+
+    /// `visualization_msgs/msg/MeshFile` (empty here).
+    #[derive(Clone, Debug, Default, PartialEq, Serialize)]
+    pub struct MeshFile {
+        /// File name.
+        pub filename: String,
+        /// Bytes.
+        #[serde(with = "serde_bytes")]
+        pub data: Vec<u8>,
+    }
+
+    /// `visualization_msgs/msg/Marker`.
+    #[derive(Clone, Debug, PartialEq, Serialize)]
+    pub struct Marker {
+        /// Stamp and frame.
+        pub header: Header,
+        /// Namespace: with `id`, names the marker.
+        pub ns: String,
+        /// Id within the namespace.
+        pub id: i32,
+        /// Shape: `CUBE = 1`, `LINE_LIST = 5`, ….
+        pub r#type: i32,
+        /// `ADD = 0`, `DELETE = 2`, `DELETEALL = 3`.
+        pub action: i32,
+        /// Pose in `header.frame_id`.
+        pub pose: Pose,
+        /// Size, metres (a line list's width in `x`).
+        pub scale: Vector3,
+        /// Colour.
+        pub color: ColorRgba,
+        /// How long it stays (0 = until replaced).
+        pub lifetime: Time,
+        /// Whether it moves with its frame.
+        pub frame_locked: bool,
+        /// Points (a line list's pairs), in the marker's pose, metres.
+        pub points: Vec<Vector3>,
+        /// Per-point colours (empty = `color`).
+        pub colors: Vec<ColorRgba>,
+        /// Unused.
+        pub texture_resource: String,
+        /// Unused.
+        pub texture: CompressedImage,
+        /// Unused.
+        pub uv_coordinates: Vec<UvCoordinate>,
+        /// Unused.
+        pub text: String,
+        /// Unused.
+        pub mesh_resource: String,
+        /// Unused.
+        pub mesh_file: MeshFile,
+        /// Unused.
+        pub mesh_use_embedded_materials: bool,
+    }
+
+    /// `visualization_msgs/msg/MarkerArray`.
+    #[derive(Clone, Debug, PartialEq, Serialize)]
+    pub struct MarkerArray {
+        /// The markers, applied in order.
+        pub markers: Vec<Marker>,
     }
 
     /// `sensor_msgs/msg/Imu`.
@@ -893,6 +1071,88 @@ impl Recorder {
         };
         let topic = crate::camera_topic(camera, "camera_info");
         self.ros2_publish(&topic, &defs::CAMERA_INFO, t_nanos, &message, &[])
+    }
+
+    /// `/scene` as `visualization_msgs/MarkerArray` in `world`: a `DELETEALL` first (each update replaces the
+    /// whole scene, as the Foxglove profile's), then per person a `LINE_LIST` of its bones (namespace
+    /// `skeleton`, id = person id) and a translucent `CUBE` for its box (namespace `box`). Markers have no
+    /// lifetime: they stay until the next update.
+    pub(crate) fn ros2_scene(
+        &mut self,
+        t_nanos: u64,
+        people: &[crate::PersonGeometry],
+    ) -> Result<(), ExportError> {
+        use crate::recorder::{person_color, BONE_THICKNESS_M, BOX_ALPHA};
+        let header = self.ros2_header(t_nanos, crate::WORLD_FRAME)?;
+        let color = |id: u32, alpha: f64| {
+            let c = person_color(id, alpha);
+            msg::ColorRgba {
+                r: c.r as f32,
+                g: c.g as f32,
+                b: c.b as f32,
+                a: c.a as f32,
+            }
+        };
+        let marker = |ns: &str, id: i32, kind: i32, action: i32| msg::Marker {
+            header: header.clone(),
+            ns: ns.to_string(),
+            id,
+            r#type: kind,
+            action,
+            pose: msg::Pose {
+                position: vector3(glam::Vec3::ZERO),
+                orientation: quaternion(glam::Quat::IDENTITY),
+            },
+            scale: vector3(glam::Vec3::ONE),
+            color: msg::ColorRgba::default(),
+            lifetime: msg::Time { sec: 0, nanosec: 0 },
+            frame_locked: false,
+            points: Vec::new(),
+            colors: Vec::new(),
+            texture_resource: String::new(),
+            texture: msg::CompressedImage {
+                header: header.clone(),
+                format: String::new(),
+                data: Vec::new(),
+            },
+            uv_coordinates: Vec::new(),
+            text: String::new(),
+            mesh_resource: String::new(),
+            mesh_file: msg::MeshFile::default(),
+            mesh_use_embedded_materials: false,
+        };
+        const CUBE: i32 = 1;
+        const LINE_LIST: i32 = 5;
+        const ADD: i32 = 0;
+        const DELETEALL: i32 = 3;
+        let mut markers = vec![marker("", 0, 0, DELETEALL)];
+        for p in people {
+            // Person ids are small (≥ 1, one per person of the world).
+            let id = i32::try_from(p.id).unwrap_or(i32::MAX);
+            let mut bones = marker("skeleton", id, LINE_LIST, ADD);
+            bones.scale = vector3(glam::Vec3::new(BONE_THICKNESS_M as f32, 0.0, 0.0));
+            bones.color = color(p.id, 1.0);
+            bones.points = p
+                .bones
+                .iter()
+                .flat_map(|&(a, b)| [vector3(p.joints[a].1), vector3(p.joints[b].1)])
+                .collect();
+            let mut cube = marker("box", id, CUBE, ADD);
+            cube.pose = msg::Pose {
+                position: vector3(p.box_center),
+                orientation: quaternion(glam::Quat::from_rotation_z(p.yaw_rad)),
+            };
+            cube.scale = vector3(p.box_size);
+            cube.color = color(p.id, BOX_ALPHA);
+            markers.extend([bones, cube]);
+        }
+        self.ros2_publish(
+            crate::SCENE_TOPIC,
+            &defs::MARKER_ARRAY,
+            t_nanos,
+            &msg::MarkerArray { markers },
+            &[],
+        )
     }
 
     /// An IMU sample as `sensor_msgs/Imu` on `topic` (the measurement, with `covariance`), and the whole

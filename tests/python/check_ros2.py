@@ -8,7 +8,8 @@
    offsets, types), stride and points in the same order, float-equal (NaN where NaN).
 3. Composed through `/tf` and `/tf_static`, every frame of every Foxglove `/tf` message (world → platform →
    sensor → …) is at the same pose.
-4. Camera images, camera info, laser scans and the JSON labels (std_msgs/String) match the Foxglove file's.
+4. Camera images, camera info, laser scans, IMU samples, the scene's markers and the JSON labels
+   (std_msgs/String) match the Foxglove file's.
 
 Set-up once:  python3 -m pip install rosbags mcap-ros2-support mcap-protobuf-support numpy
 Run:          python3 tests/python/check_ros2.py ROS2.mcap FOXGLOVE.mcap
@@ -140,6 +141,34 @@ def check_cloud(topic, t, ros, fox):
     return ros.height
 
 
+def check_scene(topic, t, ft, ros, fox):
+    """A MarkerArray against the Foxglove SceneUpdate: delete-all, then per person its bones and its box."""
+    if ft != t:
+        fail(f"{topic}: scene at {t}, Foxglove's at {ft}")
+    first, rest = ros.markers[0], ros.markers[1:]
+    if first.action != 3 or len(rest) != 2 * len(fox.entities):
+        fail(f"{topic} at {t}: {len(ros.markers)} markers for {len(fox.entities)} people")
+    f32 = lambda xs: np.float32(xs).tolist()  # noqa: E731 - both sides hold f32 values
+    for entity, bones, box in zip(fox.entities, rest[0::2], rest[1::2]):
+        pid = int(entity.id.split("/")[1])
+        line, cube = entity.lines[0], entity.cubes[0]
+        expected = [line.points[i] for i in line.indices]
+        if (bones.ns, bones.id, bones.type, box.ns, box.id, box.type) != ("skeleton", pid, 5, "box", pid, 1):
+            fail(f"{topic} at {t}: person {pid}'s markers are {bones.ns}/{bones.id}, {box.ns}/{box.id}")
+        if f32([[p.x, p.y, p.z] for p in bones.points]) != f32([[p.x, p.y, p.z] for p in expected]):
+            fail(f"{topic} at {t}: person {pid}'s bones differ")
+        c, fc = box.color, cube.color
+        pose, fpose = box.pose, cube.pose
+        same = (f32([pose.position.x, pose.position.y, pose.position.z]) == f32([fpose.position.x, fpose.position.y, fpose.position.z])
+                and f32([pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w])
+                == f32([fpose.orientation.x, fpose.orientation.y, fpose.orientation.z, fpose.orientation.w])
+                and f32([box.scale.x, box.scale.y, box.scale.z]) == f32([cube.size.x, cube.size.y, cube.size.z])
+                and f32([c.r, c.g, c.b, c.a]) == f32([fc.r, fc.g, fc.b, fc.a])
+                and bones.header.frame_id == box.header.frame_id == entity.frame_id == "world")
+        if not same:
+            fail(f"{topic} at {t}: person {pid}'s box differs")
+
+
 def quat_mul(a, b):
     ax, ay, az, aw = a
     bx, by, bz, bw = b
@@ -243,7 +272,7 @@ def main(ros_path, fox_path):
     counts = Counter(topic for topic, *_ in ros_mc)
     print(f"{ros_path}: {len(ros_mc)} messages read by rosbags (Humble and Jazzy definitions too) and mcap-ros2-support")
     for topic in sorted(counts):
-        print(f"  {topic:34} {types[topic]:30} {counts[topic]}")
+        print(f"  {topic:34} {types[topic]:36} {counts[topic]}")
 
     # Header stamps are the log times (sensor time).
     for topic, _, t, msg in ros_mc:
@@ -306,6 +335,10 @@ def main(ros_path, fox_path):
                 same = same and 0 <= ros.range_min < ros.range_max and ros.scan_time > 0 and ros.time_increment >= 0
                 if not same:
                     fail(f"{topic} at {t}: laser scan differs from Foxglove's")
+        elif schema == "visualization_msgs/msg/MarkerArray":
+            theirs = fox_by_topic.get(topic, [])
+            for (_, t, ros), (_, ft, f) in zip(msgs, theirs, strict=True):
+                check_scene(topic, t, ft, ros, f)
         elif schema == "sensor_msgs/msg/Imu":
             theirs = fox_by_topic.get(topic, [])
             for (_, t, ros), (_, ft, f) in zip(msgs, theirs, strict=True):
@@ -328,7 +361,7 @@ def main(ros_path, fox_path):
     compared, statics = check_tf(ros_mc, fox)
     print(f"  {compared} tf chains compose to the Foxglove poses; /tf_static holds {', '.join(statics)}")
     # Every Foxglove topic has its ROS 2 counterpart, except those the ros2 profile leaves out.
-    left_out = {t for t in fox_by_topic if t == "/scene" or t.endswith("/annotations")}
+    left_out = {t for t in fox_by_topic if t.endswith("/annotations")}
     renamed = {t.replace("/calibration", "/camera_info") for t in fox_by_topic if t.endswith("/calibration")}
     missing = set(fox_by_topic) - left_out - {t for t in fox_by_topic if t.endswith("/calibration")} - set(ros_by_topic)
     if missing or renamed - set(ros_by_topic):
