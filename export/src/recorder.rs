@@ -256,13 +256,8 @@ pub struct Recorder {
     kind: OutputKind,
     writer: McapWriterHandle<TrackedFile>,
     io_error: IoErrorSlot,
-    /// The Foxglove profile's fixed channels (`None` in the ros2 profile, whose channels are all made on
-    /// first use, so no topic has two channels).
-    tf: Option<Channel<FrameTransforms>>,
-    scene: Option<Channel<SceneUpdate>>,
-    people: Option<Arc<RawChannel>>,
-    /// The ros2 profile's channels and static transforms; `None` in the Foxglove profile.
-    pub(crate) ros2: Option<Ros2State>,
+    /// The profile's own channels and state.
+    profile: ProfileChannels,
     /// Point-cloud channels (every layout) by topic, made on first use.
     clouds: BTreeMap<String, Channel<PointCloud>>,
     /// Laser-scan channels by topic, made on a sensor's first scan.
@@ -275,6 +270,19 @@ pub struct Recorder {
     image_annotations: BTreeMap<String, Channel<ImageAnnotations>>,
     counts: BTreeMap<String, u64>,
     pub(crate) context: Arc<Context>,
+}
+
+/// What a recording keeps for its profile.
+enum ProfileChannels {
+    /// The Foxglove profile's fixed channels (every other channel is made on first use).
+    Foxglove {
+        tf: Channel<FrameTransforms>,
+        scene: Channel<SceneUpdate>,
+        people: Arc<RawChannel>,
+    },
+    /// The ros2 profile's channels, all made on first use (so no topic has two), and its static
+    /// transforms.
+    Ros2(Ros2State),
 }
 
 impl std::fmt::Debug for Recorder {
@@ -540,11 +548,8 @@ impl Recorder {
             .create(tracked)
             .map_err(|source| Self::write_error(path, &io_error, source))?;
 
-        let (mut tf, mut scene, mut people, mut ros2) = (None, None, None, None);
-        match options.profile {
+        let profile = match options.profile {
             Profile::Foxglove => {
-                tf = Some(context.channel_builder(TF_TOPIC).build::<FrameTransforms>());
-                scene = Some(context.channel_builder(SCENE_TOPIC).build::<SceneUpdate>());
                 let schema_text =
                     serde_json::to_vec(&people_labels_json_schema()).map_err(|source| {
                         ExportError::Json {
@@ -552,8 +557,10 @@ impl Recorder {
                             source,
                         }
                     })?;
-                people = Some(
-                    context
+                ProfileChannels::Foxglove {
+                    tf: context.channel_builder(TF_TOPIC).build::<FrameTransforms>(),
+                    scene: context.channel_builder(SCENE_TOPIC).build::<SceneUpdate>(),
+                    people: context
                         .channel_builder(PEOPLE_TOPIC)
                         .message_encoding("json")
                         .schema(Schema::new(
@@ -564,10 +571,10 @@ impl Recorder {
                         .add_metadata("schema_version", &PEOPLE_LABELS_SCHEMA_VERSION.to_string())
                         .build_raw()
                         .map_err(|source| Self::write_error(path, &io_error, source))?,
-                );
+                }
             }
-            Profile::Ros2 => ros2 = Some(Ros2State::default()),
-        }
+            Profile::Ros2 => ProfileChannels::Ros2(Ros2State::default()),
+        };
 
         Ok(Recorder {
             path: path.to_path_buf(),
@@ -575,10 +582,7 @@ impl Recorder {
             kind,
             writer,
             io_error,
-            tf,
-            scene,
-            people,
-            ros2,
+            profile,
             clouds: BTreeMap::new(),
             scans: BTreeMap::new(),
             topic_json: BTreeMap::new(),
@@ -602,10 +606,40 @@ impl Recorder {
 
     /// The message schemas this recording uses.
     pub fn profile(&self) -> Profile {
-        if self.ros2.is_some() {
-            Profile::Ros2
-        } else {
-            Profile::Foxglove
+        match self.profile {
+            ProfileChannels::Foxglove { .. } => Profile::Foxglove,
+            ProfileChannels::Ros2(_) => Profile::Ros2,
+        }
+    }
+
+    /// Whether this recording is in the ros2 profile.
+    fn is_ros2(&self) -> bool {
+        matches!(self.profile, ProfileChannels::Ros2(_))
+    }
+
+    /// The Foxglove profile's fixed channels: `/tf`, `/scene` and `/labels/people`.
+    fn foxglove_channels(
+        &self,
+    ) -> (
+        &Channel<FrameTransforms>,
+        &Channel<SceneUpdate>,
+        &Arc<RawChannel>,
+    ) {
+        match &self.profile {
+            ProfileChannels::Foxglove { tf, scene, people } => (tf, scene, people),
+            ProfileChannels::Ros2(_) => {
+                unreachable!("every writer sends the ros2 profile to crate::ros2 first")
+            }
+        }
+    }
+
+    /// The ros2 profile's state.
+    pub(crate) fn ros2_state(&mut self) -> &mut Ros2State {
+        match &mut self.profile {
+            ProfileChannels::Ros2(state) => state,
+            ProfileChannels::Foxglove { .. } => {
+                unreachable!("crate::ros2 is only called in the ros2 profile")
+            }
         }
     }
 
@@ -657,7 +691,7 @@ impl Recorder {
     ) -> Result<(), ExportError> {
         let stamp = timestamp(&self.path, t_nanos)?;
         self.check_transforms(transforms)?;
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_transforms(t_nanos, transforms);
         }
         let mut message = FrameTransforms {
@@ -672,10 +706,7 @@ impl Recorder {
                 rotation: Some(quaternion(t.rotation)),
             });
         }
-        self.tf
-            .as_ref()
-            .expect("the Foxglove profile has /tf")
-            .log_with_time(&message, t_nanos);
+        self.foxglove_channels().0.log_with_time(&message, t_nanos);
         self.check_io(TF_TOPIC)
     }
 
@@ -687,7 +718,7 @@ impl Recorder {
         t_nanos: u64,
         transforms: &[FrameTransformRecord],
     ) -> Result<(), ExportError> {
-        if self.ros2.is_none() {
+        if !self.is_ros2() {
             return self.log_transforms(t_nanos, transforms);
         }
         timestamp(&self.path, t_nanos)?;
@@ -762,7 +793,7 @@ impl Recorder {
         check_name(&self.path, "sensor name", sensor)?;
         let stamp = timestamp(&self.path, t_nanos)?;
         let topic = format!("/sensors/{sensor}/scan");
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_laser_scan(&topic, frame_id, t_nanos, scan);
         }
         let LaserScanRecord {
@@ -804,7 +835,7 @@ impl Recorder {
             return Err(ExportError::invalid(&self.path, "empty frame id"));
         }
         let stamp = timestamp(&self.path, t_nanos)?;
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_cloud(
                 topic,
                 frame_id,
@@ -841,7 +872,7 @@ impl Recorder {
             let path = path.to_path_buf();
             move |source| ExportError::Json { path, source }
         };
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             let json = serde_json::to_vec(value).map_err(json_error(&self.path))?;
             return self.ros2_json(topic, (schema_name, schema), t_nanos, &json);
         }
@@ -885,7 +916,7 @@ impl Recorder {
             ));
         }
         let topic = format!("/sensors/{}/imu", sample.frame_id);
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_imu(&topic, sample, covariance);
         }
         self.log_json(
@@ -914,7 +945,7 @@ impl Recorder {
             path: self.path.clone(),
             source,
         })?;
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_json(
                 PEOPLE_TOPIC,
                 (PEOPLE_LABELS_SCHEMA_NAME, &people_labels_json_schema()),
@@ -922,9 +953,8 @@ impl Recorder {
                 &json,
             );
         }
-        self.people
-            .as_ref()
-            .expect("the Foxglove profile has /labels/people")
+        self.foxglove_channels()
+            .2
             .log_with_meta(&json, PartialMetadata::with_log_time(t_nanos));
         self.check_io(PEOPLE_TOPIC)
     }
@@ -1026,7 +1056,7 @@ impl Recorder {
                 ..Default::default()
             });
         }
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_scene(t_nanos, people);
         }
         let message = SceneUpdate {
@@ -1037,10 +1067,7 @@ impl Recorder {
             }],
             entities,
         };
-        self.scene
-            .as_ref()
-            .expect("the Foxglove profile has /scene")
-            .log_with_time(&message, t_nanos);
+        self.foxglove_channels().1.log_with_time(&message, t_nanos);
         self.check_io(SCENE_TOPIC)
     }
 
@@ -1208,7 +1235,7 @@ impl Recorder {
                 format!("{topic}: {len} pixels for a {width} × {height} image"),
             ));
         }
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_image(
                 topic,
                 frame_id,
@@ -1251,7 +1278,7 @@ impl Recorder {
                 .map(|&v| v as f32)
                 .collect();
         check_finite(&self.path, || format!("camera {camera} calibration"), &all)?;
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             return self.ros2_camera_info(camera, frame_id, t_nanos, calibration);
         }
         let topic = camera_topic(camera, "calibration");
@@ -1394,7 +1421,7 @@ impl Recorder {
                 });
             }
         }
-        if self.ros2.is_some() {
+        if self.is_ros2() {
             // No 2D annotations in the ros2 profile (no message type for them that every ROS 2
             // distribution has): the camera's labels carry the same boxes and keypoints.
             return Ok(());

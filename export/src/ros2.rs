@@ -734,11 +734,7 @@ impl Recorder {
         let bytes = to_cdr(message).map_err(|e| {
             ExportError::invalid(self.path(), format!("{topic}: CDR encoding failed: {e}"))
         })?;
-        let state = self
-            .ros2
-            .as_mut()
-            .expect("ros2_publish is only called in the ros2 profile");
-        if !state.channels.contains_key(topic) {
+        if !self.ros2_state().channels.contains_key(topic) {
             if !is_ros_topic(topic) {
                 return Err(ExportError::invalid(
                     self.path(),
@@ -765,14 +761,12 @@ impl Recorder {
             let channel = builder
                 .build_raw()
                 .map_err(|source| self.sdk_error(source))?;
-            self.ros2
-                .as_mut()
-                .expect("checked above")
+            self.ros2_state()
                 .channels
                 .insert(topic.to_string(), channel);
         }
-        let channel = &self.ros2.as_ref().expect("checked above").channels[topic];
-        channel.log_with_meta(&bytes, PartialMetadata::with_log_time(t_nanos));
+        self.ros2_state().channels[topic]
+            .log_with_meta(&bytes, PartialMetadata::with_log_time(t_nanos));
         self.check_io(topic)
     }
 
@@ -817,7 +811,7 @@ impl Recorder {
         let mut changed = false;
         for t in transforms {
             let mut stamped = self.ros2_transform(t_nanos, t)?;
-            let state = self.ros2.as_mut().expect("ros2 profile");
+            let state = self.ros2_state();
             match state.static_tf.get(t.child) {
                 Some(old)
                     if old.header.frame_id == stamped.header.frame_id
@@ -835,14 +829,7 @@ impl Recorder {
             return Ok(());
         }
         let message = msg::TFMessage {
-            transforms: self
-                .ros2
-                .as_ref()
-                .expect("ros2 profile")
-                .static_tf
-                .values()
-                .cloned()
-                .collect(),
+            transforms: self.ros2_state().static_tf.values().cloned().collect(),
         };
         self.ros2_publish(TF_STATIC_TOPIC, &defs::TF_MESSAGE, t_nanos, &message, &[])
     }
@@ -857,11 +844,7 @@ impl Recorder {
         json: &[u8],
     ) -> Result<(), ExportError> {
         let text = std::str::from_utf8(json).expect("serde_json writes UTF-8");
-        let schema_text = if self
-            .ros2
-            .as_ref()
-            .is_some_and(|s| s.channels.contains_key(topic))
-        {
+        let schema_text = if self.ros2_state().channels.contains_key(topic) {
             String::new()
         } else {
             serde_json::to_string(schema).map_err(|source| ExportError::Json {
