@@ -38,6 +38,10 @@ enum EvalEstimator {
     /// Seed 004's height from one sweep: the person's top above the floor around them (recordings).
     #[value(name = "seed004_height")]
     Seed004Height,
+    /// Seed 004's pelvis on a closed-loop walk: lower-body IMUs alone, and corrected by the LiDAR's pelvis
+    /// fixes; the drift at each return to the start (recordings with IMUs).
+    #[value(name = "seed004_drift")]
+    Seed004Drift,
 }
 
 #[derive(Subcommand)]
@@ -160,6 +164,12 @@ enum Command {
         /// Recordings: the gender Bayes filter's pull back to 0.5 per sweep (the paper: 0.01).
         #[arg(long, default_value_t = 0.01)]
         gender_alpha: f32,
+        /// seed004_drift: the pelvis filter's odometry noise, standard deviation per metre stepped.
+        #[arg(long, default_value_t = bodyscan_estimators::seed004::PelvisFilterSettings::default().odometry_sigma_per_m)]
+        odometry_sigma: f32,
+        /// seed004_drift: a LiDAR pelvis fix's standard deviation, metres.
+        #[arg(long, default_value_t = bodyscan_estimators::seed004::PelvisFilterSettings::default().fix_sigma_m)]
+        fix_sigma: f32,
     },
     /// Training sets on disk.
     Dataset {
@@ -680,6 +690,61 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Eval {
             input,
+            estimator: EvalEstimator::Seed004Drift,
+            output,
+            odometry_sigma,
+            fix_sigma,
+            ..
+        } => {
+            for (flag, value) in [
+                ("--odometry-sigma", odometry_sigma),
+                ("--fix-sigma", fix_sigma),
+            ] {
+                if !(value.is_finite() && value > 0.0) {
+                    anyhow::bail!("{flag} {value}: a standard deviation must be a positive number");
+                }
+            }
+            if !input.is_file() {
+                anyhow::bail!(
+                    "{}: --estimator seed004_drift scores a recording (`bodyscan run … -o RUN.mcap`) of a \
+                     person wearing lower-body IMUs, not a dataset folder",
+                    input.display()
+                );
+            }
+            crate::plot::check_font()?;
+            let m = learn::drift_eval::eval_drift(
+                &input,
+                &output,
+                bodyscan_estimators::seed004::PelvisFilterSettings {
+                    odometry_sigma_per_m: odometry_sigma,
+                    fix_sigma_m: fix_sigma,
+                },
+            )?;
+            let rounds: Vec<String> = m
+                .rounds
+                .iter()
+                .map(|r| format!("{:.1} / {:.1}", r.imu_only_cm, r.fused_cm))
+                .collect();
+            println!(
+                "{}: person {} over {:.1} m, {} sweeps ({} fixes): drift at each return to the start (IMU \
+                 only / with the LiDAR, cm) {}; RMSE drift {:.2} / {:.2} cm (seed 004's Table 2: {:.2} / \
+                 {:.2}); report in {}",
+                output.display(),
+                m.person,
+                m.walked_m,
+                m.sweeps,
+                m.fixes,
+                if rounds.is_empty() { "none (no round completed)".to_string() } else { rounds.join(", ") },
+                m.rmse_drift_imu_only_cm,
+                m.rmse_drift_fused_cm,
+                m.paper_rmse_drift_imu_only_cm,
+                m.paper_rmse_drift_fused_cm,
+                output.join("summary.md").display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval {
+            input,
             estimator: EvalEstimator::Seed004Height,
             output,
             ..
@@ -719,6 +784,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             angle_q,
             angle_r,
             gender_alpha,
+            ..
         } => {
             if !(angle_q >= 0.0 && angle_r > 0.0 && (0.0..=1.0).contains(&gender_alpha)) {
                 anyhow::bail!(

@@ -1945,3 +1945,100 @@ fn seed004_height_estimates_stay_within_one_ring_gap_of_the_crown() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("scores a recording"));
 }
+
+#[test]
+fn seed004_drift_with_the_lidar_stays_within_centimetres_of_the_pelvis_the_imus_lose() {
+    // Two rounds of a 12 m loop (1.5 m in front of the LiDAR, round a 3 × 3 m square and back) at a
+    // coarser LiDAR, to keep it short.
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("drift.mcap");
+    let out = run_scenario(
+        &repo().join("scenes/seed004_drift.toml"),
+        &rec,
+        &[
+            "--set",
+            "duration_s=20.1",
+            "--set",
+            "sensors[0].columns=512",
+            "--set",
+            "people[0].walk.waypoints_m=[[-5.0,0.0],[-5.0,-1.5],[-2.0,-1.5],[-2.0,1.5],[-5.0,1.5]]",
+        ],
+        None,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report = dir.path().join("report");
+    let out = run(
+        &[
+            "eval",
+            rec.to_str().unwrap(),
+            "--estimator",
+            "seed004_drift",
+            "-o",
+            report.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(report.join("metrics.json")).unwrap())
+            .unwrap();
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    // Every sweep of 20 s at 10 Hz, each seeing the hips; 24 m walked, in two rounds of 12.
+    assert_eq!(m["sweeps"], 201);
+    assert_eq!(m["fixes"], 201);
+    assert!((f(&m["walked_m"]) - 24.0).abs() < 0.3, "{}", m["walked_m"]);
+    let rounds = m["rounds"].as_array().unwrap();
+    assert_eq!(rounds.len(), 2);
+    for (k, r) in rounds.iter().enumerate() {
+        assert!(
+            (f(&r["walked_m"]) - 12.0 * (k + 1) as f64).abs() < 0.2,
+            "{r}"
+        );
+    }
+    // The height read at 1.5 m: at most one OS0-32 ring gap (2.88°) below the crown, 0.72 m above the
+    // LiDAR.
+    let below = (1.5f64.hypot(0.72) * (89.28f64 / 31.0).to_radians().tan()) + 0.03;
+    let stature = f(&m["estimated_stature_m"]);
+    assert!((1.72 - below..=1.75).contains(&stature), "{stature}");
+    // The legs alone carry the pelvis round the loop within a tenth of the distance; the LiDAR's fixes
+    // hold it to centimetres, each return to the start closer than the IMUs alone get there.
+    assert!(
+        f(&m["imu_only"]["rmse_cm"]) < 0.1 * 2400.0,
+        "{}",
+        m["imu_only"]
+    );
+    assert!(f(&m["fused"]["rmse_cm"]) < 10.0, "{}", m["fused"]);
+    assert!(f(&m["fused"]["max_cm"]) < 30.0, "{}", m["fused"]);
+    for r in rounds {
+        assert!(f(&r["fused_cm"]) < 10.0, "{r}");
+        assert!(f(&r["fused_cm"]) < f(&r["imu_only_cm"]), "{r}");
+    }
+    // The paper's RMSE drift, read from its Table 2.
+    assert!((f(&m["paper_rmse_drift_imu_only_cm"]) - 32.25).abs() < 0.01);
+    assert!((f(&m["paper_rmse_drift_fused_cm"]) - 10.75).abs() < 0.01);
+    for file in ["summary.md", "trajectory.png", "error_over_time.png"] {
+        assert!(report.join(file).is_file(), "{file}");
+    }
+    // A recording without IMUs is refused, naming what is missing.
+    let height = dir.path().join("height.mcap");
+    let out = run_scenario(
+        &repo().join("scenes/seed004_height.toml"),
+        &height,
+        &["--set", "duration_s=0.1"],
+        None,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let out = run(
+        &[
+            "eval",
+            height.to_str().unwrap(),
+            "--estimator",
+            "seed004_drift",
+            "-o",
+            report.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("imu_sets"), "{}", stderr(&out));
+}

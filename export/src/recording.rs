@@ -1,13 +1,14 @@
-//! Reading a `bodyscan run` recording back for scoring estimators: each LiDAR sweep's people labels and,
-//! per person, the points of that sweep that carry their instance id.
+//! Reading a `bodyscan run` recording back for scoring estimators: each LiDAR sweep's people labels,
+//! per person the points of that sweep that carry their instance id, and the sensor's pose then; and
+//! every IMU's samples.
 
 use std::collections::BTreeMap;
 
 use foxglove::Decode;
-use glam::Vec3;
+use glam::{Affine3A, Quat, Vec3};
 
 use crate::labels::PeopleLabels;
-use crate::ExportError;
+use crate::{ExportError, ImuMessage};
 
 /// One sweep of one LiDAR: its labels, each labelled person's points and the rest (sensor frame,
 /// metres).
@@ -20,6 +21,9 @@ pub struct PeopleSweep {
     /// The points on no person (`instance` 0: floor, walls, props), in the cloud's order; empty unless
     /// read with [`Background::Keep`].
     pub background: Vec<Vec3>,
+    /// `world_from_sensor` when the sweep's cloud was written: the chain `world → … → <sensor>` of the
+    /// latest `/tf` transforms before it.
+    pub world_from_sensor: Affine3A,
 }
 
 /// Whether [`read_people_sweeps`] keeps each sweep's background points: most estimators need only the
@@ -45,6 +49,7 @@ pub fn read_people_sweeps(
     };
     let mut clouds: BTreeMap<String, Vec<SplitCloud>> = BTreeMap::new();
     let mut labels: BTreeMap<String, BTreeMap<u64, PeopleLabels>> = BTreeMap::new();
+    let mut frames = FrameTree::default();
     for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
         let message = message.map_err(read_error)?;
         let topic = message.channel.topic.as_str();
@@ -55,10 +60,21 @@ pub fn read_people_sweeps(
             let cloud = foxglove::messages::PointCloud::decode(&message.data[..]).map_err(|e| {
                 ExportError::invalid(path, format!("a cloud on {topic} does not decode: {e}"))
             })?;
-            clouds.entry(sensor.to_string()).or_default().push(
-                points_by_instance(&cloud, background)
-                    .map_err(|m| ExportError::invalid(path, m))?,
-            );
+            let mut split = points_by_instance(&cloud, background)
+                .map_err(|m| ExportError::invalid(path, m))?;
+            split.world_from_sensor = frames.world_from(sensor).ok_or_else(|| {
+                ExportError::invalid(
+                    path,
+                    format!("no /tf chain from `world` to `{sensor}` before its cloud on {topic}"),
+                )
+            })?;
+            clouds.entry(sensor.to_string()).or_default().push(split);
+        } else if topic == crate::recorder::TF_TOPIC {
+            let message =
+                foxglove::messages::FrameTransforms::decode(&message.data[..]).map_err(|e| {
+                    ExportError::invalid(path, format!("a message on {topic} does not decode: {e}"))
+                })?;
+            frames.take(&message);
         } else if topic == crate::recorder::PEOPLE_TOPIC {
             let l: PeopleLabels = serde_json::from_slice(&message.data).map_err(|e| {
                 ExportError::invalid(path, format!("a message on {topic} does not parse: {e}"))
@@ -81,6 +97,7 @@ pub fn read_people_sweeps(
                         labels,
                         points: points.people,
                         background: points.background,
+                        world_from_sensor: points.world_from_sensor,
                     })
                 })
                 .collect();
@@ -89,10 +106,94 @@ pub fn read_people_sweeps(
         .collect())
 }
 
-/// A cloud's points split by `instance`: the people's, by id, and the rest.
+/// A cloud's points split by `instance`: the people's, by id, and the rest; and where its sensor was.
 struct SplitCloud {
     people: BTreeMap<u32, Vec<Vec3>>,
     background: Vec<Vec3>,
+    world_from_sensor: Affine3A,
+}
+
+/// The latest `/tf` transform of each child frame: `parent_from_child` by child name.
+#[derive(Default)]
+struct FrameTree {
+    parents: BTreeMap<String, (String, Affine3A)>,
+}
+
+impl FrameTree {
+    fn take(&mut self, message: &foxglove::messages::FrameTransforms) {
+        for t in &message.transforms {
+            let translation = t.translation.as_ref().map_or(Vec3::ZERO, |v| {
+                Vec3::new(v.x as f32, v.y as f32, v.z as f32)
+            });
+            let rotation = t.rotation.as_ref().map_or(Quat::IDENTITY, |q| {
+                Quat::from_xyzw(q.x as f32, q.y as f32, q.z as f32, q.w as f32)
+            });
+            self.parents.insert(
+                t.child_frame_id.clone(),
+                (
+                    t.parent_frame_id.clone(),
+                    Affine3A::from_rotation_translation(rotation, translation),
+                ),
+            );
+        }
+    }
+
+    /// `world_from_frame`, if the chain up from `frame` reaches `world`.
+    fn world_from(&self, frame: &str) -> Option<Affine3A> {
+        let mut pose = Affine3A::IDENTITY;
+        let mut at = frame;
+        // A chain longer than the tree has frames has a cycle.
+        for _ in 0..=self.parents.len() {
+            if at == crate::WORLD_FRAME {
+                return Some(pose);
+            }
+            let (parent, parent_from_at) = self.parents.get(at)?;
+            pose = *parent_from_at * pose;
+            at = parent;
+        }
+        None
+    }
+}
+
+/// Every IMU's samples (`/sensors/<imu>/imu`), by IMU name, in time order. Reads the Foxglove profile's
+/// JSON messages; a `ros2` recording's `sensor_msgs/Imu` carries no person or segment and is refused.
+pub fn read_imu_messages(
+    path: &std::path::Path,
+) -> Result<BTreeMap<String, Vec<ImuMessage>>, ExportError> {
+    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
+    let read_error = |source| ExportError::McapRead {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut imus: BTreeMap<String, Vec<ImuMessage>> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
+        let message = message.map_err(read_error)?;
+        let topic = message.channel.topic.as_str();
+        let Some(name) = topic
+            .strip_prefix("/sensors/")
+            .and_then(|t| t.strip_suffix("/imu"))
+        else {
+            continue;
+        };
+        if message.channel.message_encoding != "json" {
+            return Err(ExportError::invalid(
+                path,
+                format!(
+                    "{topic} is `{}`, not bodyscan's JSON IMU message: record with the default output \
+                     profile (foxglove) to score IMUs",
+                    message.channel.message_encoding
+                ),
+            ));
+        }
+        let sample: ImuMessage = serde_json::from_slice(&message.data).map_err(|e| {
+            ExportError::invalid(path, format!("a message on {topic} does not parse: {e}"))
+        })?;
+        imus.entry(name.to_string()).or_default().push(sample);
+    }
+    for samples in imus.values_mut() {
+        samples.sort_by_key(|s| s.t_ns);
+    }
+    Ok(imus)
 }
 
 /// The points of a bodyscan cloud by `instance`: non-zero ones by person, zero ones as background (when
@@ -120,6 +221,7 @@ fn points_by_instance(
     let mut split = SplitCloud {
         people: BTreeMap::new(),
         background: Vec::new(),
+        world_from_sensor: Affine3A::IDENTITY,
     };
     for p in cloud.data.chunks_exact(stride) {
         let id = u32::from_le_bytes(word(p, instance));
