@@ -35,6 +35,10 @@ struct Cli {
 enum EvalEstimator {
     /// Seed 001's body-angle and gender CNNs (`--angle-model`, `--gender-model`).
     Seed001,
+    /// Seed 002's hip tracker on the horizontal scanner: the paper's particle filter beside the direct
+    /// circle solve (recordings).
+    #[value(name = "seed002_tracking")]
+    Seed002Tracking,
     /// Seed 004's height from one sweep: the person's top above the floor around them (recordings).
     #[value(name = "seed004_height")]
     Seed004Height,
@@ -686,6 +690,40 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 },
                 quiet,
             })?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval {
+            input,
+            estimator: EvalEstimator::Seed002Tracking,
+            output,
+            ..
+        } => {
+            if !input.is_file() {
+                anyhow::bail!(
+                    "{}: --estimator seed002_tracking scores a recording (`bodyscan run … -o RUN.mcap`) with \
+                     a horizontal scanner, not a dataset folder",
+                    input.display()
+                );
+            }
+            crate::plot::check_font()?;
+            let m = learn::tracking_eval::eval_tracking(&input, &output, Default::default())?;
+            println!(
+                "{}: person {} over {} scans of `{}`: mean error to the pelvis {:.0} mm direct solve ({} \
+                 tracked), {:.0} mm particle filter ({} tracked); to the head {:.0} / {:.0} mm (seed 002: \
+                 {:.0} mm); report in {}",
+                output.display(),
+                m.person,
+                m.scans,
+                m.sensor,
+                m.direct.mean_error_mm,
+                m.direct.tracked,
+                m.particle_filter.mean_error_mm,
+                m.particle_filter.tracked,
+                m.direct.mean_error_to_head_mm,
+                m.particle_filter.mean_error_to_head_mm,
+                m.paper_mean_error_mm,
+                output.join("summary.md").display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval {

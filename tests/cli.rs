@@ -2042,3 +2042,55 @@ fn seed004_drift_with_the_lidar_stays_within_centimetres_of_the_pelvis_the_imus_
     assert!(!out.status.success());
     assert!(stderr(&out).contains("imu_sets"), "{}", stderr(&out));
 }
+
+#[test]
+fn seed002_trackers_follow_the_hip_round_the_circle_the_same_on_every_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("circle.mcap");
+    let out = run_scenario(&repo().join("scenes/seed002_circle.toml"), &rec, &[], None);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let eval = |report: &Path| {
+        let out = run(
+            &[
+                "eval",
+                rec.to_str().unwrap(),
+                "--estimator",
+                "seed002_tracking",
+                "-o",
+                report.to_str().unwrap(),
+            ],
+            None,
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        std::fs::read_to_string(report.join("metrics.json")).unwrap()
+    };
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let text = eval(&a);
+    // Seeded: the particle filter's track is the same on every run.
+    assert_eq!(text, eval(&b));
+    let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    // Two laps of 12.6 s at 40 Hz, every scan seeing the hips 1 – 3 m away.
+    assert_eq!(m["scans"], 504);
+    for tracker in ["direct", "particle_filter"] {
+        let t = &m[tracker];
+        assert_eq!(t["tracked"], 504, "{tracker}");
+        // Within a hip radius of the true pelvis on average, never a hip width off.
+        assert!(
+            t["mean_error_mm"].as_f64().unwrap() < 80.0,
+            "{tracker}: {t}"
+        );
+        assert!(
+            t["max_error_mm"].as_f64().unwrap() < 320.0,
+            "{tracker}: {t}"
+        );
+        // The distances binned are the circle's, 1 – 3 m (the pelvis sways a little past them).
+        for bin in t["by_distance"].as_array().unwrap() {
+            let lo = bin["lo"].as_f64().unwrap();
+            assert!((0.5..=3.0).contains(&lo), "{bin}");
+        }
+    }
+    assert_eq!(m["paper_mean_error_mm"], 272.0);
+    for file in ["summary.md", "tracks.png", "tracking_error.png"] {
+        assert!(a.join(file).is_file(), "{file}");
+    }
+}

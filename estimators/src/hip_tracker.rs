@@ -75,28 +75,7 @@ impl HipTracker {
     /// the gate drops the track, so the next scan picks up whoever is there.
     pub fn update(&mut self, scan: &[ScanReturn]) -> Option<Vec2> {
         let s = self.settings;
-        let foreground = |r: &ScanReturn| {
-            r.range_m.is_finite() && r.range_m < r.background_m - s.foreground_margin_m
-        };
-        // Runs of neighbouring foreground returns.
-        let mut segments: Vec<Vec<Vec2>> = Vec::new();
-        let mut current: Vec<Vec2> = Vec::new();
-        for r in scan {
-            if foreground(r) {
-                if current
-                    .last()
-                    .is_some_and(|last| last.distance(r.point) > s.segment_gap_m)
-                {
-                    segments.push(std::mem::take(&mut current));
-                }
-                current.push(r.point);
-            } else if !current.is_empty() {
-                segments.push(std::mem::take(&mut current));
-            }
-        }
-        if !current.is_empty() {
-            segments.push(current);
-        }
+        let segments = person_segments(scan, &s);
         let centres: Vec<(Vec2, usize)> = segments
             .iter()
             .filter(|seg| seg.len() >= s.min_returns)
@@ -116,9 +95,36 @@ impl HipTracker {
     }
 }
 
+/// The scan's foreground (returns shorter than the background by the margin) cut into runs of neighbouring
+/// returns, in angular order: each run one candidate person's contour.
+pub fn person_segments(scan: &[ScanReturn], s: &HipTrackerSettings) -> Vec<Vec<Vec2>> {
+    let foreground = |r: &ScanReturn| {
+        r.range_m.is_finite() && r.range_m < r.background_m - s.foreground_margin_m
+    };
+    let mut segments: Vec<Vec<Vec2>> = Vec::new();
+    let mut current: Vec<Vec2> = Vec::new();
+    for r in scan {
+        if foreground(r) {
+            if current
+                .last()
+                .is_some_and(|last| last.distance(r.point) > s.segment_gap_m)
+            {
+                segments.push(std::mem::take(&mut current));
+            }
+            current.push(r.point);
+        } else if !current.is_empty() {
+            segments.push(std::mem::take(&mut current));
+        }
+    }
+    if !current.is_empty() {
+        segments.push(current);
+    }
+    segments
+}
+
 /// Centre of the circle of radius `radius` that best fits `points` (seen from the origin: the centre lies
 /// behind them).
-fn fit_circle(points: &[Vec2], radius: f32) -> Vec2 {
+pub fn fit_circle(points: &[Vec2], radius: f32) -> Vec2 {
     let n = points.len() as f32;
     let centroid = points.iter().copied().sum::<Vec2>() / n;
     let mut c = centroid + centroid.normalize_or_zero() * radius;

@@ -75,7 +75,9 @@ pub use recorder::{
     FrameTransformRecord, LaserScanRecord, PersonGeometry, Recorder, RecorderOptions,
     RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
-pub use recording::{read_imu_messages, read_people_sweeps, Background, PeopleSweep};
+pub use recording::{
+    read_imu_messages, read_people_sweeps, read_scan_lines, Background, PeopleSweep, ScanLine,
+};
 pub use recover::{recover, Recovery};
 pub use ros2::{ImuCovariance, Profile, TF_STATIC_TOPIC};
 pub use skinned::{body_to_gltf, write_skinned_glb, SkinJoint, SkinnedMesh};

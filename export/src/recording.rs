@@ -155,6 +155,69 @@ impl FrameTree {
     }
 }
 
+/// One planar scan line as `/sensors/<scanner>/scan` carries it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScanLine {
+    /// Scan time, nanoseconds since the scenario start.
+    pub t_ns: u64,
+    /// Angle of the first and the last step, counter-clockwise about the scanner's z from its +x, radians.
+    pub angle_span_rad: (f64, f64),
+    /// Range of each step at equal angles across the span, metres; NaN where nothing returned.
+    pub ranges_m: Vec<f32>,
+}
+
+impl ScanLine {
+    /// Angle of step `i`, radians.
+    pub fn angle_rad(&self, i: usize) -> f64 {
+        let (a, b) = self.angle_span_rad;
+        let steps = self.ranges_m.len().saturating_sub(1).max(1) as f64;
+        a + (b - a) * i as f64 / steps
+    }
+}
+
+/// Every planar scanner's scan lines (`/sensors/<scanner>/scan`, `foxglove.LaserScan`), by scanner name,
+/// in recording order: a planar LiDAR's k-th line is its sweep k (a pan scanner's lines are its steps'
+/// scans, one per scan).
+pub fn read_scan_lines(
+    path: &std::path::Path,
+) -> Result<BTreeMap<String, Vec<ScanLine>>, ExportError> {
+    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
+    let read_error = |source| ExportError::McapRead {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut lines: BTreeMap<String, Vec<ScanLine>> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
+        let message = message.map_err(read_error)?;
+        let topic = message.channel.topic.as_str();
+        let Some(name) = topic
+            .strip_prefix("/sensors/")
+            .and_then(|t| t.strip_suffix("/scan"))
+        else {
+            continue;
+        };
+        if message.channel.message_encoding != "protobuf" {
+            return Err(ExportError::invalid(
+                path,
+                format!(
+                    "{topic} is `{}`, not foxglove.LaserScan: record with the default output profile \
+                     (foxglove) to score scan lines",
+                    message.channel.message_encoding
+                ),
+            ));
+        }
+        let scan = foxglove::messages::LaserScan::decode(&message.data[..]).map_err(|e| {
+            ExportError::invalid(path, format!("a scan on {topic} does not decode: {e}"))
+        })?;
+        lines.entry(name.to_string()).or_default().push(ScanLine {
+            t_ns: message.log_time,
+            angle_span_rad: (scan.start_angle, scan.end_angle),
+            ranges_m: scan.ranges.iter().map(|&r| r as f32).collect(),
+        });
+    }
+    Ok(lines)
+}
+
 /// Every IMU's samples (`/sensors/<imu>/imu`), by IMU name, in time order. Reads the Foxglove profile's
 /// JSON messages; a `ros2` recording's `sensor_msgs/Imu` carries no person or segment and is refused.
 pub fn read_imu_messages(

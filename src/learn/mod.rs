@@ -5,6 +5,7 @@ pub mod drift_eval;
 pub mod eval;
 pub mod height_eval;
 pub mod recording_eval;
+pub mod tracking_eval;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
