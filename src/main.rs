@@ -38,6 +38,10 @@ enum EvalEstimator {
     /// Seed 004's height from one sweep: the person's top above the floor around them (recordings).
     #[value(name = "seed004_height")]
     Seed004Height,
+    /// Seed 003's caregiver distance from a monocular camera: d = h·tan β from each on-ground foot box,
+    /// calibrated and characterised, beside the recording's depth cameras (recordings).
+    #[value(name = "seed003_foot")]
+    Seed003Foot,
 }
 
 #[derive(Subcommand)]
@@ -130,13 +134,13 @@ enum Command {
         quiet: bool,
     },
     /// Scores estimators against the labels: seed 001's trained CNNs on a training set's test identities or
-    /// per person per sweep on a recorded scenario (with the sequential filters), or seed 004's height
-    /// estimate on a recording; writes a report folder.
+    /// per person per sweep on a recorded scenario (with the sequential filters), seed 004's height
+    /// estimate or seed 003's foot distance on a recording; writes a report folder.
     Eval {
         /// Dataset folder, or a scenario recording (.mcap) of `bodyscan run`.
         input: PathBuf,
-        /// Which seed's estimator: seed 001's CNNs (give their models), or seed 004's height estimate
-        /// (recordings only, no model).
+        /// Which seed's estimator: seed 001's CNNs (give their models), seed 004's height estimate or
+        /// seed 003's foot distance (recordings only, no model).
         #[arg(long, value_enum, default_value_t = EvalEstimator::Seed001)]
         estimator: EvalEstimator,
         /// Body-angle model (`bodyscan train --estimator seed001_angle`).
@@ -160,6 +164,10 @@ enum Command {
         /// Recordings: the gender Bayes filter's pull back to 0.5 per sweep (the paper: 0.01).
         #[arg(long, default_value_t = 0.01)]
         gender_alpha: f32,
+        /// seed003_foot: the detector's scatter, 1σ of each foot-box edge in pixels (0: a perfect
+        /// detector; the default gives the paper's 16 mm spread at 1.4 m).
+        #[arg(long, default_value_t = bodyscan_estimators::seed003::DEFAULT_EDGE_SIGMA_PX)]
+        foot_box_sigma_px: f64,
     },
     /// Training sets on disk.
     Dataset {
@@ -711,6 +719,41 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Eval {
             input,
+            estimator: EvalEstimator::Seed003Foot,
+            output,
+            foot_box_sigma_px,
+            ..
+        } => {
+            if !input.is_file() {
+                anyhow::bail!(
+                    "{}: --estimator seed003_foot scores a recording (`bodyscan run \
+                     scenes/seed003_calibration.toml -o RUN.mcap`), not a dataset folder",
+                    input.display()
+                );
+            }
+            if !(foot_box_sigma_px.is_finite() && (0.0..=50.0).contains(&foot_box_sigma_px)) {
+                anyhow::bail!(
+                    "--foot-box-sigma-px {foot_box_sigma_px}: give a σ from 0 (a perfect detector) to 50 pixels"
+                );
+            }
+            crate::plot::check_font()?;
+            let m = learn::foot_eval::eval_foot_distance(&input, &output, foot_box_sigma_px)?;
+            let mut line = output.display().to_string();
+            for c in &m.cameras {
+                let k = &c.characterisation;
+                line += &format!(
+                    "; `{}`: RMSE {:.4} m, largest error {:.4} m, U {:.4} m, class {:.1} over {} shots",
+                    c.camera, k.rmse_m, k.max_abs_error_m, k.expanded_uncertainty_m, k.instrument_class, k.shots
+                );
+            }
+            println!(
+                "{line} (seed 003: RMSE 0.003 m, largest 0.022 m, U 0.010 m, class 2); report in {}",
+                output.join("summary.md").display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval {
+            input,
             estimator: EvalEstimator::Seed001,
             angle_model,
             gender_model,
@@ -719,6 +762,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             angle_q,
             angle_r,
             gender_alpha,
+            ..
         } => {
             if !(angle_q >= 0.0 && angle_r > 0.0 && (0.0..=1.0).contains(&gender_alpha)) {
                 anyhow::bail!(

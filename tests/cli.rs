@@ -1945,3 +1945,128 @@ fn seed004_height_estimates_stay_within_one_ring_gap_of_the_crown() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("scores a recording"));
 }
+
+#[test]
+fn seed003_foot_distance_is_calibrated_to_within_the_pixel_size_at_each_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("feet.mcap");
+    // 0.1 s: two frames of the monocular camera and the D455 (15 Hz), three of the L515 (30 Hz).
+    let out = run_scenario(
+        &repo().join("scenes/seed003_calibration.toml"),
+        &rec,
+        &["--set", "duration_s=0.1"],
+        None,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let eval = |report: &Path, sigma: &str| {
+        let out = run(
+            &[
+                "eval",
+                rec.to_str().unwrap(),
+                "--estimator",
+                "seed003_foot",
+                "--foot-box-sigma-px",
+                sigma,
+                "-o",
+                report.to_str().unwrap(),
+            ],
+            None,
+        );
+        assert!(out.status.success(), "{}", stderr(&out));
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(report.join("metrics.json")).unwrap())
+                .unwrap();
+        m
+    };
+    let report = dir.path().join("report");
+    let m = eval(&report, "1");
+    let cameras = m["cameras"].as_array().unwrap();
+    let names: Vec<&str> = cameras
+        .iter()
+        .map(|c| c["camera"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["mono", "d455", "l515"], "colour camera first");
+    let (h, f_rows) = (0.6f64, 792.2f64);
+    for c in cameras {
+        let k = &c["characterisation"];
+        let frames = c["frames"].as_u64().unwrap();
+        let points = k["points"].as_array().unwrap();
+        // Every calibration point, both feet of its caregiver in every frame.
+        let nominal: Vec<f64> = points
+            .iter()
+            .map(|p| p["nominal_m"].as_f64().unwrap())
+            .collect();
+        assert_eq!(nominal, [0.78, 0.95, 1.14, 1.4], "{}", c["camera"]);
+        for p in points {
+            assert_eq!(p["shots"].as_u64().unwrap(), 2 * frames, "{p}");
+            assert_eq!(p["measurands"], 2);
+            let truth = p["mean_reference_m"].as_f64().unwrap();
+            assert!(
+                (truth - p["nominal_m"].as_f64().unwrap()).abs() < 0.01,
+                "{p}"
+            );
+        }
+        // One image row at the farthest point (β = atan(1.4 / 0.6) from the vertical) spans
+        // h / (f cos² β) ≈ 4.9 mm of floor: the corrected readings stay within two rows' RMSE and four
+        // rows' largest error (the depth cameras within the same).
+        let beta = (1.4f64 / h).atan();
+        let row_m = h / (f_rows * beta.cos().powi(2));
+        let rmse = k["rmse_m"].as_f64().unwrap();
+        let largest = k["max_abs_error_m"].as_f64().unwrap();
+        assert!(
+            rmse > 0.0 && rmse < 2.0 * row_m,
+            "{}: RMSE {rmse}",
+            c["camera"]
+        );
+        assert!(largest < 4.0 * row_m, "{}: {largest}", c["camera"]);
+        // Eq. 17: the largest error over the 1.4 m full scale, in %, to the nearest 0.5.
+        let class = k["instrument_class"].as_f64().unwrap();
+        assert_eq!(class, (2.0 * largest / 1.4 * 100.0).round() / 2.0);
+        assert_eq!(k["full_scale_m"], 1.4);
+        let u = k["expanded_uncertainty_m"].as_f64().unwrap();
+        assert!(
+            (0.0019..0.02).contains(&u),
+            "U {u} includes 2 × the 1 mm reference"
+        );
+        assert!(c["paper"]["system"].is_string());
+    }
+    // The monocular readings before correction: the box's centre row looks at the floor between the
+    // foot's nearest contact (half a foot, < 0.15 m, short of the ankle–toe midpoint) and where the
+    // line of sight over the top of the foot (< 0.12 m high, < 0.15 m beyond the midpoint) meets the
+    // floor: d · h / (h − z) for a point z above it.
+    for s in cameras[0]["shots"].as_array().unwrap() {
+        let (d, r) = (
+            s["reference_m"].as_f64().unwrap(),
+            s["measured_m"].as_f64().unwrap(),
+        );
+        assert!(r > d - 0.15 && r < (d + 0.15) * h / (h - 0.12), "{s}");
+        assert!(s["row_px"].as_f64().unwrap() > 0.0);
+    }
+    assert!(report.join("summary.md").is_file() && report.join("calibration_mono.png").is_file());
+    let summary = std::fs::read_to_string(report.join("summary.md")).unwrap();
+    assert!(summary.contains("| 0.022 |") && summary.contains("LiDAR camera (L515)"));
+
+    // A perfect detector on a static scene: every shot of a foot alike, so the spread was the
+    // detector's.
+    let m = eval(&dir.path().join("perfect"), "0");
+    for p in m["cameras"][0]["characterisation"]["points"]
+        .as_array()
+        .unwrap()
+    {
+        assert_eq!(p["two_delta_m"].as_f64().unwrap(), 0.0, "{p}");
+    }
+    // A σ out of range is refused.
+    let out = run(
+        &[
+            "eval",
+            rec.to_str().unwrap(),
+            "--estimator",
+            "seed003_foot",
+            "--foot-box-sigma-px=-1",
+            "-o",
+            report.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!out.status.success() && stderr(&out).contains("--foot-box-sigma-px"));
+}

@@ -1,9 +1,10 @@
 //! bodyscan-estimators: the estimators the source papers ran on their sensors' data, so they can be run on
 //! bodyscan's simulated data and scored against its ground truth. They see only what a real system sees
-//! (ranges, points), never labels; they depend on no other bodyscan crate.
+//! (ranges, points, image boxes), never labels; they depend on no other bodyscan crate.
 
 pub mod hip_tracker;
 pub mod seed001;
+pub mod seed003;
 pub mod seed004;
 
 pub use hip_tracker::{HipTracker, HipTrackerSettings, ScanReturn};

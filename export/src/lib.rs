@@ -12,6 +12,8 @@
 //!   layout of [`PAN_POINT_FIELDS`], `/sensors/<name>/scan` (`foxglove.LaserScan`) and
 //!   `/sensors/<name>/scan_labels` ([`ScanLineLabels`]).
 //! - [`inspect`] lists what an MCAP file holds, from its summary.
+//! - [`for_each_camera_frame`] reads a recording's camera frames back (labels, calibration, pose, depth
+//!   and instance images) for scoring estimators.
 //! - [`ros2`]: the `ros2` profile ([`RecorderOptions::profile`]): the same records as ROS 2 messages
 //!   (CDR, `ros2msg` schemas), a bag `ros2 bag play` replays; `/tf_static` for the mounts.
 //! - Cameras: `/sensors/<camera>/image`, `depth`, `instance`, `part` (`foxglove.RawImage`),
@@ -33,6 +35,7 @@
 //! machine.
 
 pub mod camera;
+mod camera_recording;
 mod capture;
 mod cloud;
 pub mod dataset;
@@ -53,6 +56,10 @@ mod skinned;
 pub use camera::{
     camera_labels_json_schema, CameraLabels, CameraPersonLabel, CameraStream, CocoDataset,
     FootLabel,
+};
+pub use camera_recording::{
+    for_each_camera_frame, CameraFrame, DepthSource, RecordedCalibration, RecordedDepth,
+    RecordedInstance,
 };
 pub use capture::{CaptureOptions, CaptureWriter, PLATFORM_FRAME};
 pub use cloud::{POINT_FIELDS, POINT_STRIDE_BYTES};

@@ -2,6 +2,7 @@
 //! on its test identities against the labels.
 
 pub mod eval;
+pub mod foot_eval;
 pub mod height_eval;
 pub mod recording_eval;
 
