@@ -35,6 +35,10 @@ struct Cli {
 enum EvalEstimator {
     /// Seed 001's body-angle and gender CNNs (`--angle-model`, `--gender-model`).
     Seed001,
+    /// Seed 000's joint angles from a vertical LiDAR and a camera's keypoints: one sweep, 11 merged
+    /// sweeps, and the 2D keypoints alone (recordings with a camera).
+    #[value(name = "seed000_angles")]
+    Seed000Angles,
     /// Seed 002's hip tracker on the horizontal scanner: the paper's particle filter beside the direct
     /// circle solve (recordings).
     #[value(name = "seed002_tracking")]
@@ -142,13 +146,14 @@ enum Command {
         quiet: bool,
     },
     /// Scores estimators against the labels: seed 001's trained CNNs on a training set's test identities or
-    /// per person per sweep on a recorded scenario (with the sequential filters), seed 004's height
-    /// estimate or seed 003's foot distance on a recording; writes a report folder.
+    /// per person per sweep on a recorded scenario (with the sequential filters), or the other seeds'
+    /// estimators on a recording (000's joint angles, 002's hip trackers, 003's foot distance, 004's
+    /// height and pelvis drift); writes a report folder with the paper's figures beside ours.
     Eval {
         /// Dataset folder, or a scenario recording (.mcap) of `bodyscan run`.
         input: PathBuf,
-        /// Which seed's estimator: seed 001's CNNs (give their models), seed 004's height estimate or
-        /// seed 003's foot distance (recordings only, no model).
+        /// Which seed's estimator: seed 001's CNNs (give their models), or one of the other seeds'
+        /// (recordings only, no model).
         #[arg(long, value_enum, default_value_t = EvalEstimator::Seed001)]
         estimator: EvalEstimator,
         /// Body-angle model (`bodyscan train --estimator seed001_angle`).
@@ -698,6 +703,33 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 },
                 quiet,
             })?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval {
+            input,
+            estimator: EvalEstimator::Seed000Angles,
+            output,
+            ..
+        } => {
+            if !input.is_file() {
+                anyhow::bail!(
+                    "{}: --estimator seed000_angles scores a recording (`bodyscan run … -o RUN.mcap`) with \
+                     a LiDAR and a camera, not a dataset folder",
+                    input.display()
+                );
+            }
+            crate::plot::check_font()?;
+            let m = learn::angles_eval::eval_angles(&input, &output)?;
+            println!(
+                "{}: {} frames of `{}` with `{}`, {} angles in {} exercise × view × distance groups; report in {}",
+                output.display(),
+                m.frames,
+                m.camera,
+                m.lidar,
+                m.samples.len(),
+                m.groups.len(),
+                output.join("summary.md").display()
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Eval {

@@ -78,6 +78,22 @@ fn run_scenario(scenario: &Path, out: &Path, extra: &[&str], threads: Option<usi
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+/// `bodyscan eval REC --estimator ESTIMATOR -o REPORT`, which must succeed; its `metrics.json`.
+fn eval_report(rec: &Path, estimator: &str, report: &Path) -> serde_json::Value {
+    let out = run(
+        &[
+            "eval",
+            rec.to_str().unwrap(),
+            "--estimator",
+            estimator,
+            "-o",
+            report.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(out.status.success(), "{estimator}: {}", stderr(&out));
+    serde_json::from_str(&std::fs::read_to_string(report.join("metrics.json")).unwrap()).unwrap()
+}
 
 /// Messages per topic of an MCAP file, read with the `mcap` crate (summary and all chunks).
 fn topic_counts(path: &Path) -> std::collections::BTreeMap<String, usize> {
@@ -1882,25 +1898,7 @@ fn seed004_height_estimates_stay_within_one_ring_gap_of_the_crown() {
         String::from_utf8_lossy(&out.stderr)
     );
     let report = dir.path().join("report");
-    let out = run(
-        &[
-            "eval",
-            rec.to_str().unwrap(),
-            "--estimator",
-            "seed004_height",
-            "-o",
-            report.to_str().unwrap(),
-        ],
-        None,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(report.join("metrics.json")).unwrap())
-            .unwrap();
+    let m = eval_report(&rec, "seed004_height", &report);
     assert_eq!(m["people"], 12);
     assert_eq!(m["measurements"], 36, "12 men × 3 sweeps");
     let gap = (89.28f64 / 31.0).to_radians();
@@ -1967,21 +1965,7 @@ fn seed004_drift_with_the_lidar_stays_within_centimetres_of_the_pelvis_the_imus_
     );
     assert!(out.status.success(), "{}", stderr(&out));
     let report = dir.path().join("report");
-    let out = run(
-        &[
-            "eval",
-            rec.to_str().unwrap(),
-            "--estimator",
-            "seed004_drift",
-            "-o",
-            report.to_str().unwrap(),
-        ],
-        None,
-    );
-    assert!(out.status.success(), "{}", stderr(&out));
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(report.join("metrics.json")).unwrap())
-            .unwrap();
+    let m = eval_report(&rec, "seed004_drift", &report);
     let f = |v: &serde_json::Value| v.as_f64().unwrap();
     // Every sweep of 20 s at 10 Hz, each seeing the hips; 24 m walked, in two rounds of 12.
     assert_eq!(m["sweeps"], 201);
@@ -2049,26 +2033,10 @@ fn seed002_trackers_follow_the_hip_round_the_circle_the_same_on_every_run() {
     let rec = dir.path().join("circle.mcap");
     let out = run_scenario(&repo().join("scenes/seed002_circle.toml"), &rec, &[], None);
     assert!(out.status.success(), "{}", stderr(&out));
-    let eval = |report: &Path| {
-        let out = run(
-            &[
-                "eval",
-                rec.to_str().unwrap(),
-                "--estimator",
-                "seed002_tracking",
-                "-o",
-                report.to_str().unwrap(),
-            ],
-            None,
-        );
-        assert!(out.status.success(), "{}", stderr(&out));
-        std::fs::read_to_string(report.join("metrics.json")).unwrap()
-    };
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    let text = eval(&a);
+    let m = eval_report(&rec, "seed002_tracking", &a);
     // Seeded: the particle filter's track is the same on every run.
-    assert_eq!(text, eval(&b));
-    let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(m, eval_report(&rec, "seed002_tracking", &b));
     // Two laps of 12.6 s at 40 Hz, every scan seeing the hips 1 – 3 m away.
     assert_eq!(m["scans"], 504);
     for tracker in ["direct", "particle_filter"] {
@@ -2218,4 +2186,49 @@ fn seed003_foot_distance_is_calibrated_to_within_the_pixel_size_at_each_point() 
         None,
     );
     assert!(!out.status.success() && stderr(&out).contains("--foot-box-sigma-px"));
+}
+
+#[test]
+fn seed000_angles_from_the_camera_alone_hold_in_the_image_plane_and_fail_side_on() {
+    // The first exercise (shoulder abduction, 4 s) of the three 4 m subjects.
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rehab.mcap");
+    let out = run_scenario(
+        &repo().join("scenes/seed000_rehab_camera_4m.toml"),
+        &rec,
+        &["--set", "duration_s=3.9"],
+        None,
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let report = dir.path().join("report");
+    let m = eval_report(&rec, "seed000_angles", &report);
+    let groups = m["groups"].as_array().unwrap();
+    let group = |view: &str| {
+        groups
+            .iter()
+            .find(|g| g["exercise"] == "shoulder_abduction" && g["view"] == view)
+            .unwrap_or_else(|| panic!("no {view} group: {groups:?}"))
+    };
+    let mae = |g: &serde_json::Value, method: &str| g["ours"][method]["mae_deg"].as_f64().unwrap();
+    let (frontal, lateral) = (group("frontal"), group("lateral"));
+    for g in [frontal, group("oblique"), lateral] {
+        assert_eq!(g["distance_m"], 4, "{g}");
+        for method in ["camera_2d", "lidar_s", "lidar_f"] {
+            assert!(
+                g["ours"][method]["n"].as_u64().unwrap() >= 10,
+                "{method}: {g}"
+            );
+        }
+    }
+    // Abduction seen from the front moves in the image plane: the 2D keypoints' angle is the 3D one but
+    // for perspective. Seen from the side the arm swings towards the camera, and the 2D angle is lost.
+    assert!(mae(frontal, "camera_2d") < 1.0, "{frontal}");
+    assert!(mae(lateral, "camera_2d") > 20.0, "{lateral}");
+    // The LiDAR's centroids give a 3D angle, within tens of degrees where it sees the arm.
+    assert!(mae(frontal, "lidar_s") < 30.0, "{frontal}");
+    // The paper's Table A1 at 4 m, LiDAR + AI S.
+    assert_eq!(frontal["paper"]["lidar_s"][0], 4.42);
+    for file in ["summary.md", "angles_over_time.png"] {
+        assert!(report.join(file).is_file(), "{file}");
+    }
 }

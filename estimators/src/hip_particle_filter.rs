@@ -252,29 +252,7 @@ impl HipParticleFilter {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A scan of an empty room 4 m round with a hip of radius `radius` at `centre`, 0.25° steps over
-    /// ±135°.
-    fn scan_of(centre: Vec2, radius: f32) -> Vec<ScanReturn> {
-        (0..1081)
-            .map(|i| {
-                let a = ((i as f32) - 540.0) * 0.25f32.to_radians();
-                let d = Vec2::new(a.cos(), a.sin());
-                let b = d.dot(centre);
-                let disc = b * b - (centre.length_squared() - radius * radius);
-                let range = if disc >= 0.0 && b - disc.sqrt() > 0.0 {
-                    b - disc.sqrt()
-                } else {
-                    4.0
-                };
-                ScanReturn {
-                    point: d * range,
-                    range_m: range,
-                    background_m: 4.0,
-                }
-            })
-            .collect()
-    }
+    use crate::hip_tracker::tests::scan_of;
 
     #[test]
     fn follows_a_hip_walking_across_and_is_deterministic() {

@@ -156,11 +156,12 @@ pub fn fit_circle(points: &[Vec2], radius: f32) -> Vec2 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    /// A scan of an empty room 4 m round with a hip of radius 0.17 m at `centre`, 0.25° steps over ±135°.
-    fn scan_of(centre: Vec2, radius: f32) -> Vec<ScanReturn> {
+    /// A scan of an empty room 4 m round with a hip of radius `radius` at `centre`, 0.25° steps over
+    /// ±135°.
+    pub(crate) fn scan_of(centre: Vec2, radius: f32) -> Vec<ScanReturn> {
         (0..1081)
             .map(|i| {
                 let a = ((i as f32) - 540.0) * 0.25f32.to_radians();

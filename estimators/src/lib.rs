@@ -4,6 +4,7 @@
 
 pub mod hip_particle_filter;
 pub mod hip_tracker;
+pub mod seed000;
 pub mod seed001;
 pub mod seed003;
 pub mod seed004;

@@ -13,10 +13,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use foxglove::Decode;
-use glam::{DAffine3, DQuat, DVec3};
+use glam::DAffine3;
 
 use crate::camera::CameraLabels;
-use crate::recorder::{TF_TOPIC, WORLD_FRAME};
+use crate::recorder::TF_TOPIC;
+use crate::recording::FrameTree;
 use crate::ExportError;
 
 /// A camera's calibration as recorded (`foxglove.CameraCalibration`, plumb-bob model).
@@ -105,8 +106,7 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
         source,
     };
     let invalid = |m: String| ExportError::invalid(path, m);
-    // child frame → (parent frame, parent_from_child), the latest of each.
-    let mut tf: BTreeMap<String, (String, DAffine3)> = BTreeMap::new();
+    let mut tf = FrameTree::default();
     let mut pending: BTreeMap<String, Pending> = BTreeMap::new();
     for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
         let message = message.map_err(read_error)?;
@@ -114,15 +114,7 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
         if topic == TF_TOPIC {
             let m = foxglove::messages::FrameTransforms::decode(&message.data[..])
                 .map_err(|e| invalid(format!("a message on {topic} does not decode: {e}")))?;
-            for t in m.transforms {
-                let p = t.translation.unwrap_or_default();
-                let q = t.rotation.unwrap_or_default();
-                let parent_from_child = DAffine3::from_rotation_translation(
-                    DQuat::from_xyzw(q.x, q.y, q.z, q.w).normalize(),
-                    DVec3::new(p.x, p.y, p.z),
-                );
-                tf.insert(t.child_frame_id, (t.parent_frame_id, parent_from_child));
-            }
+            tf.take(&m);
             continue;
         }
         let Some((camera, stream)) = topic
@@ -142,7 +134,7 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
                 visit(CameraFrame {
                     labels,
                     calibration: p.calibration.clone(),
-                    world_from_optical: world_from(&tf, &optical),
+                    world_from_optical: tf.world_from(&optical),
                     has_color: std::mem::take(&mut p.has_color),
                     depth: p.depth.take(),
                     instance: p.instance.take(),
@@ -183,23 +175,6 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
         }
     }
     Ok(())
-}
-
-/// `world_from_<frame>` from the latest transforms, following parents up to `world`; `None` if the
-/// chain breaks (or loops).
-fn world_from(tf: &BTreeMap<String, (String, DAffine3)>, frame: &str) -> Option<DAffine3> {
-    let mut pose = DAffine3::IDENTITY;
-    let mut at = frame;
-    // A chain longer than the frames known is a loop.
-    for _ in 0..=tf.len() {
-        if at == WORLD_FRAME {
-            return Some(pose);
-        }
-        let (parent, parent_from_child) = tf.get(at)?;
-        pose = *parent_from_child * pose;
-        at = parent;
-    }
-    None
 }
 
 /// A depth image in metres from its `16UC1` millimetres or `32FC1` metres.
@@ -252,28 +227,4 @@ fn samples<'a, const N: usize>(
         .data
         .chunks_exact(N)
         .map(|c| std::array::from_fn(|i| c[i])))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn transforms_chain_up_to_the_world() {
-        let mut tf = BTreeMap::new();
-        let shift = |x: f64| DAffine3::from_translation(DVec3::new(x, 0.0, 0.0));
-        tf.insert("platform".to_string(), ("world".to_string(), shift(1.0)));
-        tf.insert("cam".to_string(), ("platform".to_string(), shift(0.5)));
-        let turn = DAffine3::from_quat(DQuat::from_rotation_z(1.0));
-        tf.insert("cam_optical".to_string(), ("cam".to_string(), turn));
-        let pose = world_from(&tf, "cam_optical").unwrap();
-        let p = pose.transform_point3(DVec3::X);
-        let want = DVec3::new(1.5 + 1f64.cos(), 1f64.sin(), 0.0);
-        assert!((p - want).length() < 1e-12, "{p}");
-        assert!(world_from(&tf, "elsewhere").is_none());
-        tf.insert("world".to_string(), ("cam_optical".to_string(), shift(0.0)));
-        tf.insert("a".to_string(), ("b".to_string(), shift(0.0)));
-        tf.insert("b".to_string(), ("a".to_string(), shift(0.0)));
-        assert!(world_from(&tf, "a").is_none(), "a loop");
-    }
 }

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 
 use foxglove::Decode;
-use glam::{Affine3A, Quat, Vec3};
+use glam::{Affine3A, DAffine3, DQuat, DVec3, Vec3};
 
 use crate::labels::PeopleLabels;
 use crate::{ExportError, ImuMessage};
@@ -62,12 +62,14 @@ pub fn read_people_sweeps(
             })?;
             let mut split = points_by_instance(&cloud, background)
                 .map_err(|m| ExportError::invalid(path, m))?;
-            split.world_from_sensor = frames.world_from(sensor).ok_or_else(|| {
+            let pose = frames.world_from(sensor).ok_or_else(|| {
                 ExportError::invalid(
                     path,
                     format!("no /tf chain from `world` to `{sensor}` before its cloud on {topic}"),
                 )
             })?;
+            split.world_from_sensor =
+                Affine3A::from_mat3_translation(pose.matrix3.as_mat3(), pose.translation.as_vec3());
             clouds.entry(sensor.to_string()).or_default().push(split);
         } else if topic == crate::recorder::TF_TOPIC {
             let message =
@@ -113,36 +115,40 @@ struct SplitCloud {
     world_from_sensor: Affine3A,
 }
 
-/// The latest `/tf` transform of each child frame: `parent_from_child` by child name.
+/// The latest `/tf` transform of each child frame, as a reader meets them in the file: each child's parent
+/// and `parent_from_child`, in double precision so that long chains lose nothing.
 #[derive(Default)]
-struct FrameTree {
-    parents: BTreeMap<String, (String, Affine3A)>,
+pub(crate) struct FrameTree {
+    parents: BTreeMap<String, (String, DAffine3)>,
 }
 
 impl FrameTree {
-    fn take(&mut self, message: &foxglove::messages::FrameTransforms) {
+    /// Takes one `/tf` message: each transform replaces its child's last.
+    pub(crate) fn take(&mut self, message: &foxglove::messages::FrameTransforms) {
         for t in &message.transforms {
-            let translation = t.translation.as_ref().map_or(Vec3::ZERO, |v| {
-                Vec3::new(v.x as f32, v.y as f32, v.z as f32)
-            });
-            let rotation = t.rotation.as_ref().map_or(Quat::IDENTITY, |q| {
-                Quat::from_xyzw(q.x as f32, q.y as f32, q.z as f32, q.w as f32)
-            });
-            self.parents.insert(
-                t.child_frame_id.clone(),
-                (
-                    t.parent_frame_id.clone(),
-                    Affine3A::from_rotation_translation(rotation, translation),
+            let p = t.translation.unwrap_or_default();
+            let q = t.rotation.unwrap_or_default();
+            self.insert(
+                &t.child_frame_id,
+                &t.parent_frame_id,
+                DAffine3::from_rotation_translation(
+                    DQuat::from_xyzw(q.x, q.y, q.z, q.w).normalize(),
+                    DVec3::new(p.x, p.y, p.z),
                 ),
             );
         }
     }
 
-    /// `world_from_frame`, if the chain up from `frame` reaches `world`.
-    fn world_from(&self, frame: &str) -> Option<Affine3A> {
-        let mut pose = Affine3A::IDENTITY;
+    fn insert(&mut self, child: &str, parent: &str, parent_from_child: DAffine3) {
+        self.parents
+            .insert(child.to_string(), (parent.to_string(), parent_from_child));
+    }
+
+    /// `world_from_frame`, following parents up to `world`; `None` if the chain breaks (or loops).
+    pub(crate) fn world_from(&self, frame: &str) -> Option<DAffine3> {
+        let mut pose = DAffine3::IDENTITY;
         let mut at = frame;
-        // A chain longer than the tree has frames has a cycle.
+        // A chain longer than the tree has frames has a loop.
         for _ in 0..=self.parents.len() {
             if at == crate::WORLD_FRAME {
                 return Some(pose);
@@ -301,4 +307,30 @@ fn points_by_instance(
         }
     }
     Ok(split)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transforms_chain_up_to_the_world() {
+        let mut tf = FrameTree::default();
+        let shift = |x: f64| DAffine3::from_translation(DVec3::new(x, 0.0, 0.0));
+        tf.insert("platform", "world", shift(1.0));
+        tf.insert("cam", "platform", shift(0.5));
+        tf.insert(
+            "cam_optical",
+            "cam",
+            DAffine3::from_quat(DQuat::from_rotation_z(1.0)),
+        );
+        let pose = tf.world_from("cam_optical").unwrap();
+        let p = pose.transform_point3(DVec3::X);
+        let want = DVec3::new(1.5 + 1f64.cos(), 1f64.sin(), 0.0);
+        assert!((p - want).length() < 1e-12, "{p}");
+        assert!(tf.world_from("elsewhere").is_none());
+        tf.insert("a", "b", shift(0.0));
+        tf.insert("b", "a", shift(0.0));
+        assert!(tf.world_from("a").is_none(), "a loop");
+    }
 }

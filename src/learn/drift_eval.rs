@@ -428,10 +428,7 @@ pub fn eval_drift(
 }
 
 fn write_report(dir: &Path, m: &DriftMetrics) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let json = dir.join("metrics.json");
-    std::fs::write(&json, serde_json::to_string_pretty(m)?)
-        .with_context(|| format!("cannot write {}", json.display()))?;
+    super::eval::write_metrics(dir, m)?;
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -483,8 +480,7 @@ fn write_report(dir: &Path, m: &DriftMetrics) -> anyhow::Result<()> {
         m.odometry_sigma_per_m, m.fix_sigma_m
     );
     md.push_str("![trajectory](trajectory.png)\n\n![error over time](error_over_time.png)\n");
-    let path = dir.join("summary.md");
-    std::fs::write(&path, md).with_context(|| format!("cannot write {}", path.display()))?;
+    super::eval::write_summary(dir, &md)?;
 
     let line = |name: &str, color: usize, f: fn(&TrackPoint) -> [f64; 2]| Line {
         name: name.to_string(),

@@ -462,3 +462,17 @@ fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result
     let md_path = dir.join("summary.md");
     std::fs::write(&md_path, md).with_context(|| format!("cannot write {}", md_path.display()))
 }
+
+/// Creates a report folder and writes its `metrics.json` (pretty-printed).
+pub(crate) fn write_metrics(dir: &Path, metrics: &impl Serialize) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let json = dir.join("metrics.json");
+    std::fs::write(&json, serde_json::to_string_pretty(metrics)?)
+        .with_context(|| format!("cannot write {}", json.display()))
+}
+
+/// Writes a report folder's `summary.md`.
+pub(crate) fn write_summary(dir: &Path, markdown: &str) -> anyhow::Result<()> {
+    let path = dir.join("summary.md");
+    std::fs::write(&path, markdown).with_context(|| format!("cannot write {}", path.display()))
+}

@@ -498,10 +498,7 @@ fn characterise_camera(
 }
 
 fn write_report(dir: &Path, m: &FootMetrics) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let json = dir.join("metrics.json");
-    std::fs::write(&json, serde_json::to_string_pretty(m)?)
-        .with_context(|| format!("cannot write {}", json.display()))?;
+    super::eval::write_metrics(dir, m)?;
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -661,8 +658,7 @@ fn write_report(dir: &Path, m: &FootMetrics) -> anyhow::Result<()> {
         let _ = writeln!(md, "\n![calibration curve of `{}`]({png})\n", c.camera);
         calibration_plot(&dir.join(&png), c)?;
     }
-    let path = dir.join("summary.md");
-    std::fs::write(&path, md).with_context(|| format!("cannot write {}", path.display()))?;
+    super::eval::write_summary(dir, &md)?;
     Ok(())
 }
 

@@ -225,10 +225,7 @@ pub fn eval_height(recording: &Path, output: &Path) -> anyhow::Result<HeightMetr
 }
 
 fn write_report(dir: &Path, m: &HeightMetrics) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let json = dir.join("metrics.json");
-    std::fs::write(&json, serde_json::to_string_pretty(m)?)
-        .with_context(|| format!("cannot write {}", json.display()))?;
+    super::eval::write_metrics(dir, m)?;
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -309,8 +306,7 @@ fn write_report(dir: &Path, m: &HeightMetrics) -> anyhow::Result<()> {
         );
     }
     md.push_str("\n![height error by distance](height_error_by_distance.png)\n");
-    let path = dir.join("summary.md");
-    std::fs::write(&path, md).with_context(|| format!("cannot write {}", path.display()))?;
+    super::eval::write_summary(dir, &md)?;
     // People standing still at their own distances, as the paper's Table 1; else 0.5 m bins.
     let ours = if standing.len() == m.per_person.len() {
         Line {

@@ -1,6 +1,7 @@
 //! `bodyscan train` and `bodyscan eval`: seed 001's CNNs trained on a training set's depth images and scored
 //! on its test identities against the labels.
 
+pub mod angles_eval;
 pub mod drift_eval;
 pub mod eval;
 pub mod foot_eval;

@@ -252,10 +252,7 @@ pub fn eval_tracking(
 }
 
 fn write_report(dir: &Path, m: &TrackingMetrics) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let json = dir.join("metrics.json");
-    std::fs::write(&json, serde_json::to_string_pretty(m)?)
-        .with_context(|| format!("cannot write {}", json.display()))?;
+    super::eval::write_metrics(dir, m)?;
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -316,8 +313,7 @@ fn write_report(dir: &Path, m: &TrackingMetrics) -> anyhow::Result<()> {
         );
     }
     md.push_str("\n![tracks](tracks.png)\n\n![error over time](tracking_error.png)\n");
-    let path = dir.join("summary.md");
-    std::fs::write(&path, md).with_context(|| format!("cannot write {}", path.display()))?;
+    super::eval::write_summary(dir, &md)?;
 
     let path_line = |name: &str, color: usize, f: &dyn Fn(&TrackedScan) -> Option<[f64; 2]>| Line {
         name: name.to_string(),
