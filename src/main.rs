@@ -43,6 +43,10 @@ enum EvalEstimator {
     /// circle solve (recordings).
     #[value(name = "seed002_tracking")]
     Seed002Tracking,
+    /// Seed 003's caregiver distance from a monocular camera: d = h·tan β from each on-ground foot box,
+    /// calibrated and characterised, beside the recording's depth cameras (recordings).
+    #[value(name = "seed003_foot")]
+    Seed003Foot,
     /// Seed 004's height from one sweep: the person's top above the floor around them (recordings).
     #[value(name = "seed004_height")]
     Seed004Height,
@@ -50,10 +54,6 @@ enum EvalEstimator {
     /// fixes; the drift at each return to the start (recordings with IMUs).
     #[value(name = "seed004_drift")]
     Seed004Drift,
-    /// Seed 003's caregiver distance from a monocular camera: d = h·tan β from each on-ground foot box,
-    /// calibrated and characterised, beside the recording's depth cameras (recordings).
-    #[value(name = "seed003_foot")]
-    Seed003Foot,
 }
 
 #[derive(Subcommand)]
