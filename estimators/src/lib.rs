@@ -6,10 +6,12 @@ pub mod hip_particle_filter;
 pub mod hip_tracker;
 pub mod seed000;
 pub mod seed001;
+pub mod seed002_posture;
 pub mod seed003;
 pub mod seed004;
 
 pub use hip_particle_filter::{HipParticleFilter, HipParticleFilterSettings};
 pub use hip_tracker::{HipTracker, HipTrackerSettings, ScanReturn};
 pub use seed001::{AngleKalman, DepthImage, DepthImageSpec, SexBayesFilter};
+pub use seed002_posture::{PostureClassifier, PostureFeature, ShapeContextSettings};
 pub use seed004::{estimate_height, HeightEstimate};
