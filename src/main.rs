@@ -43,6 +43,10 @@ enum EvalEstimator {
     /// circle solve (recordings).
     #[value(name = "seed002_tracking")]
     Seed002Tracking,
+    /// Seed 002's posture from one vertical scan line: shape context and SVMs trained on `--train`
+    /// recordings of other people (recordings with a pan scanner).
+    #[value(name = "seed002_posture")]
+    Seed002Posture,
     /// Seed 004's height from one sweep: the person's top above the floor around them (recordings).
     #[value(name = "seed004_height")]
     Seed004Height,
@@ -147,7 +151,7 @@ enum Command {
     },
     /// Scores estimators against the labels: seed 001's trained CNNs on a training set's test identities or
     /// per person per sweep on a recorded scenario (with the sequential filters), or the other seeds'
-    /// estimators on a recording (000's joint angles, 002's hip trackers, 003's foot distance, 004's
+    /// estimators on a recording (000's joint angles, 002's hip trackers and postures, 003's foot distance, 004's
     /// height and pelvis drift); writes a report folder with the paper's figures beside ours.
     Eval {
         /// Dataset folder, or a scenario recording (.mcap) of `bodyscan run`.
@@ -187,6 +191,12 @@ enum Command {
         /// detector; the default gives the paper's 16 mm spread at 1.4 m).
         #[arg(long, default_value_t = bodyscan_estimators::seed003::DEFAULT_EDGE_SIGMA_PX)]
         foot_box_sigma_px: f64,
+        /// seed002_posture: a recording of other people to train on (repeat for more).
+        #[arg(long = "train")]
+        train: Vec<PathBuf>,
+        /// seed002_posture: drop the mirror-folded points (`mirror` ≠ 0) from training and test.
+        #[arg(long)]
+        no_mirrors: bool,
     },
     /// Training sets on disk.
     Dataset {
@@ -728,6 +738,42 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 m.lidar,
                 m.samples.len(),
                 m.groups.len(),
+                output.join("summary.md").display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Eval {
+            input,
+            estimator: EvalEstimator::Seed002Posture,
+            output,
+            train,
+            no_mirrors,
+            ..
+        } => {
+            for path in std::iter::once(&input).chain(&train) {
+                if !path.is_file() {
+                    anyhow::bail!(
+                        "{}: --estimator seed002_posture scores and trains on recordings (`bodyscan run \
+                         scenes/seed002_static_postures.toml -o RUN.mcap`) with a pan scanner, not a \
+                         dataset folder or a missing file",
+                        path.display()
+                    );
+                }
+            }
+            crate::plot::check_font()?;
+            let m = learn::posture_eval::eval_posture(&input, &train, &output, !no_mirrors)?;
+            println!(
+                "{}: {} scan lines of `{}` ({}), trained on {}: accuracy {:.3}, mean precision {:.2}, \
+                 recall {:.2}, F {:.2} (seed 002: F 0.88); report in {}",
+                output.display(),
+                m.test_lines,
+                m.sensor,
+                if m.mirrors { "with mirrors" } else { "direct points only" },
+                m.train_lines,
+                m.accuracy,
+                m.mean_precision,
+                m.mean_recall,
+                m.mean_f,
                 output.join("summary.md").display()
             );
             Ok(ExitCode::SUCCESS)

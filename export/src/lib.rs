@@ -83,7 +83,8 @@ pub use recorder::{
     RecordingSummary, PEOPLE_TOPIC, SCENE_TOPIC, TF_TOPIC, WORLD_FRAME,
 };
 pub use recording::{
-    read_imu_messages, read_people_sweeps, read_scan_lines, Background, PeopleSweep, ScanLine,
+    read_imu_messages, read_pan_scans, read_people_sweeps, read_scan_lines, Background, PanReturn,
+    PanScan, PeopleSweep, ScanLine,
 };
 pub use recover::{recover, Recovery};
 pub use ros2::{ImuCovariance, Profile, TF_STATIC_TOPIC};

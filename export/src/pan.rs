@@ -20,7 +20,7 @@
 
 use foxglove::messages::packed_element_field::NumericType;
 use foxglove::messages::PackedElementField;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use bodyscan_sensors::{PanPoint, ScanLineObservation};
@@ -82,7 +82,7 @@ fn pack(points: &[PanPoint]) -> Vec<u8> {
 }
 
 /// Who one vertical scan line crossed.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScanLinePerson {
     /// Person id (the `instance` of their points).
     pub id: u32,
@@ -112,7 +112,7 @@ impl From<&ScanLineObservation> for ScanLinePerson {
 }
 
 /// The label of one vertical scan line.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScanLineLabels {
     /// Device name.
     pub sensor: String,

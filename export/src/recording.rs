@@ -1,6 +1,6 @@
 //! Reading a `bodyscan run` recording back for scoring estimators: each LiDAR sweep's people labels,
 //! per person the points of that sweep that carry their instance id, and the sensor's pose then; and
-//! every IMU's samples.
+//! every IMU's samples; every pan scanner's scan lines, each with its labels and its people's points.
 
 use std::collections::BTreeMap;
 
@@ -8,6 +8,7 @@ use foxglove::Decode;
 use glam::{Affine3A, DAffine3, DQuat, DVec3, Vec3};
 
 use crate::labels::PeopleLabels;
+use crate::pan::ScanLineLabels;
 use crate::{ExportError, ImuMessage};
 
 /// One sweep of one LiDAR: its labels, each labelled person's points and the rest (sensor frame,
@@ -222,6 +223,124 @@ pub fn read_scan_lines(
         });
     }
     Ok(lines)
+}
+
+/// One return of a pan scanner on a person (device frame, metres).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PanReturn {
+    /// Position, device frame (on the pan axis, not turning), metres.
+    pub position: Vec3,
+    /// 0 = direct, else the 1-based mirror that folded the beam.
+    pub mirror: u8,
+}
+
+/// One vertical scan line of a pan scanner: its labels and each labelled person's returns.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PanScan {
+    /// `/sensors/<name>/scan_labels` of the scan.
+    pub labels: ScanLineLabels,
+    /// Returns by person id (the points' `instance`), in step order.
+    pub people: BTreeMap<u32, Vec<PanReturn>>,
+}
+
+/// Every pan scanner's scan lines that have labels, by device name, in scan order. The k-th cloud on
+/// `/sensors/<name>/points` of a device that writes `/sensors/<name>/scan_labels` is its scan k; the
+/// swings (`/sensors/<name>/swing`) are the same returns gathered and are not read.
+pub fn read_pan_scans(
+    path: &std::path::Path,
+) -> Result<BTreeMap<String, Vec<PanScan>>, ExportError> {
+    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
+    let read_error = |source| ExportError::McapRead {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut clouds: BTreeMap<String, Vec<BTreeMap<u32, Vec<PanReturn>>>> = BTreeMap::new();
+    let mut labels: BTreeMap<String, BTreeMap<u64, ScanLineLabels>> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
+        let message = message.map_err(read_error)?;
+        let topic = message.channel.topic.as_str();
+        let Some(rest) = topic.strip_prefix("/sensors/") else {
+            continue;
+        };
+        if let Some(sensor) = rest.strip_suffix("/scan_labels") {
+            let l: ScanLineLabels = serde_json::from_slice(&message.data).map_err(|e| {
+                ExportError::invalid(path, format!("a message on {topic} does not parse: {e}"))
+            })?;
+            labels
+                .entry(sensor.to_string())
+                .or_default()
+                .insert(l.scan, l);
+        } else if let Some(sensor) = rest.strip_suffix("/points") {
+            if message.channel.message_encoding != "protobuf" {
+                // A ros2 recording's clouds: the labels' absence below names the fix.
+                continue;
+            }
+            let cloud = foxglove::messages::PointCloud::decode(&message.data[..]).map_err(|e| {
+                ExportError::invalid(path, format!("a cloud on {topic} does not decode: {e}"))
+            })?;
+            // Only pan scanners' clouds carry `mirror`; a LiDAR's are someone else's.
+            if cloud.fields.iter().any(|f| f.name == "mirror") {
+                let people =
+                    pan_returns_by_instance(&cloud).map_err(|m| ExportError::invalid(path, m))?;
+                clouds.entry(sensor.to_string()).or_default().push(people);
+            }
+        }
+    }
+    Ok(clouds
+        .into_iter()
+        .filter_map(|(sensor, scans)| {
+            let mut by_scan = labels.remove(&sensor)?;
+            let scans = scans
+                .into_iter()
+                .enumerate()
+                .filter_map(|(k, people)| {
+                    by_scan
+                        .remove(&(k as u64))
+                        .map(|labels| PanScan { labels, people })
+                })
+                .collect();
+            Some((sensor, scans))
+        })
+        .collect())
+}
+
+/// A pan scanner's cloud: the returns on people (`instance` ≠ 0) by id, with their mirror.
+fn pan_returns_by_instance(
+    cloud: &foxglove::messages::PointCloud,
+) -> Result<BTreeMap<u32, Vec<PanReturn>>, String> {
+    let field = |name: &str| {
+        cloud
+            .fields
+            .iter()
+            .find(|f| f.name == name)
+            .map(|f| f.offset as usize)
+            .ok_or_else(|| format!("a pan cloud has no `{name}` field: not a bodyscan recording?"))
+    };
+    let (x, y, z) = (field("x")?, field("y")?, field("z")?);
+    let (instance, mirror) = (field("instance")?, field("mirror")?);
+    let stride = cloud.point_stride as usize;
+    if [x, y, z, instance].iter().any(|&o| o + 4 > stride) || mirror >= stride {
+        return Err(format!(
+            "a pan cloud's stride {stride} does not hold its fields"
+        ));
+    }
+    let word = |p: &[u8], o: usize| [p[o], p[o + 1], p[o + 2], p[o + 3]];
+    let mut people: BTreeMap<u32, Vec<PanReturn>> = BTreeMap::new();
+    for p in cloud.data.chunks_exact(stride) {
+        let id = u32::from_le_bytes(word(p, instance));
+        if id == 0 {
+            continue;
+        }
+        people.entry(id).or_default().push(PanReturn {
+            position: Vec3::new(
+                f32::from_le_bytes(word(p, x)),
+                f32::from_le_bytes(word(p, y)),
+                f32::from_le_bytes(word(p, z)),
+            ),
+            mirror: p[mirror],
+        });
+    }
+    Ok(people)
 }
 
 /// Every IMU's samples (`/sensors/<imu>/imu`), by IMU name, in time order. Reads the Foxglove profile's

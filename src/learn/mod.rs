@@ -6,6 +6,7 @@ pub mod drift_eval;
 pub mod eval;
 pub mod foot_eval;
 pub mod height_eval;
+pub mod posture_eval;
 pub mod recording_eval;
 pub mod tracking_eval;
 
