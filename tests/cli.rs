@@ -2063,6 +2063,145 @@ fn seed002_trackers_follow_the_hip_round_the_circle_the_same_on_every_run() {
     }
 }
 
+/// Seed 002's static-postures device with each of the five postures held 2.4 s, facing the device and
+/// then turned 90°: every posture once, in 12 s.
+const SEED002_POSTURES_SHORT: &str = r#"
+duration_s = 12.0
+seed = 2
+
+[environment]
+kind = "room"
+size_m = [6.0, 5.0]
+wall_height_m = 2.6
+
+[platform]
+position_m = [-1.0, 0.0]
+
+[[pan_scanners]]
+name = "pan_utm"
+device = "seed002_pan_mirrors"
+position_m = [0.0, 0.0, 1.0]
+mirrors = true
+pan = { control = "swing", slow_deg_s = 15.0, fast_deg_s = 60.0, person = 1 }
+
+[[people]]
+sex = "female"
+stature_m = 1.65
+position_m = [0.5, 0.0]
+yaw_deg = 180.0
+transition_s = 0.4
+postures = [
+  { posture = "standing", at_s = 0.0, yaw_deg = 180.0 },
+  { posture = "standing", at_s = 1.2, yaw_deg = 90.0 },
+  { posture = "sitting_chair", at_s = 2.4, yaw_deg = 180.0 },
+  { posture = "sitting_chair", at_s = 3.6, yaw_deg = 90.0 },
+  { posture = "sitting_floor", at_s = 4.8, yaw_deg = 180.0 },
+  { posture = "sitting_floor", at_s = 6.0, yaw_deg = 90.0 },
+  { posture = "reaching", at_s = 7.2, yaw_deg = 180.0 },
+  { posture = "reaching", at_s = 8.4, yaw_deg = 90.0 },
+  { posture = "squatting", at_s = 9.6, yaw_deg = 180.0 },
+  { posture = "squatting", at_s = 10.8, yaw_deg = 90.0 },
+]
+"#;
+
+#[test]
+fn seed002_posture_is_told_apart_on_a_person_never_trained_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario = write(dir.path(), "postures.toml", SEED002_POSTURES_SHORT);
+    // Two training people and a third to test on: other sexes, statures and seeds.
+    let identities: [(&str, &[&str]); 3] = [
+        (
+            "a.mcap",
+            &[
+                "--set",
+                "people[0].sex=\"male\"",
+                "--set",
+                "people[0].stature_m=1.80",
+                "--set",
+                "seed=5",
+            ],
+        ),
+        (
+            "b.mcap",
+            &["--set", "people[0].stature_m=1.55", "--set", "seed=6"],
+        ),
+        ("test.mcap", &[]),
+    ];
+    for (name, sets) in identities {
+        let out = run_scenario(&scenario, &dir.path().join(name), sets, None);
+        assert!(out.status.success(), "{name}: {}", stderr(&out));
+    }
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let eval = |report: &str, extra: &[&str]| {
+        let (a, b, test, report) = (
+            path("a.mcap"),
+            path("b.mcap"),
+            path("test.mcap"),
+            path(report),
+        );
+        let mut args = vec![
+            "eval",
+            &test,
+            "--estimator",
+            "seed002_posture",
+            "--train",
+            &a,
+            "--train",
+            &b,
+            "-o",
+            &report,
+        ];
+        args.extend(extra);
+        let out = run(&args, None);
+        assert!(out.status.success(), "{}", stderr(&out));
+        let text = std::fs::read_to_string(dir.path().join(&report).join("metrics.json")).unwrap();
+        serde_json::from_str::<serde_json::Value>(&text).unwrap()
+    };
+    for (report, extra, mirrors) in [
+        ("with", &[][..], true),
+        ("without", &["--no-mirrors"][..], false),
+    ] {
+        let m = eval(report, extra);
+        assert_eq!(m["mirrors"], mirrors);
+        // Well above the 0.2 of guessing among five postures.
+        let accuracy = m["accuracy"].as_f64().unwrap();
+        assert!(accuracy > 0.6, "{report}: accuracy {accuracy}");
+        let postures = m["postures"].as_array().unwrap();
+        assert_eq!(postures.len(), 5);
+        for p in postures {
+            assert!(p["support"].as_u64().unwrap() > 20, "{report}: {p}");
+            for k in ["precision", "recall", "f"] {
+                let v = p[k].as_f64().unwrap();
+                assert!((0.0..=1.0).contains(&v), "{report}: {p}");
+            }
+        }
+        let confusion: u64 = m["confusion"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|row| row.as_array().unwrap().iter().map(|c| c.as_u64().unwrap()))
+            .sum();
+        assert_eq!(confusion, m["test_lines"].as_u64().unwrap());
+        for file in ["summary.md", "posture_f.png"] {
+            assert!(dir.path().join(report).join(file).is_file(), "{file}");
+        }
+    }
+    // Without a training recording the command says what to give.
+    let out = run(
+        &[
+            "eval",
+            &path("test.mcap"),
+            "--estimator",
+            "seed002_posture",
+            "-o",
+            &path("none"),
+        ],
+        None,
+    );
+    assert!(!out.status.success());
+    assert!(stderr(&out).contains("--train"), "{}", stderr(&out));
+}
+
 #[test]
 fn seed003_foot_distance_is_calibrated_to_within_the_pixel_size_at_each_point() {
     let dir = tempfile::tempdir().unwrap();

@@ -39,6 +39,9 @@ pub const PAPER_TABLE_1: [([f64; 3], [f64; 3]); 5] = [
     ([0.82, 0.96, 0.88], [0.80, 0.96, 0.87]),
 ];
 
+/// Table 1's mean row: `.0` direct points alone, `.1` with the mirrors'.
+pub const PAPER_TABLE_1_MEAN: ([f64; 3], [f64; 3]) = ([0.82, 0.95, 0.88], [0.81, 0.94, 0.87]);
+
 /// One posture's figures.
 #[derive(Clone, Debug, Serialize)]
 pub struct PostureScore {
@@ -297,7 +300,11 @@ fn write_report(dir: &Path, m: &PostureMetrics) -> anyhow::Result<()> {
         );
     }
     let paper_mean = |i: usize| {
-        m.postures.iter().map(|s| s.paper[i]).sum::<f64>() / m.postures.len().max(1) as f64
+        if m.mirrors {
+            PAPER_TABLE_1_MEAN.1[i]
+        } else {
+            PAPER_TABLE_1_MEAN.0[i]
+        }
     };
     let _ = writeln!(
         md,
