@@ -334,10 +334,10 @@ mod tests {
         }
         let c =
             PostureClassifier::train(&features, &classes, &PostureSvmSettings::default()).unwrap();
-        for k in 0..POSTURES.len() {
+        for (k, posture) in POSTURES.iter().enumerate() {
             for j in 20..24 {
                 let f = posture_feature(&toy(k, j), &settings).unwrap();
-                assert_eq!(c.predict(&f), k, "{} jitter {j}", POSTURES[k]);
+                assert_eq!(c.predict(&f), k, "{posture} jitter {j}");
             }
         }
         // The same data train the same machines.
