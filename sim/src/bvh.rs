@@ -278,15 +278,24 @@ impl RefitBvh {
     }
 }
 
-/// A triangle's three corners. Written out rather than `[u32; 3]::map`, which the compiler leaves as a
-/// call in these loops (a tenth of a training sample's time went to it).
+/// A triangle's three corners, from the vertices of a shape of a [`RefitBvh`]'s mesh. Written out rather
+/// than `[u32; 3]::map`, which the compiler leaves as a call in these loops (a tenth of a training sample's
+/// time went to it), and without bounds checks, which were a third of a refit's instructions.
+///
+/// Only for `t` from a [`RefitBvh`]'s `ordered` and `vertices` of its `vertex_count`: its build indexed
+/// the reference shape with every corner (so each is below `vertex_count`), and a fit refuses a shape of
+/// another size.
 #[inline(always)]
 fn corners(vertices: &[Vec3A], t: &[u32; 3]) -> (Vec3A, Vec3A, Vec3A) {
-    (
-        vertices[t[0] as usize],
-        vertices[t[1] as usize],
-        vertices[t[2] as usize],
-    )
+    debug_assert!(t.iter().all(|&i| (i as usize) < vertices.len()));
+    // SAFETY: every index is below `vertices.len()`, as the conditions above guarantee.
+    unsafe {
+        (
+            *vertices.get_unchecked(t[0] as usize),
+            *vertices.get_unchecked(t[1] as usize),
+            *vertices.get_unchecked(t[2] as usize),
+        )
+    }
 }
 
 /// Sets a CWBVH node's origin, exponents and 8-bit child boxes for its box `aabb` and its children's boxes
@@ -315,41 +324,90 @@ fn quantise_children(
     let rcp_e = Vec3A::from_array(e.map(|e| f32::from_bits((254 - e) << 23)));
     node.p = p.into();
     node.e = e.map(|e| e as u8);
-    // The children's bounds in the node's grid, axis by axis, so that the rounding runs over four lanes
-    // at once (lane by lane it was half a refit's time).
-    let mut lo = [[0.0f32; 8]; 3];
-    let mut hi = [[0.0f32; 8]; 3];
-    for (slot, child) in children.iter().enumerate() {
-        let a = ((child.min - p) * rcp_e).to_array();
-        let b = ((child.max - p) * rcp_e).to_array();
-        for axis in 0..3 {
-            lo[axis][slot] = a[axis];
-            hi[axis][slot] = b[axis];
-        }
-    }
-    let grid = |v: &[f32; 8], up: bool| -> [u8; 8] {
-        let half = |k: usize| Vec4::from_slice(&v[k..k + 4]);
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: SSE2 is part of every x86-64 processor (the baseline the target assumes).
-        unsafe {
-            grid_steps([half(0), half(4)], up)
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        grid_steps([half(0), half(4)], up)
+    let [min_x, min_y, min_z, max_x, max_y, max_z] = grid_boxes(children, p, rcp_e);
+    // Empty slots keep the bytes the tree was built with.
+    let occupied = u64::from_le_bytes(node.child_meta.map(|m| if m == 0 { 0 } else { 0xFF }));
+    let keep = |new: [u8; 8], old: [u8; 8]| {
+        (u64::from_le_bytes(new) & occupied | u64::from_le_bytes(old) & !occupied).to_le_bytes()
     };
-    let q_lo = lo.each_ref().map(|v| grid(v, false));
-    let q_hi = hi.each_ref().map(|v| grid(v, true));
-    for slot in 0..8 {
-        if node.child_meta[slot] == 0 {
-            continue;
+    node.child_min_x = keep(min_x, node.child_min_x);
+    node.child_min_y = keep(min_y, node.child_min_y);
+    node.child_min_z = keep(min_z, node.child_min_z);
+    node.child_max_x = keep(max_x, node.child_max_x);
+    node.child_max_y = keep(max_y, node.child_max_y);
+    node.child_max_z = keep(max_z, node.child_max_z);
+}
+
+/// The eight children's boxes on a node's 8-bit grid (origin `p`, step `1 / rcp_e` per axis): min x, y, z
+/// rounded down, then max x, y, z rounded up, each a byte per slot.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn grid_boxes(children: &[ObAabb; 8], p: Vec3A, rcp_e: Vec3A) -> [[u8; 8]; 6] {
+    use std::arch::x86_64::__m128;
+    // Each child's corners in grid units, then transposed four children at a time so that one register
+    // holds one axis of four slots: rounding and packing then run over whole registers, and no value makes
+    // a trip through memory (scalar stores read back as vectors stall the store buffer, which had made this
+    // half of a refit).
+    let axes = |corner: fn(&ObAabb) -> Vec3A, first: usize| -> [__m128; 3] {
+        let [a, b, c, d] =
+            std::array::from_fn(|k| __m128::from((corner(&children[first + k]) - p) * rcp_e));
+        // SAFETY: SSE2 is part of every x86-64 processor (the baseline the target assumes).
+        unsafe { transpose_xyz(a, b, c, d) }
+    };
+    let (lo0, lo1) = (axes(|b| b.min, 0), axes(|b| b.min, 4));
+    let (hi0, hi1) = (axes(|b| b.max, 0), axes(|b| b.max, 4));
+    let steps = |h0: __m128, h1: __m128, up: bool| {
+        // SAFETY: as above.
+        unsafe { grid_steps([Vec4::from(h0), Vec4::from(h1)], up) }
+    };
+    [
+        steps(lo0[0], lo1[0], false),
+        steps(lo0[1], lo1[1], false),
+        steps(lo0[2], lo1[2], false),
+        steps(hi0[0], hi1[0], true),
+        steps(hi0[1], hi1[1], true),
+        steps(hi0[2], hi1[2], true),
+    ]
+}
+
+/// The x, y and z lanes of four vectors, one register each (the first three rows of a 4 × 4 transpose).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse2")]
+#[inline]
+fn transpose_xyz(
+    a: std::arch::x86_64::__m128,
+    b: std::arch::x86_64::__m128,
+    c: std::arch::x86_64::__m128,
+    d: std::arch::x86_64::__m128,
+) -> [std::arch::x86_64::__m128; 3] {
+    use std::arch::x86_64::*;
+    let ab_low = _mm_unpacklo_ps(a, b); // a.x b.x a.y b.y
+    let cd_low = _mm_unpacklo_ps(c, d);
+    let ab_high = _mm_unpackhi_ps(a, b); // a.z b.z a.w b.w
+    let cd_high = _mm_unpackhi_ps(c, d);
+    [
+        _mm_movelh_ps(ab_low, cd_low),
+        _mm_movehl_ps(cd_low, ab_low),
+        _mm_movelh_ps(ab_high, cd_high),
+    ]
+}
+
+/// [`grid_boxes`] lane by lane, where there is no SSE2.
+#[cfg(not(target_arch = "x86_64"))]
+fn grid_boxes(children: &[ObAabb; 8], p: Vec3A, rcp_e: Vec3A) -> [[u8; 8]; 6] {
+    let mut lanes = [[0.0f32; 8]; 6];
+    for (slot, child) in children.iter().enumerate() {
+        let lo = ((child.min - p) * rcp_e).to_array();
+        let hi = ((child.max - p) * rcp_e).to_array();
+        for axis in 0..3 {
+            lanes[axis][slot] = lo[axis];
+            lanes[3 + axis][slot] = hi[axis];
         }
-        node.child_min_x[slot] = q_lo[0][slot];
-        node.child_min_y[slot] = q_lo[1][slot];
-        node.child_min_z[slot] = q_lo[2][slot];
-        node.child_max_x[slot] = q_hi[0][slot];
-        node.child_max_y[slot] = q_hi[1][slot];
-        node.child_max_z[slot] = q_hi[2][slot];
     }
+    std::array::from_fn(|k| {
+        let half = |from: usize| Vec4::from_slice(&lanes[k][from..from + 4]);
+        grid_steps([half(0), half(4)], k >= 3)
+    })
 }
 
 /// Eight positions on a node's 8-bit grid rounded down (`up` false) or up, clamped to [0, 255]: what
@@ -597,6 +655,71 @@ mod tests {
                 assert_eq!(got, want, "{v:?}, up = {up}");
             }
         }
+    }
+
+    /// A node's child boxes as a scalar reference computes them: each slot's corners in grid units,
+    /// rounded down (min) or up (max) and clamped to a byte, empty slots left alone.
+    fn reference_grid(node: &mut obvhs::cwbvh::node::CwBvhNode, children: &[ObAabb; 8]) {
+        let p = Vec3A::from(node.p);
+        let rcp_e = Vec3A::from_array(node.e.map(|e| f32::from_bits((254 - u32::from(e)) << 23)));
+        for (slot, child) in children.iter().enumerate() {
+            if node.child_meta[slot] == 0 {
+                continue;
+            }
+            let lo = ((child.min - p) * rcp_e).to_array();
+            let hi = ((child.max - p) * rcp_e).to_array();
+            let byte = |x: f32| x.clamp(0.0, 255.0) as u8;
+            node.child_min_x[slot] = byte(lo[0].floor());
+            node.child_min_y[slot] = byte(lo[1].floor());
+            node.child_min_z[slot] = byte(lo[2].floor());
+            node.child_max_x[slot] = byte(hi[0].ceil());
+            node.child_max_y[slot] = byte(hi[1].ceil());
+            node.child_max_z[slot] = byte(hi[2].ceil());
+        }
+    }
+
+    #[test]
+    fn quantised_children_match_the_scalar_reference_byte_for_byte() {
+        use rand::Rng;
+        let mut rng = crate::rng::stream(7, crate::rng::StreamKey::Crowd);
+        let mut nodes_seen = 0;
+        for _ in 0..2000 {
+            let mut children = [ObAabb::empty(); 8];
+            let mut node = obvhs::cwbvh::node::CwBvhNode::default();
+            let (mut aabb, origin) = (
+                ObAabb::empty(),
+                Vec3A::new(
+                    rng.random_range(-20.0..20.0),
+                    rng.random_range(-20.0..20.0),
+                    rng.random_range(-1.0..3.0),
+                ),
+            );
+            let scale = 10f32.powf(rng.random_range(-3.0..1.0));
+            for (slot, child) in children.iter_mut().enumerate() {
+                // Some slots empty, with bytes of their own that must survive.
+                node.child_min_x[slot] = rng.random();
+                node.child_max_z[slot] = rng.random();
+                if rng.random::<f32>() < 0.25 {
+                    continue;
+                }
+                node.child_meta[slot] = 0b0010_0000;
+                let a = origin + Vec3A::new(rng.random(), rng.random(), rng.random()) * scale;
+                let b = a + Vec3A::new(rng.random(), rng.random(), rng.random()) * scale * 0.5;
+                *child = ObAabb::new(a, b);
+                aabb = aabb.union(child);
+            }
+            if aabb.min.x > aabb.max.x {
+                continue;
+            }
+            nodes_seen += 1;
+            let mut expected = node;
+            quantise_children(&mut node, &aabb, &children);
+            expected.p = node.p;
+            expected.e = node.e;
+            reference_grid(&mut expected, &children);
+            assert_eq!(format!("{node:?}"), format!("{expected:?}"));
+        }
+        assert!(nodes_seen > 1900);
     }
 
     #[test]
