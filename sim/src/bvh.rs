@@ -145,13 +145,49 @@ fn query(ray: &Ray) -> obvhs::ray::Ray {
 #[inline(always)]
 fn intersector(triangles: &[Triangle]) -> impl Fn(&obvhs::ray::Ray, usize) -> f32 + '_ {
     move |r, id| {
-        let t = triangles[id].intersect(r);
+        let t = intersect(&triangles[id], r);
         if t > 0.0 {
             t
         } else {
             f32::INFINITY
         }
     }
+}
+
+/// Distance along `ray` to `triangle`, `f32::INFINITY` for a miss: obvhs' `Triangle::intersect` (Möller
+/// and Trumbore's test), the same operations in the same order and so the same bits, except that a ray
+/// that passes on the far side of one of the first two edges is told apart before the division. That is
+/// most triangles a traversal tests, and the division's latency had been a quarter of a triangle test.
+///
+/// The barycentric `u = r·e2 / det` has the sign of `r·e2` times the sign of `det` (so has `1 / det`,
+/// zeros and infinities included); a negative one is a miss there too. Only a NaN `r·e2` could differ,
+/// which finite vertices and rays never make.
+#[inline(always)]
+fn intersect(triangle: &Triangle, ray: &obvhs::ray::Ray) -> f32 {
+    let e1 = triangle.v0 - triangle.v1;
+    let e2 = triangle.v2 - triangle.v0;
+    let n = e1.cross(e2);
+    let c = triangle.v0 - ray.origin;
+    let r = ray.direction.cross(c);
+    let det = n.dot(ray.direction);
+    let (r_e2, r_e1) = (r.dot(e2), r.dot(e1));
+    let sign = det.to_bits() & 0x8000_0000;
+    if ((r_e2.to_bits() ^ sign) | (r_e1.to_bits() ^ sign)) & 0x8000_0000 != 0 {
+        return f32::INFINITY;
+    }
+    let inv_det = 1.0 / det;
+    let u = r_e2 * inv_det;
+    let v = r_e1 * inv_det;
+    let w = 1.0 - u - v;
+    // A negative zero counts as outside, as obvhs has it.
+    let outside = (u.to_bits() | v.to_bits() | w.to_bits()) & 0x8000_0000 != 0;
+    if inv_det != 0.0 && !outside {
+        let t = n.dot(c) * inv_det;
+        if t >= ray.tmin && t <= ray.tmax {
+            return t;
+        }
+    }
+    f32::INFINITY
 }
 
 /// The tree of a deformable mesh, built once on a reference shape (e.g. a body at rest). Cheap to share:
@@ -478,7 +514,7 @@ impl PosedBvh {
         };
         let mut hit = RayHit::none();
         let found = self.bvh.ray_traverse(query(ray), &mut hit, |r, id| {
-            let t = triangle(id).intersect(r);
+            let t = intersect(&triangle(id), r);
             // Zero-distance hits are the ray's own start surface, not a return.
             if t > 0.0 {
                 t
