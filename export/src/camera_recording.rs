@@ -12,10 +12,10 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use foxglove::Decode;
 use glam::DAffine3;
 
 use crate::camera::CameraLabels;
+use crate::mcap_read::{decode, for_each_message, parse_json};
 use crate::recorder::TF_TOPIC;
 use crate::recording::FrameTree;
 use crate::ExportError;
@@ -100,35 +100,26 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
     path: &Path,
     mut visit: impl FnMut(CameraFrame) -> Result<(), E>,
 ) -> Result<(), E> {
-    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
-    let read_error = |source| ExportError::McapRead {
-        path: path.to_path_buf(),
-        source,
-    };
     let invalid = |m: String| ExportError::invalid(path, m);
     let mut tf = FrameTree::default();
     let mut pending: BTreeMap<String, Pending> = BTreeMap::new();
-    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
-        let message = message.map_err(read_error)?;
+    for_each_message(path, |message| {
         let topic = message.channel.topic.as_str();
         if topic == TF_TOPIC {
-            let m = foxglove::messages::FrameTransforms::decode(&message.data[..])
-                .map_err(|e| invalid(format!("a message on {topic} does not decode: {e}")))?;
-            tf.take(&m);
-            continue;
+            tf.take(&decode(path, message)?);
+            return Ok(());
         }
         let Some((camera, stream)) = topic
             .strip_prefix("/sensors/")
             .and_then(|t| t.rsplit_once('/'))
         else {
-            continue;
+            return Ok(());
         };
         // Only topics of a camera (a labels schema, an image or a calibration) matter; LiDAR points and
         // IMU samples share the prefix and are skipped by their stream names below.
         match stream {
             "labels" => {
-                let labels: CameraLabels = serde_json::from_slice(&message.data)
-                    .map_err(|e| invalid(format!("a message on {topic} does not parse: {e}")))?;
+                let labels: CameraLabels = parse_json(path, message)?;
                 let p = pending.entry(camera.to_string()).or_default();
                 let optical = format!("{camera}_optical");
                 visit(CameraFrame {
@@ -141,8 +132,7 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
                 })?;
             }
             "calibration" => {
-                let c = foxglove::messages::CameraCalibration::decode(&message.data[..])
-                    .map_err(|e| invalid(format!("a message on {topic} does not decode: {e}")))?;
+                let c: foxglove::messages::CameraCalibration = decode(path, message)?;
                 pending.entry(camera.to_string()).or_default().calibration =
                     Some(RecordedCalibration {
                         width: c.width,
@@ -153,8 +143,7 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
             }
             "image" => pending.entry(camera.to_string()).or_default().has_color = true,
             "depth" | "instance" => {
-                let image = foxglove::messages::RawImage::decode(&message.data[..])
-                    .map_err(|e| invalid(format!("a message on {topic} does not decode: {e}")))?;
+                let image: foxglove::messages::RawImage = decode(path, message)?;
                 let p = pending.entry(camera.to_string()).or_default();
                 if stream == "depth" {
                     p.depth =
@@ -173,8 +162,8 @@ pub fn for_each_camera_frame<E: From<ExportError>>(
             }
             _ => {}
         }
-    }
-    Ok(())
+        Ok(())
+    })
 }
 
 /// A depth image in metres from its `16UC1` millimetres or `32FC1` metres.

@@ -235,34 +235,15 @@ pub struct ShardSample {
 /// corrupt file, a label that does not parse, a depth image that is not `32FC1` or not `width · height`
 /// values, or one whose log time matches no label.
 pub fn read_shard(path: &std::path::Path) -> Result<Vec<ShardSample>, ExportError> {
-    use foxglove::Decode;
-    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
-    let read_error = |source| ExportError::McapRead {
-        path: path.to_path_buf(),
-        source,
-    };
     let mut labels = Vec::new();
     let mut images: std::collections::HashMap<u64, (u32, u32, Vec<f32>)> = Default::default();
-    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
-        let message = message.map_err(read_error)?;
+    crate::mcap_read::for_each_message(path, |message| {
         match message.channel.topic.as_str() {
             SAMPLE_LABELS_TOPIC => {
-                let label: SampleLabel = serde_json::from_slice(&message.data).map_err(|e| {
-                    ExportError::invalid(
-                        path,
-                        format!(
-                            "the label at log time {} ns does not parse: {e}",
-                            message.log_time
-                        ),
-                    )
-                })?;
-                labels.push(label);
+                labels.push(crate::mcap_read::parse_json::<SampleLabel>(path, message)?)
             }
             SAMPLE_DEPTH_TOPIC => {
-                let image =
-                    foxglove::messages::RawImage::decode(&message.data[..]).map_err(|e| {
-                        ExportError::invalid(path, format!("a depth image does not decode: {e}"))
-                    })?;
+                let image: foxglove::messages::RawImage = crate::mcap_read::decode(path, message)?;
                 let (w, h) = (image.width, image.height);
                 if image.encoding != "32FC1" || image.data.len() != (w * h * 4) as usize {
                     return Err(ExportError::invalid(
@@ -284,7 +265,8 @@ pub fn read_shard(path: &std::path::Path) -> Result<Vec<ShardSample>, ExportErro
             }
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     labels.sort_by_key(|l| l.sample);
     let samples: Vec<ShardSample> = labels
         .into_iter()

@@ -45,6 +45,7 @@ pub mod image;
 mod imu;
 mod inspect;
 pub mod labels;
+mod mcap_read;
 mod output;
 mod pan;
 mod recorder;

@@ -4,10 +4,10 @@
 
 use std::collections::BTreeMap;
 
-use foxglove::Decode;
 use glam::{Affine3A, DAffine3, DQuat, DVec3, Vec3};
 
 use crate::labels::PeopleLabels;
+use crate::mcap_read::{decode, for_each_message, parse_json};
 use crate::pan::ScanLineLabels;
 use crate::{ExportError, ImuMessage};
 
@@ -43,24 +43,16 @@ pub fn read_people_sweeps(
     path: &std::path::Path,
     background: Background,
 ) -> Result<BTreeMap<String, Vec<PeopleSweep>>, ExportError> {
-    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
-    let read_error = |source| ExportError::McapRead {
-        path: path.to_path_buf(),
-        source,
-    };
     let mut clouds: BTreeMap<String, Vec<SplitCloud>> = BTreeMap::new();
     let mut labels: BTreeMap<String, BTreeMap<u64, PeopleLabels>> = BTreeMap::new();
     let mut frames = FrameTree::default();
-    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
-        let message = message.map_err(read_error)?;
+    for_each_message(path, |message| {
         let topic = message.channel.topic.as_str();
         if let Some(sensor) = topic
             .strip_prefix("/sensors/")
             .and_then(|t| t.strip_suffix("/points"))
         {
-            let cloud = foxglove::messages::PointCloud::decode(&message.data[..]).map_err(|e| {
-                ExportError::invalid(path, format!("a cloud on {topic} does not decode: {e}"))
-            })?;
+            let cloud: foxglove::messages::PointCloud = decode(path, message)?;
             let mut split = points_by_instance(&cloud, background)
                 .map_err(|m| ExportError::invalid(path, m))?;
             let pose = frames.world_from(sensor).ok_or_else(|| {
@@ -73,21 +65,16 @@ pub fn read_people_sweeps(
                 Affine3A::from_mat3_translation(pose.matrix3.as_mat3(), pose.translation.as_vec3());
             clouds.entry(sensor.to_string()).or_default().push(split);
         } else if topic == crate::recorder::TF_TOPIC {
-            let message =
-                foxglove::messages::FrameTransforms::decode(&message.data[..]).map_err(|e| {
-                    ExportError::invalid(path, format!("a message on {topic} does not decode: {e}"))
-                })?;
-            frames.take(&message);
+            frames.take(&decode(path, message)?);
         } else if topic == crate::recorder::PEOPLE_TOPIC {
-            let l: PeopleLabels = serde_json::from_slice(&message.data).map_err(|e| {
-                ExportError::invalid(path, format!("a message on {topic} does not parse: {e}"))
-            })?;
+            let l: PeopleLabels = parse_json(path, message)?;
             labels
                 .entry(l.sensor.clone())
                 .or_default()
                 .insert(l.sweep, l);
         }
-    }
+        Ok::<_, ExportError>(())
+    })?;
     Ok(clouds
         .into_iter()
         .filter_map(|(sensor, sweeps)| {
@@ -188,20 +175,14 @@ impl ScanLine {
 pub fn read_scan_lines(
     path: &std::path::Path,
 ) -> Result<BTreeMap<String, Vec<ScanLine>>, ExportError> {
-    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
-    let read_error = |source| ExportError::McapRead {
-        path: path.to_path_buf(),
-        source,
-    };
     let mut lines: BTreeMap<String, Vec<ScanLine>> = BTreeMap::new();
-    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
-        let message = message.map_err(read_error)?;
+    for_each_message(path, |message| {
         let topic = message.channel.topic.as_str();
         let Some(name) = topic
             .strip_prefix("/sensors/")
             .and_then(|t| t.strip_suffix("/scan"))
         else {
-            continue;
+            return Ok(());
         };
         if message.channel.message_encoding != "protobuf" {
             return Err(ExportError::invalid(
@@ -213,15 +194,14 @@ pub fn read_scan_lines(
                 ),
             ));
         }
-        let scan = foxglove::messages::LaserScan::decode(&message.data[..]).map_err(|e| {
-            ExportError::invalid(path, format!("a scan on {topic} does not decode: {e}"))
-        })?;
+        let scan: foxglove::messages::LaserScan = decode(path, message)?;
         lines.entry(name.to_string()).or_default().push(ScanLine {
             t_ns: message.log_time,
             angle_span_rad: (scan.start_angle, scan.end_angle),
             ranges_m: scan.ranges.iter().map(|&r| r as f32).collect(),
         });
-    }
+        Ok(())
+    })?;
     Ok(lines)
 }
 
@@ -249,23 +229,15 @@ pub struct PanScan {
 pub fn read_pan_scans(
     path: &std::path::Path,
 ) -> Result<BTreeMap<String, Vec<PanScan>>, ExportError> {
-    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
-    let read_error = |source| ExportError::McapRead {
-        path: path.to_path_buf(),
-        source,
-    };
     let mut clouds: BTreeMap<String, Vec<BTreeMap<u32, Vec<PanReturn>>>> = BTreeMap::new();
     let mut labels: BTreeMap<String, BTreeMap<u64, ScanLineLabels>> = BTreeMap::new();
-    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
-        let message = message.map_err(read_error)?;
+    for_each_message(path, |message| {
         let topic = message.channel.topic.as_str();
         let Some(rest) = topic.strip_prefix("/sensors/") else {
-            continue;
+            return Ok(());
         };
         if let Some(sensor) = rest.strip_suffix("/scan_labels") {
-            let l: ScanLineLabels = serde_json::from_slice(&message.data).map_err(|e| {
-                ExportError::invalid(path, format!("a message on {topic} does not parse: {e}"))
-            })?;
+            let l: ScanLineLabels = parse_json(path, message)?;
             labels
                 .entry(sensor.to_string())
                 .or_default()
@@ -273,11 +245,9 @@ pub fn read_pan_scans(
         } else if let Some(sensor) = rest.strip_suffix("/points") {
             if message.channel.message_encoding != "protobuf" {
                 // A ros2 recording's clouds: the labels' absence below names the fix.
-                continue;
+                return Ok(());
             }
-            let cloud = foxglove::messages::PointCloud::decode(&message.data[..]).map_err(|e| {
-                ExportError::invalid(path, format!("a cloud on {topic} does not decode: {e}"))
-            })?;
+            let cloud: foxglove::messages::PointCloud = decode(path, message)?;
             // Only pan scanners' clouds carry `mirror`; a LiDAR's are someone else's.
             if cloud.fields.iter().any(|f| f.name == "mirror") {
                 let people =
@@ -285,7 +255,8 @@ pub fn read_pan_scans(
                 clouds.entry(sensor.to_string()).or_default().push(people);
             }
         }
-    }
+        Ok::<_, ExportError>(())
+    })?;
     Ok(clouds
         .into_iter()
         .filter_map(|(sensor, scans)| {
@@ -348,20 +319,14 @@ fn pan_returns_by_instance(
 pub fn read_imu_messages(
     path: &std::path::Path,
 ) -> Result<BTreeMap<String, Vec<ImuMessage>>, ExportError> {
-    let bytes = std::fs::read(path).map_err(|e| ExportError::io(path, "read", e))?;
-    let read_error = |source| ExportError::McapRead {
-        path: path.to_path_buf(),
-        source,
-    };
     let mut imus: BTreeMap<String, Vec<ImuMessage>> = BTreeMap::new();
-    for message in mcap::MessageStream::new(&bytes).map_err(read_error)? {
-        let message = message.map_err(read_error)?;
+    for_each_message(path, |message| {
         let topic = message.channel.topic.as_str();
         let Some(name) = topic
             .strip_prefix("/sensors/")
             .and_then(|t| t.strip_suffix("/imu"))
         else {
-            continue;
+            return Ok(());
         };
         if message.channel.message_encoding != "json" {
             return Err(ExportError::invalid(
@@ -373,11 +338,10 @@ pub fn read_imu_messages(
                 ),
             ));
         }
-        let sample: ImuMessage = serde_json::from_slice(&message.data).map_err(|e| {
-            ExportError::invalid(path, format!("a message on {topic} does not parse: {e}"))
-        })?;
+        let sample: ImuMessage = parse_json(path, message)?;
         imus.entry(name.to_string()).or_default().push(sample);
-    }
+        Ok(())
+    })?;
     for samples in imus.values_mut() {
         samples.sort_by_key(|s| s.t_ns);
     }
