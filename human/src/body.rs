@@ -58,6 +58,25 @@ impl BodyModel {
         world_from_body: &Affine3A,
         out: &mut Vec<Vec3>,
     ) {
+        self.skin_points(skeleton, world_from_body, out)
+    }
+
+    /// [`BodyModel::skin_into`] as 16-byte aligned vertices, the form a ray-casting tree reads.
+    pub fn skin_into_aligned(
+        &self,
+        skeleton: &PosedSkeleton,
+        world_from_body: &Affine3A,
+        out: &mut Vec<Vec3A>,
+    ) {
+        self.skin_points(skeleton, world_from_body, out)
+    }
+
+    fn skin_points<P: From<Vec3A>>(
+        &self,
+        skeleton: &PosedSkeleton,
+        world_from_body: &Affine3A,
+        out: &mut Vec<P>,
+    ) {
         let world_from_rest = skeleton.skinning.map(|m| *world_from_body * m);
         out.clear();
         out.reserve(self.positions.len());
@@ -70,7 +89,7 @@ impl BodyModel {
                     let p = Vec3A::from(p);
                     let first = world_from_rest[usize::from(joints[0])].transform_point3a(p);
                     if weights[1] == 0.0 {
-                        return Vec3::from(first);
+                        return P::from(first);
                     }
                     let mut blended = first * weights[0];
                     for (&j, &w) in joints.iter().zip(weights).skip(1) {
@@ -80,7 +99,7 @@ impl BodyModel {
                         }
                         blended += world_from_rest[usize::from(j)].transform_point3a(p) * w;
                     }
-                    Vec3::from(blended)
+                    P::from(blended)
                 }),
         );
     }

@@ -241,23 +241,31 @@ impl RefitBvh {
     /// The tree refitted to a new shape: `positions` holds every vertex of the mesh, same order and count
     /// as the reference shape.
     pub fn fit(self: &Arc<Self>, positions: &[Vec3]) -> PosedBvh {
-        self.fit_reusing(positions, None)
+        self.fit_with(None, |vertices| {
+            vertices.extend(positions.iter().map(|&p| Vec3A::from(p)))
+        })
     }
 
-    /// [`RefitBvh::fit`], writing into the buffers of `spare` (an earlier fit of any mesh) to spare the
-    /// allocations: a posed body is a megabyte, and fresh memory costs page faults.
-    pub fn fit_reusing(self: &Arc<Self>, positions: &[Vec3], spare: Option<PosedBvh>) -> PosedBvh {
-        assert_eq!(
-            positions.len(),
-            self.vertex_count,
-            "a refit needs the mesh's own vertices"
-        );
+    /// The tree refitted to the shape `shape` writes into the (empty) vertex buffer it is handed: every
+    /// vertex of the mesh, same order and count as the reference shape. The buffers are those of `spare`
+    /// (an earlier fit of any mesh) when given, to spare the allocations: a posed body is a megabyte, and
+    /// fresh memory costs page faults.
+    pub fn fit_with(
+        self: &Arc<Self>,
+        spare: Option<PosedBvh>,
+        shape: impl FnOnce(&mut Vec<Vec3A>),
+    ) -> PosedBvh {
         let (mut vertices, mut nodes, mut exact) = match spare {
             Some(s) => (s.vertices, s.bvh.nodes, s.exact),
             None => (Vec::new(), Vec::new(), Vec::new()),
         };
         vertices.clear();
-        vertices.extend(positions.iter().map(|&p| Vec3A::from(p)));
+        shape(&mut vertices);
+        assert_eq!(
+            vertices.len(),
+            self.vertex_count,
+            "a refit needs the mesh's own vertices"
+        );
         let triangle_box = |t: &[u32; 3]| {
             let (a, b, c) = corners(&vertices, t);
             ObAabb::new(a.min(b).min(c), a.max(b).max(c))
@@ -292,7 +300,7 @@ impl RefitBvh {
             quantise_children(&mut nodes[n], &aabb, &children);
         }
         let bounds = exact.first().map_or_else(
-            || Aabb::from_points(positions),
+            || Aabb::from_points(&vertices.iter().map(|&v| Vec3::from(v)).collect::<Vec<_>>()),
             |root| Aabb {
                 min: Vec3::from(root.min),
                 max: Vec3::from(root.max),
@@ -500,6 +508,11 @@ impl PosedBvh {
     /// Bounding box of this shape, metres.
     pub fn bounds(&self) -> Aabb {
         self.bounds
+    }
+
+    /// The shape's vertices, in the mesh's order.
+    pub fn vertices(&self) -> &[Vec3A] {
+        &self.vertices
     }
 
     /// The closest hit with `t` in `(0, ray.t_max]`, if any.

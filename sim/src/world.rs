@@ -5,7 +5,7 @@ use std::fmt;
 use std::num::NonZeroU32;
 use std::sync::Arc;
 
-use glam::{Affine3A, Vec2, Vec3};
+use glam::{Affine3A, Vec2, Vec3, Vec3A};
 
 use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
@@ -384,8 +384,7 @@ pub struct PosedPerson {
     pub state: PersonState,
     /// Joint centres, world frame, metres.
     pub joints: [Vec3; Joint::COUNT],
-    /// Skinned vertex positions, world frame.
-    pub positions: Vec<Vec3>,
+    /// The skin's tree, holding its vertices (world frame, metres; see [`PosedPerson::positions`]).
     bvh: PosedBvh,
     /// Reflectance per triangle.
     triangle_reflectance: Arc<[f32]>,
@@ -419,20 +418,17 @@ impl PosedPerson {
         let body = &person.body;
         let skeleton = body.pose_skeleton(&state.pose);
         let world_from_body = state.world_from_body();
-        let (mut positions, spare_bvh) = match spare {
-            Some(s) => (s.positions, Some(s.bvh)),
-            None => (Vec::with_capacity(body.positions.len()), None),
-        };
-        body.skin_into(&skeleton, &world_from_body, &mut positions);
+        // The skin is written straight into the tree's own vertex buffer: one copy of the posed body.
+        let bvh = person.bvh.fit_with(spare.map(|s| s.bvh), |vertices| {
+            body.skin_into_aligned(&skeleton, &world_from_body, vertices)
+        });
         let joints = skeleton.joints.map(|j| world_from_body.transform_point3(j));
-        let bvh = person.bvh.fit_reusing(&positions, spare_bvh);
         PosedPerson {
             person: index,
             id: person.id,
             t,
             state,
             joints,
-            positions,
             bvh,
             triangle_reflectance: Arc::clone(&person.triangle_reflectance),
             body: Arc::clone(body),
@@ -442,6 +438,11 @@ impl PosedPerson {
     /// Bounding box of the posed skin, world frame.
     pub fn bounds(&self) -> Aabb {
         self.bvh.bounds()
+    }
+
+    /// Skinned vertex positions, world frame, metres, in the body's vertex order.
+    pub fn positions(&self) -> &[Vec3A] {
+        self.bvh.vertices()
     }
 
     /// The posed skin's triangles (indices into `positions`).
@@ -601,7 +602,7 @@ impl World {
             let posed = PosedPerson::new(i, person, t);
             all.append(
                 &TriangleMesh {
-                    positions: posed.positions,
+                    positions: posed.positions().iter().map(|&p| Vec3::from(p)).collect(),
                     triangles: person.body.triangles.clone(),
                 },
                 &Affine3A::IDENTITY,
