@@ -5,6 +5,7 @@
 //! since the scenario start ([`time::SimTime`]) and lengths of time ([`time::SimDuration`]).
 
 pub mod bvh;
+pub mod crowd;
 pub mod geometry;
 pub mod motion;
 pub mod props;

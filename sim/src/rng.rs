@@ -41,6 +41,8 @@ pub enum StreamPurpose {
     DatasetSample = 12,
     /// A training sample's range noise and dropout.
     DatasetNoise = 13,
+    /// How a simulated crowd member moves: personal space, goals, waits (`crowd.motion = "social_force"`).
+    CrowdMotion = 14,
 }
 
 /// Which stream a draw comes from: one variant per use, with the indices that use needs. Two distinct keys
@@ -56,6 +58,12 @@ pub enum StreamKey {
     },
     /// What crowd member `member` (from 0) wears and carries (`crowd.looks`).
     CrowdLooks {
+        /// The member, from 0 in crowd order.
+        member: u32,
+    },
+    /// How crowd member `member` (from 0) moves under `crowd.motion = "social_force"`: personal space,
+    /// goals, waits and turns.
+    CrowdMotion {
         /// The member, from 0 in crowd order.
         member: u32,
     },
@@ -144,6 +152,7 @@ impl StreamKey {
             StreamKey::Crowd => StreamPurpose::Crowd,
             StreamKey::Population { .. } => StreamPurpose::Population,
             StreamKey::CrowdLooks { .. } => StreamPurpose::CrowdLooks,
+            StreamKey::CrowdMotion { .. } => StreamPurpose::CrowdMotion,
             StreamKey::BodySample { .. } => StreamPurpose::BodySample,
             StreamKey::BodySampleLooks { .. } => StreamPurpose::BodySampleLooks,
             StreamKey::PostureStyle { .. } | StreamKey::CameraOutfit { .. } => {
@@ -163,9 +172,9 @@ impl StreamKey {
     pub fn indices(&self) -> [u64; 3] {
         match *self {
             StreamKey::Crowd => [0, 0, 0],
-            StreamKey::Population { member } | StreamKey::CrowdLooks { member } => {
-                [u64::from(member), 0, 0]
-            }
+            StreamKey::Population { member }
+            | StreamKey::CrowdLooks { member }
+            | StreamKey::CrowdMotion { member } => [u64::from(member), 0, 0],
             StreamKey::BodySample {
                 body,
                 sex,
@@ -246,6 +255,7 @@ mod tests {
         for i in n.clone() {
             keys.push(StreamKey::Population { member: i as u32 });
             keys.push(StreamKey::CrowdLooks { member: i as u32 });
+            keys.push(StreamKey::CrowdMotion { member: i as u32 });
             keys.push(StreamKey::Imu { imu: i });
             keys.push(StreamKey::DatasetIdentity { identity: i });
             keys.push(StreamKey::DatasetSample { sample: i });

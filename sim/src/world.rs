@@ -8,6 +8,7 @@ use std::sync::Arc;
 use glam::{Affine3A, Vec2, Vec3};
 
 use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
+use crate::crowd::Trajectory;
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
 use crate::motion::PlanarPath;
 use crate::time::SimTime;
@@ -68,6 +69,10 @@ pub enum Motion {
     Standing { position: Vec2, yaw_rad: f32 },
     /// Walking along a path, facing the direction of travel; stands at the end of an open path.
     Walking(PlanarPath),
+    /// Moving as a crowd simulation recorded it ([`crate::crowd`]): walking while the recorded speed is
+    /// at least [`crate::crowd::STANDING_SPEED_MPS`], standing otherwise. Shared: trajectories are
+    /// large and people are cloned.
+    Simulated(Arc<Trajectory>),
     /// At a floor point, starting out facing `yaw_rad`, going through a timed sequence of postures
     /// (sitting, squatting, exercises…) and turns.
     Performing {
@@ -283,6 +288,9 @@ impl Person {
                 pose: standing_pose(),
             },
             Motion::Walking(path) => self.walking_state(path.state_at(t.as_secs_f64())),
+            Motion::Simulated(trajectory) => {
+                self.walking_state(trajectory.state_at(t.as_secs_f64()))
+            }
             Motion::Performing {
                 entry,
                 position,
@@ -311,7 +319,7 @@ impl Person {
         }
     }
 
-    /// The state of walking along a path, at the path's state `s`.
+    /// The state of walking along a path, at the path's state `s` (standing where its speed is 0).
     fn walking_state(&self, s: crate::motion::PlanarState) -> PersonState {
         let stature = self.body.phenotype.stature_m;
         let (posture, pose) = if s.speed_mps > 0.0 {

@@ -1,0 +1,912 @@
+//! A crowd that behaves: people walking to goals around each other and around obstacles, simulated once
+//! at set-up with a fixed step and recorded as a [`Trajectory`] per person, so that a person's state stays
+//! a pure function of time afterwards (sensors query it at any instant, from any thread).
+//!
+//! # The model
+//!
+//! Each step, every walker's velocity follows the **social force model** of Helbing & Molnár (1995),
+//! "Social force model for pedestrian dynamics", Phys. Rev. E 51, 4282, in the circular specification of
+//! Helbing, Farkas & Vicsek (2000), "Simulating dynamical features of escape panic", Nature 407, 487:
+//!
+//! ```text
+//! dv_a/dt = (v0_a e_a − v_a) / τ                                   driving term
+//!         + Σ_b  w(φ_ab) · (A / m) · exp((r_ab − d_ab) / B) · n_ab  other people
+//!         + Σ_W  (A / m) · exp((r_a − d_aW) / B) · n_aW             walls, boxes, props
+//! ```
+//!
+//! * `e_a` points at the next corner of the person's route to their goal (a shortest path on a
+//!   0.25 m occupancy grid of the floor, obstacles grown by the largest capsule radius; A* with integer
+//!   octile costs, then shortened to the farthest corner in line of sight); `v0_a` is their preferred
+//!   speed; relaxation time τ = 0.5 s (Helbing & Molnár 1995).
+//! * `d_ab` is the distance between two people, `n_ab` the unit vector from b to a, `r_ab` the sum of
+//!   their personal-space radii (capsule radius plus a margin drawn per person: where Helbing et al.
+//!   (2000) sum body radii, bodyscan sums personal spaces, so people keep their distance and bodies
+//!   still never touch). A = 2000 N, B = 0.08 m and m = 80 kg are Helbing et al. (2000)'s (A / m =
+//!   25 m/s²); their body-contact and sliding-friction terms are left out, since the capsules never
+//!   overlap.
+//! * The field of view weights people behind: w = 1 within ±100° of `e_a` (2φ = 200°), otherwise
+//!   c = 0.5 (Helbing & Molnár 1995).
+//! * Obstacles: `d_aW` is the distance to the nearest point of an obstacle's footprint, `r_a` the
+//!   capsule radius, with the same A and B (Helbing et al. 2000).
+//! * **Keep right** (bodyscan's addition): a person ahead and in the way adds [`SIDESTEP`] × its
+//!   repulsion to the walker's right. The published model breaks the symmetry of an exact head-on
+//!   encounter with its fluctuation term only; this deterministic bias does it without noise and gives
+//!   the lanes the model is known for.
+//! * Speeds are capped at 1.3 `v0_a` (Helbing et al. 2000's v_max); interactions beyond
+//!   [`INTERACTION_RANGE_M`] are left out.
+//!
+//! Bodies never overlap, whatever the forces say: each person is a **kinematic capsule** moved by
+//! rapier's [`KinematicCharacterController`] (shape casts that stop and slide along what they hit)
+//! against the static colliders (walls, boxes, prop footprints) and the other people's capsules, one
+//! person after another in a fixed order (people who moved earlier in a step are where they moved to).
+//! The velocity a walker carries into the next step is the one the controller let them have.
+//!
+//! # Behaviour
+//!
+//! A [`Behaviour::Wander`]er walks to goals drawn at random in the goal area (reachable, clear of
+//! obstacles); at each goal they wait with probability [`WAIT_PROBABILITY`] for a drawn time, turning
+//! to a drawn heading, then go on to the next. A walker who has not come [`PROGRESS_M`] closer to their
+//! goal in [`STUCK_S`] gives it up and draws another, so nobody stays deadlocked. A
+//! [`Behaviour::Stand`]er stays put, an obstacle to the others. Headings turn towards the direction of
+//! travel at most [`TURN_RATE_RAD_S`]; the recorded speed is the controller's movement smoothed over
+//! [`SPEED_SMOOTHING_S`], and under [`STANDING_SPEED_MPS`] a person counts as standing.
+//!
+//! Everything runs on one thread in a fixed order, with rapier's `enhanced-determinism`, so the same
+//! input gives the same trajectories bit for bit.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::f32::consts::PI;
+
+use glam::{Vec2, Vec3};
+use rand::Rng;
+use rapier3d::control::{CharacterLength, KinematicCharacterController};
+use rapier3d::prelude::{
+    BroadPhaseBvh, ColliderBuilder, ColliderHandle, ColliderSet, IntegrationParameters,
+    NarrowPhase, QueryFilter, RigidBodySet,
+};
+
+use crate::geometry::wrap_angle;
+use crate::motion::PlanarState;
+use crate::rng::SimRng;
+
+/// Relaxation time of the driving term, s (Helbing & Molnár 1995).
+pub const RELAXATION_S: f32 = 0.5;
+/// Strength of the repulsion between two people at personal-space contact, m/s² (A / m = 2000 N /
+/// 80 kg; Helbing et al. 2000).
+pub const PERSON_STRENGTH_MPS2: f32 = 2000.0 / 80.0;
+/// Range of the repulsion between two people, m (B; Helbing et al. 2000).
+pub const PERSON_RANGE_M: f32 = 0.08;
+/// Weight of people outside the field of view (c).
+pub const BEHIND_WEIGHT: f32 = 0.5;
+/// Half the field of view, radians (φ = 100°).
+pub const HALF_FIELD_OF_VIEW_RAD: f32 = 100.0 * PI / 180.0;
+/// Strength of an obstacle's repulsion at contact, m/s² (A / m; Helbing et al. 2000).
+pub const OBSTACLE_STRENGTH_MPS2: f32 = 2000.0 / 80.0;
+/// Range of an obstacle's repulsion, m (B; Helbing et al. 2000).
+pub const OBSTACLE_RANGE_M: f32 = 0.08;
+/// Share of a repulsion from someone ahead that is turned to the walker's right.
+pub const SIDESTEP: f32 = 0.4;
+/// Highest speed, as a multiple of the preferred speed.
+pub const MAX_SPEED_FACTOR: f32 = 1.3;
+/// People and obstacles farther than this from a walker exert no force, m.
+pub const INTERACTION_RANGE_M: f32 = 4.0;
+/// A goal is reached within this distance, m.
+pub const GOAL_REACHED_M: f32 = 0.4;
+/// Chance of waiting at a reached goal.
+pub const WAIT_PROBABILITY: f64 = 0.4;
+/// Waits last between these, s.
+pub const WAIT_RANGE_S: [f64; 2] = [2.0, 8.0];
+/// A walker who has not come this much closer to their goal …, m,
+pub const PROGRESS_M: f32 = 0.3;
+/// … in this long draws another goal, s.
+pub const STUCK_S: f64 = 5.0;
+/// The longest a walker who is not waiting stays within 0.1 m of one place, s: a deadlock is noticed
+/// after [`STUCK_S`] and broken with a new goal, which takes a few seconds more to walk away towards.
+pub const STILL_LIMIT_S: f64 = 2.0 * STUCK_S;
+/// Fastest turn of the heading, rad/s (about 170°/s).
+pub const TURN_RATE_RAD_S: f32 = 3.0;
+/// Time constant of the recorded speed, s.
+pub const SPEED_SMOOTHING_S: f32 = 0.25;
+/// Under this recorded speed a person stands, m/s.
+pub const STANDING_SPEED_MPS: f32 = 0.15;
+/// Personal-space margins beyond the capsule are drawn uniformly in this range, m.
+pub const PERSONAL_SPACE_MARGIN_M: [f32; 2] = [0.1, 0.3];
+/// Side of an occupancy-grid cell of the route planner, m.
+pub const GRID_CELL_M: f32 = 0.25;
+/// Gap the character controller keeps between a capsule and what it touches, m.
+pub const CONTACT_GAP_M: f32 = 0.01;
+
+/// Radius of a person's capsule for a stature, metres: half the shoulder (biacromial) breadth, about
+/// 0.23 statures in ANSUR II, plus 3 cm for arm swing and clothing (0.23 m for 1.75 m).
+pub fn capsule_radius_m(stature_m: f32) -> f32 {
+    0.115 * stature_m + 0.03
+}
+
+/// An oriented rectangle of floor nobody may enter (a wall, a box, a prop's footprint), world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Footprint {
+    /// Centre, metres.
+    pub center: Vec2,
+    /// Half the edge lengths along its own x and y, metres (> 0).
+    pub half_extents: Vec2,
+    /// Turn of its own x axis from world +x, radians counter-clockwise.
+    pub yaw_rad: f32,
+}
+
+impl Footprint {
+    /// The nearest point of the rectangle (filled) to `p`: `p` itself inside.
+    pub fn closest_point(&self, p: Vec2) -> Vec2 {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let d = p - self.center;
+        let local = Vec2::new(c * d.x + s * d.y, -s * d.x + c * d.y);
+        let q = local.clamp(-self.half_extents, self.half_extents);
+        self.center + Vec2::new(c * q.x - s * q.y, s * q.x + c * q.y)
+    }
+
+    /// Distance from `p` to the rectangle, metres (0 inside).
+    pub fn distance(&self, p: Vec2) -> f32 {
+        self.closest_point(p).distance(p)
+    }
+}
+
+/// What a simulated person does.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Behaviour {
+    /// Stays at the start, facing the start heading.
+    Stand,
+    /// Walks to random goals in the goal area, waiting at some, for the whole run.
+    Wander,
+    /// Walks to these points (world frame, metres) in order, then stands.
+    Visit(Vec<Vec2>),
+}
+
+/// One person to simulate.
+#[derive(Clone, Debug)]
+pub struct Agent {
+    /// Floor point at t = 0, world frame, metres.
+    pub start: Vec2,
+    /// Heading at t = 0, radians counter-clockwise from world +x.
+    pub yaw_rad: f32,
+    /// Capsule radius, metres ([`capsule_radius_m`] of the stature).
+    pub radius_m: f32,
+    /// Preferred walking speed, m/s (> 0 for walkers).
+    pub preferred_speed_mps: f32,
+    /// What they do.
+    pub behaviour: Behaviour,
+    /// The person's own random stream: personal space, goals, waits, turns.
+    pub rng: SimRng,
+}
+
+/// The space and time the crowd is simulated over.
+#[derive(Clone, Debug)]
+pub struct CrowdSettings {
+    /// Physics steps per second, Hz.
+    pub step_hz: f64,
+    /// Simulated time, seconds (trajectories cover [0, duration]).
+    pub duration_s: f64,
+    /// Random goals are drawn in this rectangle (smallest x and y, then largest), world frame, metres.
+    pub goal_area: [Vec2; 2],
+    /// The floor routes are planned on (smallest corner, largest corner), metres: nobody's route leaves it.
+    pub floor: [Vec2; 2],
+}
+
+/// A person's state at one physics step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Floor point, world frame, metres.
+    pub position: Vec2,
+    /// Heading, radians counter-clockwise from world +x, in (−π, π].
+    pub yaw_rad: f32,
+    /// Smoothed speed over the floor, m/s (0 when standing).
+    pub speed_mps: f32,
+    /// Distance walked since t = 0, metres.
+    pub distance_m: f32,
+    /// Standing by intent: a stander, a walker waiting at a goal or done with their goals.
+    pub waiting: bool,
+}
+
+/// A person's simulated motion: samples every `1 / step_hz` seconds from t = 0.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trajectory {
+    step_s: f64,
+    samples: Vec<Sample>,
+}
+
+impl Trajectory {
+    /// Seconds between samples.
+    pub fn step_s(&self) -> f64 {
+        self.step_s
+    }
+
+    /// The samples, one a step from t = 0.
+    pub fn samples(&self) -> &[Sample] {
+        &self.samples
+    }
+
+    /// The state at `t_s` seconds: position and distance interpolated linearly between the samples
+    /// around it, heading along the shorter way round, speed linearly (0 under
+    /// [`STANDING_SPEED_MPS`]); held at the ends.
+    pub fn state_at(&self, t_s: f64) -> PlanarState {
+        let last = self.samples.len() - 1;
+        let x = (t_s / self.step_s).max(0.0);
+        let i = (x.floor() as usize).min(last.saturating_sub(1));
+        let f = ((x - i as f64) as f32).clamp(0.0, 1.0);
+        let a = self.samples[i];
+        let b = self.samples[(i + 1).min(last)];
+        let speed = a.speed_mps + f * (b.speed_mps - a.speed_mps);
+        PlanarState {
+            position: a.position.lerp(b.position, f),
+            yaw_rad: wrap_angle(a.yaw_rad + f * wrap_angle(b.yaw_rad - a.yaw_rad)),
+            speed_mps: if speed < STANDING_SPEED_MPS {
+                0.0
+            } else {
+                speed
+            },
+            distance_m: a.distance_m + f * (b.distance_m - a.distance_m),
+        }
+    }
+}
+
+/// Why a crowd cannot be simulated.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum CrowdError {
+    /// Bad settings.
+    #[error("{0}")]
+    Settings(String),
+}
+
+/// What a walker is doing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Task {
+    /// Standing by intent, facing `heading` (none: keep the heading).
+    Stand { heading: Option<f32> },
+    /// Waiting at a goal until `until_s`, turning to `heading`.
+    Wait { until_s: f64, heading: f32 },
+    /// Walking to `goal`.
+    Go { goal: Vec2 },
+}
+
+/// A person during the simulation.
+struct Live {
+    pos: Vec2,
+    vel: Vec2,
+    yaw: f32,
+    speed: f32,
+    distance: f32,
+    radius: f32,
+    space: f32,
+    v0: f32,
+    task: Task,
+    behaviour: Behaviour,
+    /// Index of the next point of a `Visit`.
+    visit_next: usize,
+    route: Vec<Vec2>,
+    route_next: usize,
+    /// Closest the walker has come to the goal, and when.
+    best_m: f32,
+    best_s: f64,
+    rng: SimRng,
+    collider: ColliderHandle,
+}
+
+/// The floor as an occupancy grid, for routes.
+struct Grid {
+    min: Vec2,
+    nx: usize,
+    ny: usize,
+    blocked: Vec<bool>,
+}
+
+impl Grid {
+    fn new(floor: [Vec2; 2], obstacles: &[Footprint], clearance: f32) -> Grid {
+        let size = floor[1] - floor[0];
+        let nx = ((size.x / GRID_CELL_M).ceil() as usize).max(1);
+        let ny = ((size.y / GRID_CELL_M).ceil() as usize).max(1);
+        let mut blocked = vec![false; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = floor[0] + (Vec2::new(i as f32, j as f32) + 0.5) * GRID_CELL_M;
+                let near_edge = c.x - floor[0].x < clearance
+                    || floor[1].x - c.x < clearance
+                    || c.y - floor[0].y < clearance
+                    || floor[1].y - c.y < clearance;
+                blocked[j * nx + i] =
+                    near_edge || obstacles.iter().any(|o| o.distance(c) < clearance);
+            }
+        }
+        Grid {
+            min: floor[0],
+            nx,
+            ny,
+            blocked,
+        }
+    }
+
+    fn cell(&self, p: Vec2) -> Option<(usize, usize)> {
+        let q = (p - self.min) / GRID_CELL_M;
+        (q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < self.nx && (q.y as usize) < self.ny)
+            .then(|| (q.x as usize, q.y as usize))
+    }
+
+    fn free(&self, p: Vec2) -> bool {
+        self.cell(p)
+            .is_some_and(|(i, j)| !self.blocked[j * self.nx + i])
+    }
+
+    fn centre(&self, k: usize) -> Vec2 {
+        self.min + (Vec2::new((k % self.nx) as f32, (k / self.nx) as f32) + 0.5) * GRID_CELL_M
+    }
+
+    /// The free cell nearest `p` (by grid steps, then index), within 8 cells.
+    fn nearest_free(&self, p: Vec2) -> Option<usize> {
+        let q = ((p - self.min) / GRID_CELL_M).floor();
+        let (ci, cj) = (q.x as i64, q.y as i64);
+        for ring in 0..=8i64 {
+            for dj in -ring..=ring {
+                for di in -ring..=ring {
+                    if di.abs().max(dj.abs()) != ring {
+                        continue;
+                    }
+                    let (i, j) = (ci + di, cj + dj);
+                    if i >= 0 && j >= 0 && (i as usize) < self.nx && (j as usize) < self.ny {
+                        let k = j as usize * self.nx + i as usize;
+                        if !self.blocked[k] {
+                            return Some(k);
+                        }
+                    }
+                }
+            }
+        }
+        None
+    }
+
+    /// Whether the straight line from `a` to `b` stays on free cells (sampled every half cell).
+    fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
+        let n = (a.distance(b) / (0.5 * GRID_CELL_M)).ceil() as usize;
+        (1..=n).all(|s| self.free(a.lerp(b, s as f32 / n as f32)))
+    }
+
+    /// A route from `from` to `to`: corners ending with `to`, or `None` when `to` cannot be reached.
+    /// A* over 8-connected cells with integer octile costs (10 a side, 14 a diagonal) and ties broken by
+    /// cell index, so routes do not depend on anything but the grid.
+    fn route(&self, from: Vec2, to: Vec2) -> Option<Vec<Vec2>> {
+        let start = self.nearest_free(from)?;
+        let goal = self.cell(to).map(|(i, j)| j * self.nx + i)?;
+        if self.blocked[goal] {
+            return None;
+        }
+        let (gx, gy) = ((goal % self.nx) as i64, (goal / self.nx) as i64);
+        let h = |k: usize| {
+            let dx = ((k % self.nx) as i64 - gx).unsigned_abs();
+            let dy = ((k / self.nx) as i64 - gy).unsigned_abs();
+            10 * dx.max(dy) + 4 * dx.min(dy)
+        };
+        let mut cost = vec![u64::MAX; self.blocked.len()];
+        let mut came = vec![usize::MAX; self.blocked.len()];
+        let mut open = BinaryHeap::new();
+        cost[start] = 0;
+        open.push(Reverse((h(start), start)));
+        while let Some(Reverse((_, k))) = open.pop() {
+            if k == goal {
+                break;
+            }
+            let (i, j) = ((k % self.nx) as i64, (k / self.nx) as i64);
+            for (di, dj) in [
+                (1, 0),
+                (-1, 0),
+                (0, 1),
+                (0, -1),
+                (1, 1),
+                (1, -1),
+                (-1, 1),
+                (-1, -1),
+            ] {
+                let (ni, nj) = (i + di, j + dj);
+                if ni < 0 || nj < 0 || ni as usize >= self.nx || nj as usize >= self.ny {
+                    continue;
+                }
+                let n = nj as usize * self.nx + ni as usize;
+                // No cutting corners past a blocked cell.
+                let side_a = j as usize * self.nx + ni as usize;
+                let side_b = nj as usize * self.nx + i as usize;
+                if self.blocked[n] || self.blocked[side_a] || self.blocked[side_b] {
+                    continue;
+                }
+                let c = cost[k] + if di != 0 && dj != 0 { 14 } else { 10 };
+                if c < cost[n] {
+                    cost[n] = c;
+                    came[n] = k;
+                    open.push(Reverse((c + h(n), n)));
+                }
+            }
+        }
+        if cost[goal] == u64::MAX {
+            return None;
+        }
+        let mut cells = vec![goal];
+        while let Some(&k) = cells.last() {
+            if k == start {
+                break;
+            }
+            cells.push(came[k]);
+        }
+        cells.reverse();
+        // Keep only the corners: the farthest cell in line of sight of the last corner kept.
+        let points: Vec<Vec2> = (cells.iter().map(|&k| self.centre(k)))
+            .chain(std::iter::once(to))
+            .collect();
+        let mut corners = Vec::new();
+        let mut at = 0;
+        while at + 1 < points.len() {
+            let mut next = at + 1;
+            while next + 1 < points.len() && self.line_of_sight(points[at], points[next + 1]) {
+                next += 1;
+            }
+            corners.push(points[next]);
+            at = next;
+        }
+        Some(corners)
+    }
+}
+
+/// A crowd ready to simulate: its settings, obstacles and people (see the module documentation).
+pub struct CrowdSimulation {
+    settings: CrowdSettings,
+    obstacles: Vec<Footprint>,
+    agents: Vec<Agent>,
+}
+
+impl CrowdSimulation {
+    /// A crowd of `agents` among `obstacles`. Checks the settings (a positive step rate and duration, a
+    /// goal area and floor with extent).
+    pub fn new(
+        settings: CrowdSettings,
+        obstacles: Vec<Footprint>,
+        agents: Vec<Agent>,
+    ) -> Result<CrowdSimulation, CrowdError> {
+        let bad = |what: &str| Err(CrowdError::Settings(what.to_string()));
+        if !(settings.step_hz.is_finite() && settings.step_hz > 0.0) {
+            return bad("the physics step rate must be positive");
+        }
+        if !(settings.duration_s.is_finite() && settings.duration_s >= 0.0) {
+            return bad("the duration must not be negative");
+        }
+        let [lo, hi] = settings.floor;
+        if !(hi.x > lo.x && hi.y > lo.y) {
+            return bad("the floor is empty");
+        }
+        let [lo, hi] = settings.goal_area;
+        if !(hi.x >= lo.x && hi.y >= lo.y) {
+            return bad("the goal area is empty");
+        }
+        Ok(CrowdSimulation {
+            settings,
+            obstacles,
+            agents,
+        })
+    }
+
+    /// Runs the crowd from t = 0 to the duration: one [`Trajectory`] per agent, in agent order.
+    pub fn run(self) -> Vec<Trajectory> {
+        let CrowdSimulation {
+            settings,
+            obstacles,
+            agents,
+        } = self;
+        let dt = (1.0 / settings.step_hz) as f32;
+        let steps = (settings.duration_s * settings.step_hz).ceil() as usize;
+        let largest = agents.iter().map(|a| a.radius_m).fold(0.0f32, f32::max);
+        let grid = Grid::new(settings.floor, &obstacles, largest + 0.05);
+
+        // The static colliders: obstacles as boxes 3 m high; people as capsules from 0.1 to 1.9 m. There
+        // is no floor collider: everything moves in the floor plane.
+        let params = IntegrationParameters::default();
+        let bodies = RigidBodySet::new();
+        let mut colliders = ColliderSet::new();
+        let mut broad_phase = BroadPhaseBvh::new();
+        let narrow_phase = NarrowPhase::new();
+        for o in &obstacles {
+            let h = colliders.insert(
+                ColliderBuilder::cuboid(o.half_extents.x, o.half_extents.y, 1.5)
+                    .translation(o.center.extend(1.5))
+                    .rotation(Vec3::Z * o.yaw_rad),
+            );
+            let aabb = colliders[h].compute_aabb();
+            broad_phase.set_aabb(&params, h, aabb);
+        }
+        let mut live: Vec<Live> = agents
+            .into_iter()
+            .map(|a| {
+                let collider = colliders.insert(
+                    ColliderBuilder::capsule_z(0.9 - a.radius_m, a.radius_m)
+                        .translation(a.start.extend(1.0)),
+                );
+                let aabb = colliders[collider].compute_aabb();
+                broad_phase.set_aabb(&params, collider, aabb);
+                let mut rng = a.rng;
+                let space = a.radius_m
+                    + rng.random_range(PERSONAL_SPACE_MARGIN_M[0]..=PERSONAL_SPACE_MARGIN_M[1]);
+                Live {
+                    pos: a.start,
+                    vel: Vec2::ZERO,
+                    yaw: wrap_angle(a.yaw_rad),
+                    speed: 0.0,
+                    distance: 0.0,
+                    radius: a.radius_m,
+                    space,
+                    v0: a.preferred_speed_mps.max(0.0),
+                    task: Task::Stand { heading: None },
+                    behaviour: a.behaviour,
+                    visit_next: 0,
+                    route: Vec::new(),
+                    route_next: 0,
+                    best_m: f32::INFINITY,
+                    best_s: 0.0,
+                    rng,
+                    collider,
+                }
+            })
+            .collect();
+        for a in live.iter_mut() {
+            a.next_task(&settings, &grid, 0.0);
+        }
+
+        let controller = KinematicCharacterController {
+            up: Vec3::Z,
+            offset: CharacterLength::Absolute(CONTACT_GAP_M),
+            slide: true,
+            autostep: None,
+            snap_to_ground: None,
+            ..KinematicCharacterController::default()
+        };
+        let mut trajectories: Vec<Vec<Sample>> = live
+            .iter()
+            .map(|a| {
+                let mut v = Vec::with_capacity(steps + 1);
+                v.push(a.sample());
+                v
+            })
+            .collect();
+        for step in 1..=steps {
+            let t = step as f64 / settings.step_hz;
+            for i in 0..live.len() {
+                let desired = steer(i, &live, &obstacles, &grid);
+                let a = &mut live[i];
+                let moved = if let Some(dv) = desired {
+                    let mut v = a.vel + dv * dt;
+                    let cap = MAX_SPEED_FACTOR * a.v0;
+                    if v.length() > cap {
+                        v = v.normalize() * cap;
+                    }
+                    let queries = broad_phase.as_query_pipeline(
+                        narrow_phase.query_dispatcher(),
+                        &bodies,
+                        &colliders,
+                        QueryFilter::default().exclude_collider(a.collider),
+                    );
+                    let shape = colliders[a.collider].shared_shape().clone();
+                    let movement = controller.move_shape(
+                        dt,
+                        &queries,
+                        shape.as_ref(),
+                        colliders[a.collider].position(),
+                        (v * dt).extend(0.0),
+                        |_| {},
+                    );
+                    movement.translation.truncate()
+                } else {
+                    Vec2::ZERO
+                };
+                a.pos += moved;
+                a.vel = moved / dt;
+                a.distance += moved.length();
+                let c = &mut colliders[a.collider];
+                c.set_translation(a.pos.extend(1.0));
+                let aabb = c.compute_aabb();
+                broad_phase.set_aabb(&params, a.collider, aabb);
+                a.after_move(dt, t, &settings, &grid);
+                trajectories[i].push(a.sample());
+            }
+        }
+        let step_s = 1.0 / settings.step_hz;
+        trajectories
+            .into_iter()
+            .map(|samples| Trajectory { step_s, samples })
+            .collect()
+    }
+}
+
+/// The social-force acceleration of walker `i` (m/s²), or `None` when they stand or wait.
+fn steer(i: usize, live: &[Live], obstacles: &[Footprint], grid: &Grid) -> Option<Vec2> {
+    let a = &live[i];
+    let Task::Go { .. } = a.task else {
+        return None;
+    };
+    // The next corner of the route, skipping those already in sight.
+    let mut target = a.route.get(a.route_next).copied().unwrap_or(a.pos);
+    let mut k = a.route_next;
+    while k + 1 < a.route.len() && grid.line_of_sight(a.pos, a.route[k + 1]) {
+        k += 1;
+        target = a.route[k];
+    }
+    let e = (target - a.pos).normalize_or_zero();
+    let mut f = (a.v0 * e - a.vel) / RELAXATION_S;
+    let right = Vec2::new(e.y, -e.x);
+    for (j, b) in live.iter().enumerate() {
+        if j == i {
+            continue;
+        }
+        let d = a.pos - b.pos;
+        let dist = d.length();
+        if dist > INTERACTION_RANGE_M || dist <= 1e-6 {
+            continue;
+        }
+        let n = d / dist;
+        let magnitude = PERSON_STRENGTH_MPS2 * ((a.space + b.space - dist) / PERSON_RANGE_M).exp();
+        // −n points from the walker to the other person.
+        let ahead = e.dot(-n);
+        let w = if ahead >= HALF_FIELD_OF_VIEW_RAD.cos() {
+            1.0
+        } else {
+            BEHIND_WEIGHT
+        };
+        f += w * magnitude * n;
+        if ahead > 0.0 {
+            f += SIDESTEP * ahead * magnitude * right;
+        }
+    }
+    for o in obstacles {
+        let q = o.closest_point(a.pos);
+        let d = a.pos - q;
+        let dist = d.length();
+        if dist > INTERACTION_RANGE_M || dist <= 1e-6 {
+            continue;
+        }
+        f += OBSTACLE_STRENGTH_MPS2 * ((a.radius - dist) / OBSTACLE_RANGE_M).exp() * (d / dist);
+    }
+    Some(f)
+}
+
+impl Live {
+    fn sample(&self) -> Sample {
+        Sample {
+            position: self.pos,
+            yaw_rad: self.yaw,
+            speed_mps: if self.speed < STANDING_SPEED_MPS {
+                0.0
+            } else {
+                self.speed
+            },
+            distance_m: self.distance,
+            waiting: !matches!(self.task, Task::Go { .. }),
+        }
+    }
+
+    /// After a step: speed and heading follow the movement; goals reached, waits over and stuck
+    /// walkers move on to their next task.
+    fn after_move(&mut self, dt: f32, t: f64, settings: &CrowdSettings, grid: &Grid) {
+        let moved = self.vel.length();
+        self.speed += (moved - self.speed) * (dt / SPEED_SMOOTHING_S).min(1.0);
+        let heading = match self.task {
+            Task::Wait { heading, .. } => Some(heading),
+            Task::Stand { heading } => heading,
+            Task::Go { .. } => (moved > STANDING_SPEED_MPS).then(|| self.vel.y.atan2(self.vel.x)),
+        };
+        if let Some(h) = heading {
+            let turn = wrap_angle(h - self.yaw);
+            let most = TURN_RATE_RAD_S * dt;
+            self.yaw = wrap_angle(self.yaw + turn.clamp(-most, most));
+        }
+        match self.task {
+            Task::Go { goal } => {
+                while self.route_next + 1 < self.route.len()
+                    && self.pos.distance(self.route[self.route_next]) < GOAL_REACHED_M
+                {
+                    self.route_next += 1;
+                }
+                let left = self.pos.distance(goal);
+                if left < GOAL_REACHED_M {
+                    self.arrive(t, settings, grid);
+                } else if left < self.best_m - PROGRESS_M {
+                    self.best_m = left;
+                    self.best_s = t;
+                } else if t - self.best_s > STUCK_S {
+                    self.next_task(settings, grid, t);
+                }
+            }
+            Task::Wait { until_s, .. } if t >= until_s => self.next_task(settings, grid, t),
+            _ => {}
+        }
+    }
+
+    /// At a goal: a wanderer may wait (a drawn time, turning to a drawn heading) before the next goal.
+    fn arrive(&mut self, t: f64, settings: &CrowdSettings, grid: &Grid) {
+        self.vel = Vec2::ZERO;
+        if self.behaviour == Behaviour::Wander && self.rng.random_bool(WAIT_PROBABILITY) {
+            let wait = self.rng.random_range(WAIT_RANGE_S[0]..=WAIT_RANGE_S[1]);
+            let heading = self.rng.random_range(-PI..PI);
+            self.task = Task::Wait {
+                until_s: t + wait,
+                heading,
+            };
+        } else {
+            self.next_task(settings, grid, t);
+        }
+    }
+
+    /// The next goal and its route (a stander, or a visitor done with their points, stands).
+    fn next_task(&mut self, settings: &CrowdSettings, grid: &Grid, t: f64) {
+        self.vel = Vec2::ZERO;
+        let next = match &self.behaviour {
+            Behaviour::Stand => None,
+            Behaviour::Visit(points) => {
+                let p = points.get(self.visit_next).copied();
+                self.visit_next += 1;
+                p.and_then(|p| grid.route(self.pos, p).map(|r| (p, r)))
+            }
+            Behaviour::Wander => {
+                let [lo, hi] = settings.goal_area;
+                (0..30).find_map(|_| {
+                    let p = Vec2::new(
+                        self.rng.random_range(lo.x..=hi.x),
+                        self.rng.random_range(lo.y..=hi.y),
+                    );
+                    (p.distance(self.pos) > 2.0 * GOAL_REACHED_M)
+                        .then(|| grid.route(self.pos, p).map(|r| (p, r)))
+                        .flatten()
+                })
+            }
+        };
+        match next {
+            Some((goal, route)) => {
+                self.task = Task::Go { goal };
+                self.route = route;
+                self.route_next = 0;
+                self.best_m = self.pos.distance(goal);
+                self.best_s = t;
+            }
+            None if self.behaviour == Behaviour::Wander => {
+                // Nowhere to go from here now: wait a little and try again.
+                self.task = Task::Wait {
+                    until_s: t + WAIT_RANGE_S[0],
+                    heading: self.yaw,
+                };
+            }
+            None => self.task = Task::Stand { heading: None },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{stream, StreamKey};
+
+    fn settings(duration_s: f64) -> CrowdSettings {
+        CrowdSettings {
+            step_hz: 50.0,
+            duration_s,
+            goal_area: [Vec2::splat(-4.0), Vec2::splat(4.0)],
+            floor: [Vec2::splat(-5.0), Vec2::splat(5.0)],
+        }
+    }
+
+    fn visitor(member: u32, start: Vec2, goal: Vec2) -> Agent {
+        Agent {
+            start,
+            yaw_rad: 0.0,
+            radius_m: capsule_radius_m(1.75),
+            preferred_speed_mps: 1.3,
+            behaviour: Behaviour::Visit(vec![goal]),
+            rng: stream(7, StreamKey::CrowdMotion { member }),
+        }
+    }
+
+    #[test]
+    fn two_people_head_on_pass_without_touching() {
+        let (a, b) = (Vec2::new(-4.0, 0.0), Vec2::new(4.0, 0.0));
+        let sim = CrowdSimulation::new(
+            settings(12.0),
+            Vec::new(),
+            vec![visitor(0, a, b), visitor(1, b, a)],
+        )
+        .unwrap();
+        let runs = sim.run();
+        let closest = (runs[0].samples().iter().zip(runs[1].samples()))
+            .map(|(p, q)| p.position.distance(q.position))
+            .fold(f32::INFINITY, f32::min);
+        let touching = 2.0 * capsule_radius_m(1.75);
+        assert!(closest > touching + 0.05, "closest {closest} m");
+        let ends = [runs[0].samples().last(), runs[1].samples().last()];
+        assert!(ends[0].unwrap().position.distance(b) < GOAL_REACHED_M);
+        assert!(ends[1].unwrap().position.distance(a) < GOAL_REACHED_M);
+        // They walk, then stand at their goals.
+        assert!(runs[0].state_at(2.0).speed_mps > 0.8);
+        assert_eq!(runs[0].state_at(12.0).speed_mps, 0.0);
+    }
+
+    #[test]
+    fn a_goal_behind_a_box_is_reached_around_it() {
+        let wall = Footprint {
+            center: Vec2::ZERO,
+            half_extents: Vec2::new(0.5, 2.0),
+            yaw_rad: 0.3,
+        };
+        let (a, b) = (Vec2::new(-3.0, 0.0), Vec2::new(3.0, 0.0));
+        let sim = CrowdSimulation::new(settings(15.0), vec![wall], vec![visitor(0, a, b)]).unwrap();
+        let run = &sim.run()[0];
+        let radius = capsule_radius_m(1.75);
+        for s in run.samples() {
+            assert!(
+                wall.distance(s.position) >= radius,
+                "{:?} inside the box",
+                s.position
+            );
+        }
+        assert!(run.samples().last().unwrap().position.distance(b) < GOAL_REACHED_M);
+    }
+
+    fn wanderers(seed: u64) -> CrowdSimulation {
+        let agents = (0..12)
+            .map(|k| Agent {
+                start: Vec2::new(-3.0 + (k % 4) as f32 * 2.0, -2.0 + (k / 4) as f32 * 2.0),
+                yaw_rad: 0.0,
+                radius_m: capsule_radius_m(1.6 + 0.02 * k as f32),
+                preferred_speed_mps: 1.0 + 0.05 * k as f32,
+                behaviour: if k % 5 == 0 {
+                    Behaviour::Stand
+                } else {
+                    Behaviour::Wander
+                },
+                rng: stream(seed, StreamKey::CrowdMotion { member: k }),
+            })
+            .collect();
+        let pillar = Footprint {
+            center: Vec2::new(0.0, 1.0),
+            half_extents: Vec2::splat(0.3),
+            yaw_rad: 0.0,
+        };
+        CrowdSimulation::new(settings(20.0), vec![pillar], agents).unwrap()
+    }
+
+    #[test]
+    fn the_same_crowd_runs_bit_for_bit_the_same() {
+        let (a, b) = (wanderers(3).run(), wanderers(3).run());
+        assert_eq!(a, b);
+        assert_ne!(a, wanderers(4).run());
+    }
+
+    #[test]
+    fn wanderers_keep_apart_and_keep_going() {
+        let runs = wanderers(5).run();
+        let n = runs[0].samples().len();
+        let radius = |k: usize| capsule_radius_m(1.6 + 0.02 * k as f32);
+        for s in 0..n {
+            for i in 0..runs.len() {
+                for j in i + 1..runs.len() {
+                    let d = runs[i].samples()[s]
+                        .position
+                        .distance(runs[j].samples()[s].position);
+                    assert!(d >= radius(i) + radius(j) - 1e-3, "{i} and {j} at {d} m");
+                }
+            }
+        }
+        // Nobody who means to walk stands still for longer than STILL_LIMIT_S.
+        let window = (STILL_LIMIT_S * 50.0) as usize;
+        for (k, run) in runs.iter().enumerate() {
+            let s = run.samples();
+            for (at, w) in s.windows(window).enumerate() {
+                if w.iter().all(|x| !x.waiting) {
+                    let moved = w[0].position.distance(w[window - 1].position);
+                    assert!(
+                        moved > 0.1,
+                        "person {k} stuck at {:?} from {} s",
+                        w[0].position,
+                        at as f64 / 50.0
+                    );
+                }
+            }
+        }
+    }
+}
