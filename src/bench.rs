@@ -18,6 +18,24 @@ const TIMED_SWEEPS: u64 = 10;
 /// Repeats of the dumped sweep; the best is reported, as the peer script does for Embree.
 const DUMP_REPEATS: usize = 5;
 
+/// Prints what simulating `setup`'s crowd cost at set-up (`crowd.motion = "social_force"`): the physics'
+/// wall time per simulated second and the real-time factor (simulated seconds per wall-clock second).
+pub fn bench_crowd(setup: &Setup) -> anyhow::Result<()> {
+    let cost = setup
+        .crowd_physics
+        .context("the scenario has no simulated crowd: set crowd.motion = \"social_force\"")?;
+    println!(
+        "crowd physics: {} people, {:.1} s simulated at {} Hz in {:.3} s (one thread): {:.1} ms per simulated second, real-time factor {:.1}x",
+        cost.people,
+        cost.simulated_s,
+        cost.step_hz,
+        cost.wall_s,
+        cost.wall_s * 1e3 / cost.simulated_s.max(1e-9),
+        cost.simulated_s / cost.wall_s.max(1e-9),
+    );
+    Ok(())
+}
+
 /// Runs the benchmark on sensor 0 of `setup`; with `dump`, writes the peer-comparison files there.
 pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     let sensor = setup

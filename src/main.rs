@@ -230,6 +230,10 @@ enum Command {
         /// Times camera 0 instead: one 1280 x 720 frame with depth and segmentation.
         #[arg(long)]
         camera: bool,
+        /// Times the crowd simulation instead: the physics' cost per simulated second and its
+        /// real-time factor on --scenario (default scenes/mall_crowd.toml, 50 people for 60 s).
+        #[arg(long)]
+        crowd: bool,
         /// Times MakeHuman bodies instead: building from parameters, fitting a stature and mass,
         /// posing and refitting the BVH (one core).
         #[arg(long)]
@@ -1189,6 +1193,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             dump,
             scenario,
             camera,
+            crowd,
             body,
             generate,
             spec,
@@ -1208,14 +1213,18 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 return Ok(ExitCode::SUCCESS);
             }
             let scenario = scenario.unwrap_or_else(|| {
-                PathBuf::from(if camera {
+                PathBuf::from(if crowd {
+                    "scenes/mall_crowd.toml"
+                } else if camera {
                     "scenes/bench_camera.toml"
                 } else {
                     "scenes/bench_hall.toml"
                 })
             });
             let (_, setup) = resolve(&scenario, &[], None, &factory)?;
-            if camera {
+            if crowd {
+                bench::bench_crowd(&setup)?;
+            } else if camera {
                 bench::bench_camera(&setup)?;
             } else {
                 bench::bench(&setup, dump.as_deref())?;

@@ -21,6 +21,9 @@ use bodyscan_sensors::{
     PanControl, PanScanner, PanScannerSettings, PlatformMotion, RotatingLidar, SegmentImu,
     SensorTrack,
 };
+use bodyscan_sim::crowd::{
+    capsule_radius_m, Agent, Behaviour, CrowdSettings, CrowdSimulation, Footprint,
+};
 use bodyscan_sim::geometry::TriangleMesh;
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::rng::{stream, StreamKey};
@@ -29,8 +32,8 @@ use bodyscan_sim::world::{Motion, Person, PersonId, StaticScene, StaticSceneBuil
 
 use crate::bodies::{BodyFactory, BodySource};
 use crate::scenario::{
-    ArmsName, CameraStream, CrowdSpec, EnvironmentKind, KeyPath, LoadedScenario, Names, PersonSpec,
-    PostureName, PostureStepSpec, Problem, Problems, WalkSpec,
+    ArmsName, CameraStream, CrowdMotion, CrowdSpec, EnvironmentKind, KeyPath, LoadedScenario,
+    Names, PersonSpec, PostureName, PostureStepSpec, Problem, Problems, WalkSpec,
 };
 
 /// One sensor of the run.
@@ -102,6 +105,21 @@ pub struct Setup {
     pub scene: bool,
     /// Message schemas of the recording.
     pub profile: bodyscan_export::Profile,
+    /// What simulating the crowd cost (`crowd.motion = "social_force"`), for `bodyscan bench --crowd`.
+    pub crowd_physics: Option<PhysicsCost>,
+}
+
+/// The cost of a crowd simulation at set-up.
+#[derive(Clone, Copy, Debug)]
+pub struct PhysicsCost {
+    /// People simulated.
+    pub people: usize,
+    /// Simulated time, seconds.
+    pub simulated_s: f64,
+    /// Physics steps per simulated second, Hz.
+    pub step_hz: f64,
+    /// Wall-clock time the simulation took, seconds (one thread).
+    pub wall_s: f64,
 }
 
 /// ANSUR II (2012) means and standard deviations: stature (m) and BMI (kg/m²); see shared facts.
@@ -111,6 +129,10 @@ fn ansur(sex: Sex) -> (f32, f32, f32, f32) {
         Sex::Female => (1.629, 0.064, 25.5, 3.5),
     }
 }
+
+/// Smallest `crowd.min_separation_m` of a simulated crowd, metres: two of the widest capsules
+/// ([`capsule_radius_m`] of a 2.3 m stature) side by side.
+const SIMULATED_MIN_SEPARATION_M: f32 = 0.6;
 
 /// The key path of a top-level key.
 fn root(key: &str) -> KeyPath {
@@ -122,6 +144,10 @@ struct Resolver<'a> {
     loaded: &'a LoadedScenario,
     problems: Problems,
     names: Names,
+    /// What a simulated crowd walks around: walls, boxes, props' footprints (from `statics`).
+    footprints: Vec<Footprint>,
+    /// What simulating the crowd cost.
+    crowd_physics: Option<PhysicsCost>,
 }
 
 /// Builds the world and sensors of `loaded`, checking every value where it is used; on any problem, every
@@ -135,6 +161,8 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
             bodyscan_export::Profile::Foxglove => Names::new(),
             bodyscan_export::Profile::Ros2 => Names::for_ros2(),
         },
+        footprints: Vec::new(),
+        crowd_physics: None,
     };
     r.problems
         .range(root("duration_s"), s.duration_s, 0.001, 86_400.0, " s");
@@ -185,6 +213,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         .collect();
     let imus = r.imus(people_count);
 
+    let crowd_physics = r.crowd_physics;
     let mut problems = r.problems;
     let built = (
         statics,
@@ -237,6 +266,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         max_pose_error_nanos,
         scene: s.output.scene,
         profile: s.output.profile,
+        crowd_physics,
     })
 }
 
@@ -317,6 +347,7 @@ fn start_of(motion: &Motion) -> Vec2 {
         | Motion::Performing {
             entry: Some(path), ..
         } => path.state_at(0.0).position,
+        Motion::Simulated(trajectory) => trajectory.state_at(0.0).position,
     }
 }
 
@@ -432,6 +463,18 @@ impl Resolver<'_> {
                 let at_x =
                     Affine3A::from_translation(Vec3::new(side * (sx + t) * 0.5, 0.0, h * 0.5));
                 builder.add(&along_y, &at_x, e.wall_reflectance);
+                self.footprints.extend([
+                    Footprint {
+                        center: Vec2::new(0.0, side * (sy + t) * 0.5),
+                        half_extents: Vec2::new(sx * 0.5 + t, t * 0.5),
+                        yaw_rad: 0.0,
+                    },
+                    Footprint {
+                        center: Vec2::new(side * (sx + t) * 0.5, 0.0),
+                        half_extents: Vec2::new(t * 0.5, sy * 0.5 + t),
+                        yaw_rad: 0.0,
+                    },
+                ]);
             }
         }
         for b in &e.boxes {
@@ -445,6 +488,11 @@ impl Resolver<'_> {
                 &placement,
                 b.reflectance,
             );
+            self.footprints.push(Footprint {
+                center: Vec2::from(b.position_m),
+                half_extents: Vec2::new(x, y) * 0.5,
+                yaw_rad: b.yaw_deg.to_radians(),
+            });
         }
         for (i, prop) in e.props.iter().enumerate() {
             let key = env.key("props").index(i).key("file");
@@ -465,6 +513,21 @@ impl Resolver<'_> {
                         Vec3::from(prop.position_m),
                     );
                     builder.add(&mesh, &placement, prop.reflectance);
+                    // Its footprint: the world-aligned rectangle under it.
+                    let (lo, hi) = mesh.positions.iter().fold(
+                        (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+                        |(lo, hi), &v| {
+                            let w = placement.transform_point3(v).truncate();
+                            (lo.min(w), hi.max(w))
+                        },
+                    );
+                    if lo.x < hi.x && lo.y < hi.y {
+                        self.footprints.push(Footprint {
+                            center: (lo + hi) * 0.5,
+                            half_extents: (hi - lo) * 0.5,
+                            yaw_rad: 0.0,
+                        });
+                    }
                 }
                 Err(e) => p.push(key, format!("{e:#}"), ""),
             }
@@ -739,6 +802,20 @@ impl Resolver<'_> {
             100.0,
             " m",
         );
+        let simulated = crowd.motion == CrowdMotion::SocialForce;
+        if simulated {
+            pr.range(path.key("physics_hz"), crowd.physics_hz, 5.0, 1000.0, " Hz");
+            if crowd.min_separation_m < SIMULATED_MIN_SEPARATION_M {
+                pr.push(
+                    path.key("min_separation_m"),
+                    format!(
+                        "{} m: simulated people are capsules up to {} m across and would start inside each other",
+                        crowd.min_separation_m, SIMULATED_MIN_SEPARATION_M
+                    ),
+                    format!("set min_separation_m to at least {SIMULATED_MIN_SEPARATION_M}"),
+                );
+            }
+        }
         if pr.count() > before {
             return None;
         }
@@ -749,6 +826,7 @@ impl Resolver<'_> {
             Vec2::new(rng.random_range(lo.x..=hi.x), rng.random_range(lo.y..=hi.y))
         };
         let mut people = Vec::new();
+        let mut agents = Vec::new();
         for k in 0..crowd.count {
             let sex = if rng.random::<f32>() < crowd.female_fraction {
                 Sex::Female
@@ -772,11 +850,15 @@ impl Resolver<'_> {
                 phenotype =
                     population.sample(sex, &mut stream(seed, StreamKey::Population { member: k }));
             }
+            // A simulated person's capsule must also start clear of walls, boxes and props.
+            let clearance = capsule_radius_m(phenotype.stature_m) + 0.05;
+            let footprints = &self.footprints;
             let Some(start) = (0..10_000).map(|_| point(&mut rng)).find(|p| {
                 p.distance(platform_start) >= crowd.sensor_clearance_m
                     && placed
                         .iter()
                         .all(|q| q.distance(*p) >= crowd.min_separation_m)
+                    && !(simulated && footprints.iter().any(|f| f.distance(*p) < clearance))
             }) else {
                 pr.push(
                     path.key("count"),
@@ -802,6 +884,20 @@ impl Resolver<'_> {
                     yaw_rad,
                 },
             };
+            if simulated {
+                agents.push(Agent {
+                    start,
+                    yaw_rad,
+                    radius_m: capsule_radius_m(phenotype.stature_m),
+                    preferred_speed_mps: speed,
+                    behaviour: if walking {
+                        Behaviour::Wander
+                    } else {
+                        Behaviour::Stand
+                    },
+                    rng: stream(seed, StreamKey::CrowdMotion { member: k }),
+                });
+            }
             let skin = rng.random_range(0.35..0.65);
             let clothing = rng.random_range(0.1..0.8);
             let looks = if crowd.looks {
@@ -823,7 +919,68 @@ impl Resolver<'_> {
                 clothing,
             });
         }
+        if simulated {
+            let trajectories = self.simulate_crowd(crowd, agents, platform_start)?;
+            for (person, trajectory) in people.iter_mut().zip(trajectories) {
+                person.motion = Motion::Simulated(Arc::new(trajectory));
+            }
+        }
         Some(people)
+    }
+
+    /// Runs `crowd.motion = "social_force"` for the scenario's duration: the walls, boxes and props'
+    /// footprints are obstacles, and so is a static platform (a 0.5 m square where it stands).
+    fn simulate_crowd(
+        &mut self,
+        crowd: &CrowdSpec,
+        agents: Vec<Agent>,
+        platform_start: Vec2,
+    ) -> Option<Vec<bodyscan_sim::crowd::Trajectory>> {
+        let spec = &self.loaded.spec;
+        let area = [Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m)];
+        let floor = match spec.environment.kind {
+            EnvironmentKind::Open => [area[0] - 5.0, area[1] + 5.0],
+            EnvironmentKind::Room | EnvironmentKind::Hall => {
+                let half = Vec2::from(spec.environment.size_m) * 0.5;
+                [-half, half]
+            }
+        };
+        let mut obstacles = self.footprints.clone();
+        if spec.platform.path.is_none() {
+            obstacles.push(Footprint {
+                center: platform_start,
+                half_extents: Vec2::splat(0.25),
+                yaw_rad: 0.0,
+            });
+        }
+        let settings = CrowdSettings {
+            step_hz: crowd.physics_hz,
+            duration_s: spec.duration_s,
+            goal_area: area,
+            floor,
+        };
+        let people = agents.len();
+        match CrowdSimulation::new(settings, obstacles, agents) {
+            Ok(simulation) => {
+                let started = std::time::Instant::now();
+                let trajectories = simulation.run();
+                self.crowd_physics = Some(PhysicsCost {
+                    people,
+                    simulated_s: spec.duration_s,
+                    step_hz: crowd.physics_hz,
+                    wall_s: started.elapsed().as_secs_f64(),
+                });
+                Some(trajectories)
+            }
+            Err(e) => {
+                self.problems.push(
+                    root("crowd").key("motion"),
+                    format!("cannot simulate the crowd: {e}"),
+                    "check the crowd's area and physics_hz",
+                );
+                None
+            }
+        }
     }
 }
 

@@ -343,6 +343,26 @@ pub struct CrowdSpec {
     /// Nobody starts closer than this to the platform's start, metres.
     #[serde(default = "default_clearance")]
     pub sensor_clearance_m: f32,
+    /// How the crowd moves: `paths` (each walker paces between two points, through anything in the way)
+    /// or `social_force` (simulated at set-up: goals, avoidance, waits; README's "Crowd motion").
+    #[serde(default)]
+    pub motion: CrowdMotion,
+    /// Physics steps per simulated second of `motion = "social_force"`, Hz.
+    #[serde(default = "default_physics_hz")]
+    pub physics_hz: f64,
+}
+
+/// How a crowd moves.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CrowdMotion {
+    /// Walkers pace between their start and a random point at constant speed, through people and
+    /// obstacles alike.
+    #[default]
+    Paths,
+    /// People as kinematic capsules steered by the social force model towards random goals, around each
+    /// other, walls, boxes and props (`bodyscan_sim::crowd`).
+    SocialForce,
 }
 
 fn default_speeds() -> [f32; 2] {
@@ -353,6 +373,9 @@ fn default_separation() -> f32 {
 }
 fn default_clearance() -> f32 {
     1.0
+}
+fn default_physics_hz() -> f64 {
+    50.0
 }
 
 /// The platform the sensors are mounted on (its frame: x forward, y left, z up; origin on the floor).
