@@ -326,7 +326,7 @@ impl Grid {
     fn cell(&self, p: Vec2) -> Option<(usize, usize)> {
         let q = (p - self.min) / GRID_CELL_M;
         (q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < self.nx && (q.y as usize) < self.ny)
-            .then(|| (q.x as usize, q.y as usize))
+            .then_some((q.x as usize, q.y as usize))
     }
 
     fn free(&self, p: Vec2) -> bool {
