@@ -122,19 +122,23 @@ fn a_mall_crowd_keeps_apart_stays_out_of_boxes_keeps_going_and_is_byte_identical
     // the same instant (labels of one sweep are at different instants). Interpolating over a 0.1 s
     // sweep gap is good to a few centimetres.
     let mut closest_margin = f32::INFINITY;
+    let mut closest = f32::INFINITY;
     let ids: Vec<u64> = tracks.keys().copied().collect();
     for (n, &i) in ids.iter().enumerate() {
         for &j in &ids[n + 1..] {
             let (a, b) = (&tracks[&i], &tracks[&j]);
             for s in a {
                 if let Some(q) = at(b, s.t_s) {
+                    closest = closest.min(s.position.distance(q));
                     let margin = s.position.distance(q) - radius(a) - radius(b);
                     closest_margin = closest_margin.min(margin);
                 }
             }
         }
     }
-    println!("closest pair: {closest_margin:.3} m beyond touching capsules");
+    println!(
+        "closest pair: {closest_margin:.3} m beyond touching capsules; closest centres {closest:.3} m"
+    );
     assert!(
         closest_margin > -0.03,
         "two people {closest_margin} m inside each other"

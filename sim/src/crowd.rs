@@ -804,6 +804,34 @@ mod tests {
     }
 
     #[test]
+    fn trajectories_interpolate_between_samples_and_stand_when_slow() {
+        let sample = |x: f32, yaw_rad: f32, speed_mps: f32| Sample {
+            position: Vec2::new(x, 0.0),
+            yaw_rad,
+            speed_mps,
+            distance_m: x,
+            waiting: false,
+        };
+        let t = Trajectory {
+            step_s: 0.5,
+            samples: vec![
+                sample(0.0, 3.0, 1.0),
+                sample(0.5, -3.0, 1.0),
+                sample(0.5, -3.0, 0.0),
+            ],
+        };
+        let s = t.state_at(0.25);
+        assert!((s.position.x - 0.25).abs() < 1e-6 && (s.distance_m - 0.25).abs() < 1e-6);
+        // From 3 rad to −3 rad the short way, through π.
+        assert!((s.yaw_rad.abs() - PI).abs() < 1e-5, "{}", s.yaw_rad);
+        assert_eq!(s.speed_mps, 1.0);
+        // Slowing through STANDING_SPEED_MPS: standing (0) before the end; held after it.
+        assert_eq!(t.state_at(0.99).speed_mps, 0.0);
+        assert_eq!(t.state_at(5.0).position, Vec2::new(0.5, 0.0));
+        assert_eq!(t.state_at(-1.0).position, Vec2::ZERO);
+    }
+
+    #[test]
     fn two_people_head_on_pass_without_touching() {
         let (a, b) = (Vec2::new(-4.0, 0.0), Vec2::new(4.0, 0.0));
         let sim = CrowdSimulation::new(
