@@ -134,6 +134,10 @@ fn ansur(sex: Sex) -> (f32, f32, f32, f32) {
 /// ([`capsule_radius_m`] of a 2.3 m stature) side by side.
 const SIMULATED_MIN_SEPARATION_M: f32 = 0.6;
 
+/// Most trajectory samples (people × simulated seconds × `physics_hz`) a simulated crowd may keep: 20 B
+/// each, 400 MB (50 people for 2 hours at 50 Hz hold 18 million).
+const SIMULATED_MAX_SAMPLES: f64 = 20e6;
+
 /// The key path of a top-level key.
 fn root(key: &str) -> KeyPath {
     KeyPath::default().key(key)
@@ -937,6 +941,20 @@ impl Resolver<'_> {
         platform_start: Vec2,
     ) -> Option<Vec<bodyscan_sim::crowd::Trajectory>> {
         let spec = &self.loaded.spec;
+        let samples = agents.len() as f64 * spec.duration_s * crowd.physics_hz;
+        if samples > SIMULATED_MAX_SAMPLES {
+            self.problems.push(
+                root("crowd").key("physics_hz"),
+                format!(
+                    "{} people for {} s at {} Hz are {samples:.0} trajectory samples, more than the {SIMULATED_MAX_SAMPLES:.0} kept in memory",
+                    agents.len(),
+                    spec.duration_s,
+                    crowd.physics_hz
+                ),
+                "lower physics_hz, count or duration_s",
+            );
+            return None;
+        }
         let area = [Vec2::from(crowd.area_min_m), Vec2::from(crowd.area_max_m)];
         let floor = match spec.environment.kind {
             EnvironmentKind::Open => [area[0] - 5.0, area[1] + 5.0],

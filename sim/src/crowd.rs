@@ -112,8 +112,11 @@ pub const SPEED_SMOOTHING_S: f32 = 0.25;
 pub const STANDING_SPEED_MPS: f32 = 0.15;
 /// Personal-space margins beyond the capsule are drawn uniformly in this range, m.
 pub const PERSONAL_SPACE_MARGIN_M: [f32; 2] = [0.1, 0.3];
-/// Side of an occupancy-grid cell of the route planner, m.
+/// Side of an occupancy-grid cell of the route planner, m (larger on floors that would need more than
+/// [`GRID_MAX_CELLS`]).
 pub const GRID_CELL_M: f32 = 0.25;
+/// Most cells of the route planner's grid.
+pub const GRID_MAX_CELLS: f32 = 250_000.0;
 /// Gap the character controller keeps between a capsule and what it touches, m.
 pub const CONTACT_GAP_M: f32 = 0.01;
 
@@ -293,6 +296,8 @@ struct Live {
 /// The floor as an occupancy grid, for routes.
 struct Grid {
     min: Vec2,
+    /// Side of a cell, m.
+    cell: f32,
     nx: usize,
     ny: usize,
     blocked: Vec<bool>,
@@ -301,12 +306,13 @@ struct Grid {
 impl Grid {
     fn new(floor: [Vec2; 2], obstacles: &[Footprint], clearance: f32) -> Grid {
         let size = floor[1] - floor[0];
-        let nx = ((size.x / GRID_CELL_M).ceil() as usize).max(1);
-        let ny = ((size.y / GRID_CELL_M).ceil() as usize).max(1);
+        let cell = GRID_CELL_M.max((size.x * size.y / GRID_MAX_CELLS).sqrt());
+        let nx = ((size.x / cell).ceil() as usize).max(1);
+        let ny = ((size.y / cell).ceil() as usize).max(1);
         let mut blocked = vec![false; nx * ny];
         for j in 0..ny {
             for i in 0..nx {
-                let c = floor[0] + (Vec2::new(i as f32, j as f32) + 0.5) * GRID_CELL_M;
+                let c = floor[0] + (Vec2::new(i as f32, j as f32) + 0.5) * cell;
                 let near_edge = c.x - floor[0].x < clearance
                     || floor[1].x - c.x < clearance
                     || c.y - floor[0].y < clearance
@@ -317,6 +323,7 @@ impl Grid {
         }
         Grid {
             min: floor[0],
+            cell,
             nx,
             ny,
             blocked,
@@ -324,7 +331,7 @@ impl Grid {
     }
 
     fn cell(&self, p: Vec2) -> Option<(usize, usize)> {
-        let q = (p - self.min) / GRID_CELL_M;
+        let q = (p - self.min) / self.cell;
         (q.x >= 0.0 && q.y >= 0.0 && (q.x as usize) < self.nx && (q.y as usize) < self.ny)
             .then_some((q.x as usize, q.y as usize))
     }
@@ -335,12 +342,12 @@ impl Grid {
     }
 
     fn centre(&self, k: usize) -> Vec2 {
-        self.min + (Vec2::new((k % self.nx) as f32, (k / self.nx) as f32) + 0.5) * GRID_CELL_M
+        self.min + (Vec2::new((k % self.nx) as f32, (k / self.nx) as f32) + 0.5) * self.cell
     }
 
     /// The free cell nearest `p` (by grid steps, then index), within 8 cells.
     fn nearest_free(&self, p: Vec2) -> Option<usize> {
-        let q = ((p - self.min) / GRID_CELL_M).floor();
+        let q = ((p - self.min) / self.cell).floor();
         let (ci, cj) = (q.x as i64, q.y as i64);
         for ring in 0..=8i64 {
             for dj in -ring..=ring {
@@ -363,7 +370,7 @@ impl Grid {
 
     /// Whether the straight line from `a` to `b` stays on free cells (sampled every half cell).
     fn line_of_sight(&self, a: Vec2, b: Vec2) -> bool {
-        let n = (a.distance(b) / (0.5 * GRID_CELL_M)).ceil() as usize;
+        let n = (a.distance(b) / (0.5 * self.cell)).ceil() as usize;
         (1..=n).all(|s| self.free(a.lerp(b, s as f32 / n as f32)))
     }
 
