@@ -160,18 +160,48 @@ fn architecture_lists_every_crate_with_its_dependencies() {
 #[test]
 fn one_glam_in_the_lock_file() {
     // rapier3d pins glam 0.33 and obvhs would pull 0.34; two glams mean two incompatible Vec3 types.
+    // nalgebra (under rapier3d) offers conversions to several glams behind optional features
+    // (`convert-glam030` …); Cargo locks every optional dependency whether enabled or not, so those
+    // versions appear in the lock file without being built. Every other package must use the one 0.33.
     let lock: toml::Table =
         std::fs::read_to_string(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("Cargo.lock"))
             .unwrap()
             .parse()
             .unwrap();
-    let glams: Vec<String> = lock["package"]
-        .as_array()
-        .unwrap()
+    let packages = lock["package"].as_array().unwrap();
+    let glams: Vec<String> = packages
         .iter()
         .filter(|p| p["name"].as_str() == Some("glam"))
         .map(|p| p["version"].as_str().unwrap().to_string())
         .collect();
-    assert_eq!(glams.len(), 1, "Cargo.lock holds several glam versions: {glams:?}; run `cargo update -p glam@<newer> --precise 0.33.12`");
-    assert!(glams[0].starts_with("0.33."), "glam {}", glams[0]);
+    let used: std::collections::BTreeSet<String> = packages
+        .iter()
+        .filter(|p| p["name"].as_str() != Some("nalgebra"))
+        .flat_map(|p| {
+            p.get("dependencies")
+                .and_then(|d| d.as_array())
+                .into_iter()
+                .flatten()
+                .filter_map(|d| d.as_str())
+                .filter(|d| *d == "glam" || d.starts_with("glam "))
+                .map(|d| {
+                    // "glam" alone when the lock holds one version, else "glam VERSION".
+                    d.strip_prefix("glam ").map_or_else(
+                        || glams.first().cloned().unwrap_or_default(),
+                        str::to_string,
+                    )
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    assert_eq!(used.len(), 1, "packages depend on several glam versions: {used:?}; run `cargo update -p glam@<newer> --precise 0.33.12`");
+    let only = used.iter().next().unwrap();
+    assert!(only.starts_with("0.33."), "glam {only}");
+    let extra: Vec<&String> = glams.iter().filter(|v| !used.contains(*v)).collect();
+    assert!(
+        extra
+            .iter()
+            .all(|v| ["0.30.", "0.31.", "0.32."].iter().any(|p| v.starts_with(p))),
+        "glam versions no package but nalgebra names: {extra:?}"
+    );
 }
