@@ -51,8 +51,11 @@
 //! travel at most [`TURN_RATE_RAD_S`]; the recorded speed is the controller's movement smoothed over
 //! [`SPEED_SMOOTHING_S`], and under [`STANDING_SPEED_MPS`] a person counts as standing.
 //!
-//! Everything runs on one thread in a fixed order, with rapier's `enhanced-determinism`, so the same
-//! input gives the same trajectories bit for bit.
+//! Everything runs on one thread in a fixed order at a fixed step, so the same input gives the same
+//! trajectories bit for bit at any thread count of the rest of the program. rapier's
+//! `enhanced-determinism` feature is not enabled: it would switch glam to scalar math and libm for every
+//! crate of the workspace (Cargo unifies features), changing every other scene's output; what it adds,
+//! the same bits on other CPUs and compilers, bodyscan does not promise.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
