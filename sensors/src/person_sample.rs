@@ -218,6 +218,18 @@ pub fn cast_person_sample(
         })
         .collect();
 
+    // The target is cast a column at a time in packets of neighbouring rays: beams by ring (elevation).
+    let mut by_ring: Vec<usize> = (0..beams.len()).collect();
+    by_ring.sort_by_key(|&b| beams[b].0);
+    let mut slot_of_beam = vec![0; beams.len()];
+    for (slot, &b) in by_ring.iter().enumerate() {
+        slot_of_beam[b] = slot;
+    }
+    let mut column_rays = vec![Ray::new(Vec3::ZERO, Vec3::X, 0.0); beams.len()];
+    let mut on_targets = vec![None; beams.len()];
+    let mut in_fronts = vec![None; beams.len()];
+    let (mut limited, mut limited_slot, mut front) = (Vec::new(), Vec::new(), Vec::new());
+
     let target_scene = CastScene::new(empty, [target]);
     let rest_scene = CastScene::new(statics, others.iter().copied());
     let mut out = PersonSample::default();
@@ -235,23 +247,42 @@ pub fn cast_person_sample(
         // The head's angle at the column's start, as a rotation of the beams.
         let world_from_head =
             world_from_sensor * Affine3A::from_rotation_z(lidar.head_angle_at_column(k));
-        for &(ring, fire_s, origin, direction) in &beams {
-            let ray = Ray::new(
+        for (&b, ray) in by_ring.iter().zip(column_rays.iter_mut()) {
+            let (_, _, origin, direction) = beams[b];
+            *ray = Ray::new(
                 world_from_head.transform_point3(origin),
                 world_from_head.transform_vector3(direction),
                 max_range,
             );
-            out.rays += 1;
-            let on_target = target_scene.cast_people(&ray, None);
-            let limited = Ray {
+        }
+        on_targets.fill(None);
+        target_scene.cast_people_each(&column_rays, &mut on_targets);
+        // What stands in front of the target (or, for a ray that misses it, whatever it hits that the
+        // sample keeps): the rest of the scene, up to the target.
+        limited.clear();
+        limited_slot.clear();
+        for (slot, (ray, on_target)) in column_rays.iter().zip(&on_targets).enumerate() {
+            if nothing_in_front && (on_target.is_some() || reach.keep.is_none()) {
+                continue;
+            }
+            limited.push(Ray {
                 t_max: on_target.map_or(max_range, |h| h.t),
-                ..ray
-            };
-            let in_front = if nothing_in_front && (on_target.is_some() || reach.keep.is_none()) {
-                None
-            } else {
-                rest_scene.cast(&limited)
-            };
+                ..*ray
+            });
+            limited_slot.push(slot);
+        }
+        in_fronts.fill(None);
+        if !limited.is_empty() {
+            front.resize(limited.len(), None);
+            rest_scene.cast_background_each(&limited, &mut front);
+            rest_scene.cast_people_each(&limited, &mut front);
+            for (&slot, hit) in limited_slot.iter().zip(&front) {
+                in_fronts[slot] = *hit;
+            }
+        }
+        for (&(ring, fire_s, _, _), &slot) in beams.iter().zip(&slot_of_beam) {
+            let (ray, on_target, in_front) = (column_rays[slot], on_targets[slot], in_fronts[slot]);
+            out.rays += 1;
             if on_target.is_some() {
                 out.unoccluded_rays += 1;
             }

@@ -806,27 +806,42 @@ impl ColumnCaster<'_> {
             counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
         };
         let kept = c * rings..(c + 1) * rings;
-        // Static and noiseless: the background outcome is known; only people can change it.
-        if let Some((s, cached)) = self
-            .static_rays
-            .and_then(|s| Some((s, s.outcomes.as_ref()?)))
-        {
-            out.copy_from_slice(&cached[kept.clone()]);
-            if scene.has_people() {
-                for ((laser, out), (ray, back)) in lasers
+        // The column's rays and background hits by ring, that is in elevation order, so that neighbouring
+        // rays make the casts' packets; firing order is kept for everything that follows.
+        let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::X, 0.0); rings];
+        let mut backgrounds = vec![None; rings];
+        match self.static_rays {
+            Some(s) => {
+                for (laser, (ray, back)) in lasers
                     .iter()
-                    .zip(out.iter_mut())
-                    .zip(s.rays[kept.clone()].iter().zip(&s.background[kept]))
+                    .zip(s.rays[kept.clone()].iter().zip(&s.background[kept.clone()]))
                 {
-                    match scene.cast_people(ray, *back) {
-                        Some(hit) if is_new_person_hit(&hit, back) => {
-                            *out = RayOutcome::unhit(plan.t_start, column, laser);
-                            if measure(range, out, &hit, None, ray, column) {
-                                note_pose_error(laser);
-                            }
+                    rays[laser.ring as usize] = *ray;
+                    backgrounds[laser.ring as usize] = *back;
+                }
+            }
+            None => {
+                for laser in lasers {
+                    rays[laser.ring as usize] = ray_of(lidar, plan.t_start, column, laser);
+                }
+                scene.cast_background_each(&rays, &mut backgrounds);
+            }
+        }
+        let mut hits = backgrounds.clone();
+        scene.cast_people_each(&rays, &mut hits);
+        // Static and noiseless: the background outcome is known; only people can change it.
+        if let Some(cached) = self.static_rays.and_then(|s| s.outcomes.as_ref()) {
+            out.copy_from_slice(&cached[kept]);
+            for (laser, out) in lasers.iter().zip(out.iter_mut()) {
+                let ring = laser.ring as usize;
+                match &hits[ring] {
+                    Some(hit) if is_new_person_hit(hit, &backgrounds[ring]) => {
+                        *out = RayOutcome::unhit(plan.t_start, column, laser);
+                        if measure(range, out, hit, None, &rays[ring], column) {
+                            note_pose_error(laser);
                         }
-                        _ => {}
                     }
+                    _ => {}
                 }
             }
             return counts;
@@ -838,20 +853,16 @@ impl ColumnCaster<'_> {
             plan.sweep,
             column.column as u64,
         );
-        for (i, (laser, out)) in lasers.iter().zip(out.iter_mut()).enumerate() {
+        for (laser, out) in lasers.iter().zip(out.iter_mut()) {
             *out = RayOutcome::unhit(plan.t_start, column, laser);
-            let (ray, back) = match self.static_rays {
-                Some(s) => (s.rays[c * rings + i], s.background[c * rings + i]),
-                None => {
-                    let ray = ray_of(lidar, plan.t_start, column, laser);
-                    (ray, scene.cast_background(&ray))
-                }
-            };
-            let Some(hit) = scene.cast_people(&ray, back) else {
+            let ring = laser.ring as usize;
+            let Some(hit) = &hits[ring] else {
                 continue;
             };
             let draw = rng.as_mut().map(|rng| range.draw(rng));
-            if measure(range, out, &hit, draw, &ray, column) && is_new_person_hit(&hit, &back) {
+            if measure(range, out, hit, draw, &rays[ring], column)
+                && is_new_person_hit(hit, &backgrounds[ring])
+            {
                 note_pose_error(laser);
             }
         }

@@ -23,6 +23,7 @@ use obvhs::{
 };
 
 use crate::geometry::{Aabb, Ray};
+use crate::packet::{self, Packet, LANES};
 
 /// How much effort to put into building: better trees trace faster but build slower.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -116,6 +117,68 @@ impl MeshBvh {
             normal: Vec3::from(self.triangles[id].compute_normal()),
         })
     }
+
+    /// [`MeshBvh::cast`] of many rays at once, in packets (bit for bit the same hits, see
+    /// [`crate::packet`]): `found(i, hit)` for each ray `rays[i]` that hits, in no set order. Rays next to
+    /// each other in `rays` should be close in direction; that is what makes packets pay.
+    pub fn cast_each(&self, rays: &[Ray], mut found: impl FnMut(usize, MeshHit)) {
+        if self.triangles.is_empty() {
+            return;
+        }
+        cast_packets(
+            &self.bvh,
+            rays,
+            |i| self.triangles[i],
+            |key, slot, t| {
+                let id = slot as usize;
+                found(
+                    key,
+                    MeshHit {
+                        t,
+                        triangle: self.mesh_index[id],
+                        normal: Vec3::from(self.triangles[id].compute_normal()),
+                    },
+                )
+            },
+        );
+    }
+}
+
+/// Cuts `rays` into packets of consecutive rays of one direction octant (a new packet after [`LANES`] rays
+/// or where the octant changes), traverses each, and hands each ray's closest hit to `found(i, slot, t)`
+/// (`i` indexes `rays`).
+#[inline]
+fn cast_packets(
+    bvh: &CwBvh,
+    rays: &[Ray],
+    triangle: impl Fn(usize) -> Triangle,
+    mut found: impl FnMut(usize, u32, f32),
+) {
+    let mut packet = Packet::new();
+    let mut flush = |packet: &mut Packet, first: usize| {
+        packet::traverse(bvh, packet, &triangle);
+        for lane in 0..LANES {
+            if packet.lanes & (1 << lane) != 0 && packet.hits[lane] != u32::MAX {
+                found(first + lane, packet.hits[lane], packet.rays[lane].tmax);
+            }
+        }
+        packet.lanes = 0;
+    };
+    let (mut first, mut octant) = (0, 0);
+    for (i, ray) in rays.iter().enumerate() {
+        let query = query(ray);
+        let o = packet::octant(query.direction);
+        if packet.lanes != 0 && (o != octant || i - first == LANES) {
+            flush(&mut packet, first);
+        }
+        if packet.lanes == 0 {
+            (first, octant) = (i, o);
+        }
+        packet.set(i - first, query);
+    }
+    if packet.lanes != 0 {
+        flush(&mut packet, first);
+    }
 }
 
 /// The triangles of an indexed mesh as obvhs takes them.
@@ -163,7 +226,7 @@ fn intersector(triangles: &[Triangle]) -> impl Fn(&obvhs::ray::Ray, usize) -> f3
 /// zeros and infinities included); a negative one is a miss there too. Only a NaN `r·e2` could differ,
 /// which finite vertices and rays never make.
 #[inline(always)]
-fn intersect(triangle: &Triangle, ray: &obvhs::ray::Ray) -> f32 {
+pub(crate) fn intersect(triangle: &Triangle, ray: &obvhs::ray::Ray) -> f32 {
     let e1 = triangle.v0 - triangle.v1;
     let e2 = triangle.v2 - triangle.v0;
     let n = e1.cross(e2);
@@ -545,6 +608,28 @@ impl PosedBvh {
             normal: Vec3::from(triangle(id).compute_normal()),
         })
     }
+
+    /// [`PosedBvh::cast`] of many rays at once, as [`MeshBvh::cast_each`].
+    pub fn cast_each(&self, rays: &[Ray], mut found: impl FnMut(usize, MeshHit)) {
+        if self.template.ordered.is_empty() {
+            return;
+        }
+        let triangle = |id: usize| {
+            let (v0, v1, v2) = corners(&self.vertices, &self.template.ordered[id]);
+            Triangle { v0, v1, v2 }
+        };
+        cast_packets(&self.bvh, rays, triangle, |key, slot, t| {
+            let id = slot as usize;
+            found(
+                key,
+                MeshHit {
+                    t,
+                    triangle: self.template.mesh_index[id],
+                    normal: Vec3::from(triangle(id).compute_normal()),
+                },
+            )
+        });
+    }
 }
 
 #[cfg(test)]
@@ -775,5 +860,124 @@ mod tests {
     fn empty_mesh_never_hits() {
         let bvh = MeshBvh::build(&[], &[], BuildQuality::Fast);
         assert!(bvh.cast(&Ray::new(Vec3::ZERO, Vec3::X, 10.0)).is_none());
+    }
+
+    /// Fans of rays from a few origins towards `target`, every octant among them, some aimed exactly at
+    /// vertices and edges (where two triangles tie in distance) and some with short `t_max`.
+    fn fans(target: Vec3, vertices: &[Vec3]) -> Vec<Ray> {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut rays = Vec::new();
+        for origin in [
+            Vec3::new(-4.0, 0.3, 1.35),
+            Vec3::new(3.0, -2.5, 0.2),
+            Vec3::new(0.1, 0.2, 6.0),
+            target + Vec3::new(0.01, -0.02, 0.03),
+        ] {
+            for k in 0..400 {
+                let aim = match k % 4 {
+                    0 => vertices[rng.random_range(0..vertices.len())],
+                    1 => {
+                        let (a, b) = (
+                            vertices[rng.random_range(0..vertices.len())],
+                            vertices[rng.random_range(0..vertices.len())],
+                        );
+                        0.5 * (a + b)
+                    }
+                    _ => {
+                        target
+                            + Vec3::new(
+                                rng.random_range(-1.5..1.5),
+                                rng.random_range(-1.5..1.5),
+                                rng.random_range(-1.5..1.5),
+                            )
+                    }
+                };
+                let Some(direction) = (aim - origin).try_normalize() else {
+                    continue;
+                };
+                let t_max = if k % 7 == 0 {
+                    rng.random_range(0.5..5.0)
+                } else {
+                    50.0
+                };
+                rays.push(Ray::new(origin, direction, t_max));
+            }
+        }
+        rays
+    }
+
+    fn assert_same_hits(
+        rays: &[Ray],
+        one: impl Fn(&Ray) -> Option<MeshHit>,
+        each: impl Fn(&[Ray], &mut dyn FnMut(usize, MeshHit)),
+    ) -> usize {
+        let mut packed = vec![None; rays.len()];
+        each(rays, &mut |key, hit| {
+            assert!(packed[key].is_none(), "ray {key} reported twice");
+            packed[key] = Some(hit);
+        });
+        let mut hits = 0;
+        for (key, (ray, packed)) in rays.iter().zip(&packed).enumerate() {
+            let single = one(ray);
+            hits += usize::from(single.is_some());
+            let bits = |h: &Option<MeshHit>| {
+                h.map(|h| {
+                    (
+                        h.t.to_bits(),
+                        h.triangle,
+                        h.normal.to_array().map(f32::to_bits),
+                    )
+                })
+            };
+            assert_eq!(bits(&single), bits(packed), "ray {key}: {ray:?}");
+        }
+        hits
+    }
+
+    #[test]
+    fn packets_find_each_rays_own_hit_bit_for_bit() {
+        // A sphere, a box and a floor grid: shared edges and vertices give exact ties in distance, which
+        // must go to the same triangle as a single-ray traversal's.
+        let mut world = TriangleMesh::default();
+        world.append(
+            &TriangleMesh::icosphere(1.0, 3),
+            &Affine3A::from_translation(Vec3::new(0.5, 0.0, 1.0)),
+        );
+        world.append(
+            &TriangleMesh::cuboid(Vec3::new(0.3, 0.6, 0.9)),
+            &Affine3A::from_translation(Vec3::new(-1.0, 1.2, 0.9)),
+        );
+        world.append(
+            &TriangleMesh::floor_rectangle(8.0, 8.0),
+            &Affine3A::IDENTITY,
+        );
+        let target = Vec3::new(0.0, 0.0, 1.0);
+        let rays = fans(target, &world.positions);
+        for quality in [BuildQuality::Fast, BuildQuality::High] {
+            let bvh = MeshBvh::build(&world.positions, &world.triangles, quality);
+            let hits = assert_same_hits(
+                &rays,
+                |r| bvh.cast(r),
+                |rays, found| bvh.cast_each(rays, found),
+            );
+            assert!(hits > rays.len() / 2, "{hits} of {} rays hit", rays.len());
+        }
+        // A refitted tree, posed away from its reference shape (boxes no longer those of a build).
+        let sphere = TriangleMesh::icosphere(1.0, 3);
+        let template = Arc::new(RefitBvh::build(&sphere.positions, &sphere.triangles));
+        let posed: Vec<Vec3> = sphere
+            .positions
+            .iter()
+            .map(|p| Vec3::new(p.x * (1.0 + 0.3 * p.z), p.y, 1.0 + p.z * 0.8))
+            .collect();
+        let bvh = template.fit(&posed);
+        let rays = fans(target, &posed);
+        let hits = assert_same_hits(
+            &rays,
+            |r| bvh.cast(r),
+            |rays, found| bvh.cast_each(rays, found),
+        );
+        assert!(hits > rays.len() / 3, "{hits} of {} rays hit", rays.len());
     }
 }

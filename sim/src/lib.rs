@@ -8,6 +8,7 @@ pub mod bvh;
 pub mod crowd;
 pub mod geometry;
 pub mod motion;
+mod packet;
 pub mod props;
 pub mod rng;
 pub mod time;

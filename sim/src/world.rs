@@ -559,6 +559,69 @@ impl<'a> CastScene<'a> {
     }
 }
 
+impl CastScene<'_> {
+    /// [`CastScene::cast_background`] of every ray of `rays` into `hits` (same length), bit for bit, in
+    /// packets of rays: rays next to each other should be close in direction (a LiDAR column in elevation
+    /// order).
+    pub fn cast_background_each(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        assert_eq!(rays.len(), hits.len(), "one hit per ray");
+        hits.fill(None);
+        self.statics.bvh.cast_each(rays, |i, h| {
+            hits[i] = Some(finish_hit(
+                &rays[i],
+                h.t,
+                h.normal,
+                0,
+                0,
+                self.statics.triangle_reflectance[h.triangle as usize],
+            ));
+        });
+    }
+
+    /// [`CastScene::cast_people`] of every ray of `rays`, bit for bit, in packets as
+    /// [`CastScene::cast_background_each`]: `hits[i]` holds ray `i`'s background hit on entry and its
+    /// closest hit on return.
+    pub fn cast_people_each(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        assert_eq!(rays.len(), hits.len(), "one hit per ray");
+        if self.people.is_empty() {
+            return;
+        }
+        // Each ray meets the people in the scene's order, as in `cast_people`: a person's packets take
+        // each ray limited to its closest hit so far.
+        let mut limited = Vec::with_capacity(rays.len());
+        let mut index = Vec::with_capacity(rays.len());
+        for (person, bounds) in &self.people {
+            limited.clear();
+            index.clear();
+            for (i, (ray, best)) in rays.iter().zip(hits.iter()).enumerate() {
+                let limit = Ray {
+                    t_max: best.as_ref().map_or(ray.t_max, |b| b.t),
+                    ..*ray
+                };
+                if bounds.ray_entry(&limit, ray.direction.recip()).is_some() {
+                    limited.push(limit);
+                    index.push(i);
+                }
+            }
+            if limited.is_empty() {
+                continue;
+            }
+            person.bvh.cast_each(&limited, |k, h| {
+                let i = index[k];
+                let tri = h.triangle as usize;
+                hits[i] = Some(finish_hit(
+                    &rays[i],
+                    h.t,
+                    h.normal,
+                    person.id.get(),
+                    person.body.triangle_parts[tri].id(),
+                    person.triangle_reflectance[tri],
+                ));
+            });
+        }
+    }
+}
+
 fn finish_hit(ray: &Ray, t: f32, normal: Vec3, instance: u32, part: u16, reflectance: f32) -> Hit {
     let facing = if normal.dot(ray.direction) > 0.0 {
         -normal

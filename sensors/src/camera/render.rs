@@ -613,19 +613,35 @@ impl<'w> CameraRenderer<'w> {
                     let ray = Ray::new(origin, rotation * d, max_t);
                     scene.cast(&ray).map(|hit| (hit, ray.at(hit.t)))
                 };
-                for col in 0..w {
+                // The row's centre rays, cast together: neighbouring pixels make the casts' packets.
+                let mut centres: Vec<Option<(Hit, Vec3)>> = vec![None; w];
+                {
+                    let pixels = row * w..(row + 1) * w;
+                    let (mut rays, mut cols) = (Vec::with_capacity(w), Vec::with_capacity(w));
+                    for (col, d) in camera.centre_rays[pixels.clone()].iter().enumerate() {
+                        if d.is_finite() {
+                            rays.push(Ray::new(origin, rotation * *d, max_t));
+                            cols.push(col);
+                        }
+                    }
+                    let mut hits = vec![None; rays.len()];
+                    match background {
+                        // A static camera: the same rays as every frame; only people can change a hit.
+                        Some(b) => {
+                            for (hit, &col) in hits.iter_mut().zip(&cols) {
+                                *hit = b[row * w + col];
+                            }
+                        }
+                        None => scene.cast_background_each(&rays, &mut hits),
+                    }
+                    scene.cast_people_each(&rays, &mut hits);
+                    for ((hit, ray), &col) in hits.iter().zip(&rays).zip(&cols) {
+                        centres[col] = hit.map(|hit| (hit, ray.at(hit.t)));
+                    }
+                }
+                for (col, centre) in centres.into_iter().enumerate() {
                     let pixel = row * w + col;
                     let d = camera.centre_rays[pixel];
-                    let centre = match background {
-                        // A static camera: the same ray as every frame; only people can change its hit.
-                        Some(b) if d.is_finite() => {
-                            let ray = Ray::new(origin, rotation * d, max_t);
-                            scene
-                                .cast_people(&ray, b[pixel])
-                                .map(|hit| (hit, ray.at(hit.t)))
-                        }
-                        _ => cast(d),
-                    };
                     let mut color = Vec3::ZERO;
                     if n2 > 1 {
                         for s in &camera.sample_rays[pixel * n2..(pixel + 1) * n2] {
