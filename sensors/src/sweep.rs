@@ -806,6 +806,14 @@ impl ColumnCaster<'_> {
             counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
         };
         let kept = c * rings..(c + 1) * rings;
+        // Static and noiseless: the background outcome is known; only people can change it.
+        let known = self.static_rays.and_then(|s| s.outcomes.as_ref());
+        if let Some(cached) = known {
+            out.copy_from_slice(&cached[kept.clone()]);
+            if !scene.has_people() {
+                return counts;
+            }
+        }
         // The column's rays and background hits by ring, that is in elevation order, so that neighbouring
         // rays make the casts' packets; firing order is kept for everything that follows.
         let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::X, 0.0); rings];
@@ -829,9 +837,7 @@ impl ColumnCaster<'_> {
         }
         let mut hits = backgrounds.clone();
         scene.cast_people_each(&rays, &mut hits);
-        // Static and noiseless: the background outcome is known; only people can change it.
-        if let Some(cached) = self.static_rays.and_then(|s| s.outcomes.as_ref()) {
-            out.copy_from_slice(&cached[kept]);
+        if known.is_some() {
             for (laser, out) in lasers.iter().zip(out.iter_mut()) {
                 let ring = laser.ring as usize;
                 match &hits[ring] {

@@ -588,8 +588,7 @@ impl CastScene<'_> {
         }
         // Each ray meets the people in the scene's order, as in `cast_people`: a person's packets take
         // each ray limited to its closest hit so far.
-        let mut limited = Vec::with_capacity(rays.len());
-        let mut index = Vec::with_capacity(rays.len());
+        let (mut limited, mut index) = (Vec::new(), Vec::new());
         for (person, bounds) in &self.people {
             limited.clear();
             index.clear();
