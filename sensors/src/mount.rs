@@ -1,7 +1,10 @@
 //! Where a sensor is: a fixed mount on a platform, and the platform's motion through the world.
 
+use std::sync::Arc;
+
 use glam::{Affine3A, EulerRot, Quat, Vec3};
 
+use bodyscan_sim::crowd::Trajectory;
 use bodyscan_sim::geometry::yaw_translation;
 use bodyscan_sim::motion::PlanarPath;
 use bodyscan_sim::time::SimTime;
@@ -16,6 +19,9 @@ pub enum PlatformMotion {
     },
     /// Drives along a floor path, facing the direction of travel.
     Path(PlanarPath),
+    /// Moves as a drive simulation recorded it (`bodyscan_sim::drive`): the platform origin's floor
+    /// position and heading, interpolated between the physics steps. Shared: every sensor's track holds it.
+    Simulated(Arc<Trajectory>),
 }
 
 impl PlatformMotion {
@@ -27,6 +33,10 @@ impl PlatformMotion {
             } => *world_from_platform,
             PlatformMotion::Path(path) => {
                 let s = path.state_at(t_nanos.as_secs_f64());
+                yaw_translation(s.yaw_rad, s.position.extend(0.0))
+            }
+            PlatformMotion::Simulated(trajectory) => {
+                let s = trajectory.state_at(t_nanos.as_secs_f64());
                 yaw_translation(s.yaw_rad, s.position.extend(0.0))
             }
         }

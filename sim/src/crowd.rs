@@ -220,6 +220,13 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// A trajectory of `samples` (at least one), one every `step_s` seconds from t = 0 (the platform's
+    /// drive simulation, [`crate::drive`], records its motion this way too).
+    pub fn from_samples(step_s: f64, samples: Vec<Sample>) -> Trajectory {
+        assert!(!samples.is_empty(), "a trajectory needs a sample");
+        Trajectory { step_s, samples }
+    }
+
     /// Seconds between samples.
     pub fn step_s(&self) -> f64 {
         self.step_s

@@ -6,6 +6,7 @@
 
 pub mod bvh;
 pub mod crowd;
+pub mod drive;
 pub mod geometry;
 pub mod motion;
 pub mod props;

@@ -88,6 +88,26 @@ pub enum Motion {
     },
 }
 
+impl Motion {
+    /// Where on the floor the person is at `t_s` seconds, world frame, metres (the body origin; without
+    /// the body: for what follows a person, such as a platform's drive).
+    pub fn floor_position(&self, t_s: f64) -> Vec2 {
+        match self {
+            Motion::Standing { position, .. }
+            | Motion::Performing {
+                entry: None,
+                position,
+                ..
+            } => *position,
+            Motion::Walking(path)
+            | Motion::Performing {
+                entry: Some(path), ..
+            } => path.state_at(t_s).position,
+            Motion::Simulated(trajectory) => trajectory.state_at(t_s).position,
+        }
+    }
+}
+
 /// What a person does at an instant (labels use these names).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Posture {
