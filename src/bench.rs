@@ -11,7 +11,7 @@ use bodyscan_sensors::{LidarCaster, ScanSettings, Sweep};
 use bodyscan_sim::time::SimTime;
 
 use crate::bodies::BodyFactory;
-use crate::setup::Setup;
+use crate::setup::{PhysicsCost, Setup};
 
 /// Sweeps timed for the rays/s figure.
 const TIMED_SWEEPS: u64 = 10;
@@ -21,18 +21,34 @@ const DUMP_REPEATS: usize = 5;
 /// Prints what simulating `setup`'s crowd cost at set-up (`crowd.motion = "social_force"`): the physics'
 /// wall time per simulated second and the real-time factor (simulated seconds per wall-clock second).
 pub fn bench_crowd(setup: &Setup) -> anyhow::Result<()> {
-    let cost = setup
-        .crowd_physics
-        .context("the scenario has no simulated crowd: set crowd.motion = \"social_force\"")?;
-    println!(
-        "crowd physics: {} people, {:.1} s simulated at {} Hz in {:.3} s (one thread): {:.1} ms per simulated second, real-time factor {:.1}x",
-        cost.people,
-        cost.simulated_s,
-        cost.step_hz,
-        cost.wall_s,
-        cost.wall_s * 1e3 / cost.simulated_s.max(1e-9),
-        cost.simulated_s / cost.wall_s.max(1e-9),
-    );
+    if setup.crowd_physics.is_none() && setup.platform_physics.is_none() {
+        anyhow::bail!(
+            "the scenario has no simulated crowd: set crowd.motion = \"social_force\" (or give the platform a [platform.drive])"
+        );
+    }
+    let per_second = |cost: &PhysicsCost| cost.wall_s * 1e3 / cost.simulated_s.max(1e-9);
+    let factor = |cost: &PhysicsCost| cost.simulated_s / cost.wall_s.max(1e-9);
+    if let Some(cost) = &setup.crowd_physics {
+        println!(
+            "crowd physics: {} people, {:.1} s simulated at {} Hz in {:.3} s (one thread): {:.1} ms per simulated second, real-time factor {:.1}x",
+            cost.people,
+            cost.simulated_s,
+            cost.step_hz,
+            cost.wall_s,
+            per_second(cost),
+            factor(cost),
+        );
+    }
+    if let Some(cost) = &setup.platform_physics {
+        println!(
+            "platform drive physics: {:.1} s simulated at {} Hz in {:.4} s (one thread): {:.2} ms per simulated second, real-time factor {:.0}x",
+            cost.simulated_s,
+            cost.step_hz,
+            cost.wall_s,
+            per_second(cost),
+            factor(cost),
+        );
+    }
     Ok(())
 }
 

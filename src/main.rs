@@ -231,7 +231,8 @@ enum Command {
         #[arg(long)]
         camera: bool,
         /// Times the crowd simulation instead: the physics' cost per simulated second and its
-        /// real-time factor on --scenario (default scenes/mall_crowd.toml, 50 people for 60 s).
+        /// real-time factor on --scenario (default scenes/mall_crowd.toml, 50 people for 60 s); a
+        /// scenario with a [platform.drive] also gets the drive simulation's.
         #[arg(long)]
         crowd: bool,
         /// Times MakeHuman bodies instead: building from parameters, fitting a stature and mass,

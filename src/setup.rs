@@ -3,6 +3,7 @@
 //! every problem names the key it comes from; it collects every problem of the file before giving up, and
 //! registers every frame id and topic in one [`Names`] registry.
 
+mod drive;
 mod sensors;
 mod wiring;
 
@@ -107,6 +108,8 @@ pub struct Setup {
     pub profile: bodyscan_export::Profile,
     /// What simulating the crowd cost (`crowd.motion = "social_force"`), for `bodyscan bench --crowd`.
     pub crowd_physics: Option<PhysicsCost>,
+    /// What simulating the platform's drive cost (`[platform.drive]`; `people` is 0).
+    pub platform_physics: Option<PhysicsCost>,
 }
 
 /// The cost of a crowd simulation at set-up.
@@ -152,6 +155,8 @@ struct Resolver<'a> {
     footprints: Vec<Footprint>,
     /// What simulating the crowd cost.
     crowd_physics: Option<PhysicsCost>,
+    /// What simulating the platform's drive cost.
+    platform_physics: Option<PhysicsCost>,
 }
 
 /// Builds the world and sensors of `loaded`, checking every value where it is used; on any problem, every
@@ -167,6 +172,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         },
         footprints: Vec::new(),
         crowd_physics: None,
+        platform_physics: None,
     };
     r.problems
         .range(root("duration_s"), s.duration_s, 0.001, 86_400.0, " s");
@@ -190,6 +196,11 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         );
     }
     let people_count = s.people.len() as u64 + s.crowd.as_ref().map_or(0, |c| u64::from(c.count));
+    // A platform with a drive is simulated once the people it may follow are known.
+    let platform = match &s.platform.drive {
+        Some(drive) => r.drive(drive, &plans).unwrap_or(platform),
+        None => platform,
+    };
 
     r.problems.range(
         root("output").key("max_pose_error_ms"),
@@ -218,6 +229,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
     let imus = r.imus(people_count);
 
     let crowd_physics = r.crowd_physics;
+    let platform_physics = r.platform_physics;
     let mut problems = r.problems;
     let built = (
         statics,
@@ -271,6 +283,7 @@ pub fn resolve(loaded: &LoadedScenario, bodies: &BodyFactory) -> Result<Setup, V
         scene: s.output.scene,
         profile: s.output.profile,
         crowd_physics,
+        platform_physics,
     })
 }
 
@@ -340,19 +353,7 @@ fn walk_path(
 
 /// Where a person stands at time 0.
 fn start_of(motion: &Motion) -> Vec2 {
-    match motion {
-        Motion::Standing { position, .. }
-        | Motion::Performing {
-            entry: None,
-            position,
-            ..
-        } => *position,
-        Motion::Walking(path)
-        | Motion::Performing {
-            entry: Some(path), ..
-        } => path.state_at(0.0).position,
-        Motion::Simulated(trajectory) => trajectory.state_at(0.0).position,
-    }
+    motion.floor_position(0.0)
 }
 
 /// Where a body comes from.
@@ -964,7 +965,8 @@ impl Resolver<'_> {
             }
         };
         let mut obstacles = self.footprints.clone();
-        if spec.platform.path.is_none() {
+        // A driven platform moves: the crowd does not see it (README's "Platform motion").
+        if spec.platform.path.is_none() && spec.platform.drive.is_none() {
             obstacles.push(Footprint {
                 center: platform_start,
                 half_extents: Vec2::splat(0.25),

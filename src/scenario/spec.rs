@@ -388,9 +388,87 @@ pub struct PlatformSpec {
     /// Heading of a static platform, degrees counter-clockwise from world +x.
     #[serde(default)]
     pub yaw_deg: f32,
-    /// A path driven at constant speed, facing the direction of travel (replaces position and yaw).
+    /// A path driven at constant speed, facing the direction of travel (replaces position and yaw); with
+    /// `drive.controller = "follow_path"`, the path the drive's controller tracks, at most at its speed.
     #[serde(default)]
     pub path: Option<WalkSpec>,
+    /// A differential drive with limits, simulated at set-up (README's "Platform motion"); without it the
+    /// platform stands or drives `path` at constant speed.
+    #[serde(default)]
+    pub drive: Option<DriveSpec>,
+}
+
+/// A differential-drive platform (`bodyscan_sim::drive`): its limits, body and controller. It starts at
+/// rest at `platform.position_m` facing `platform.yaw_deg` (with `follow_path`: at the path's first
+/// waypoint, facing its first leg).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DriveSpec {
+    /// What drives it.
+    pub controller: DriveController,
+    /// With `follow_person`: the id of the person followed (1 = the first `[[people]]` entry; crowd
+    /// members follow the listed people).
+    #[serde(default)]
+    pub follow_person: Option<u32>,
+    /// With `follow_person`: distance kept from the platform origin to the person's floor point, metres.
+    #[serde(default = "default_follow_distance")]
+    pub follow_distance_m: f32,
+    /// Distance between the drive wheels, metres.
+    #[serde(default = "default_wheel_base")]
+    pub wheel_base_m: f32,
+    /// Radius of the platform's body (a vertical capsule round its origin), metres.
+    #[serde(default = "default_drive_radius")]
+    pub radius_m: f32,
+    /// Fastest wheel (and forward) speed, m/s.
+    #[serde(default = "default_drive_speed")]
+    pub max_speed_mps: f32,
+    /// Largest forward acceleration and deceleration, m/s².
+    #[serde(default = "default_drive_accel")]
+    pub max_accel_mps2: f32,
+    /// Fastest turn, degrees per second.
+    #[serde(default = "default_yaw_rate")]
+    pub max_yaw_rate_dps: f32,
+    /// Largest yaw acceleration, degrees per second².
+    #[serde(default = "default_yaw_accel")]
+    pub max_yaw_accel_dps2: f32,
+    /// Physics steps per simulated second, Hz.
+    #[serde(default = "default_drive_hz")]
+    pub physics_hz: f64,
+}
+
+/// What drives a platform with `[platform.drive]`.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum DriveController {
+    /// Pure pursuit of `platform.path`.
+    FollowPath,
+    /// Keeping `follow_distance_m` behind person `follow_person`.
+    FollowPerson,
+}
+
+fn default_follow_distance() -> f32 {
+    1.5
+}
+fn default_wheel_base() -> f32 {
+    0.56
+}
+fn default_drive_radius() -> f32 {
+    0.55
+}
+fn default_drive_speed() -> f32 {
+    1.5
+}
+fn default_drive_accel() -> f32 {
+    1.0
+}
+fn default_yaw_rate() -> f32 {
+    90.0
+}
+fn default_yaw_accel() -> f32 {
+    180.0
+}
+fn default_drive_hz() -> f64 {
+    100.0
 }
 
 /// One rotating LiDAR.
