@@ -767,6 +767,41 @@ mod tests {
     }
 
     #[test]
+    fn a_closed_path_is_driven_round_and_round() {
+        let square = vec![
+            Vec2::ZERO,
+            Vec2::new(3.0, 0.0),
+            Vec2::new(3.0, 3.0),
+            Vec2::new(0.0, 3.0),
+        ];
+        let follow = FollowPath::new(square, true, 1.0).unwrap();
+        let settings = DriveSettings {
+            step_hz: HZ,
+            duration_s: 40.0,
+            radius_m: 0.4,
+        };
+        let run = DriveSimulation::new(
+            settings,
+            limits(),
+            at(Vec2::ZERO, 0.0),
+            Controller::FollowPath(follow),
+            Vec::new(),
+        )
+        .unwrap()
+        .run();
+        assert_within_limits(&run, &limits());
+        // 12 m a lap, slowed at the corners: more than two laps in 40 s, and still going.
+        let end = run.samples().last().unwrap();
+        assert!(end.distance_m > 24.0, "{} m", end.distance_m);
+        assert!(end.speed_mps > 0.1);
+        for s in run.samples() {
+            let p = s.position;
+            let off = p.x.min(3.0 - p.x).abs().min(p.y.min(3.0 - p.y).abs());
+            assert!(off < 0.4, "{p} off the square");
+        }
+    }
+
+    #[test]
     fn a_box_on_the_path_stops_the_platform_outside_it() {
         let block = Footprint {
             center: Vec2::new(2.0, 0.0),

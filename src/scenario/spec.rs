@@ -382,10 +382,11 @@ fn default_physics_hz() -> f64 {
 #[derive(Clone, Debug, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct PlatformSpec {
-    /// Where a static platform stands (world x, y), metres.
+    /// Where a static platform stands, or a following one starts (world x, y), metres.
     #[serde(default)]
     pub position_m: [f32; 2],
-    /// Heading of a static platform, degrees counter-clockwise from world +x.
+    /// Heading of a static platform, or a following one's at the start, degrees counter-clockwise from
+    /// world +x.
     #[serde(default)]
     pub yaw_deg: f32,
     /// A path driven at constant speed, facing the direction of travel (replaces position and yaw); with
