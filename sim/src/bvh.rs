@@ -207,13 +207,18 @@ fn query(ray: &Ray) -> obvhs::ray::Ray {
 /// a return.
 #[inline(always)]
 fn intersector(triangles: &[Triangle]) -> impl Fn(&obvhs::ray::Ray, usize) -> f32 + '_ {
-    move |r, id| {
-        let t = intersect(&triangles[id], r);
-        if t > 0.0 {
-            t
-        } else {
-            f32::INFINITY
-        }
+    move |r, id| surface_hit(&triangles[id], r)
+}
+
+/// [`intersect`] with the casts' rule that a zero distance is no hit: a ray's own start surface is not a
+/// return.
+#[inline(always)]
+pub(crate) fn surface_hit(triangle: &Triangle, ray: &obvhs::ray::Ray) -> f32 {
+    let t = intersect(triangle, ray);
+    if t > 0.0 {
+        t
+    } else {
+        f32::INFINITY
     }
 }
 
@@ -226,7 +231,7 @@ fn intersector(triangles: &[Triangle]) -> impl Fn(&obvhs::ray::Ray, usize) -> f3
 /// zeros and infinities included); a negative one is a miss there too. Only a NaN `r·e2` could differ,
 /// which finite vertices and rays never make.
 #[inline(always)]
-pub(crate) fn intersect(triangle: &Triangle, ray: &obvhs::ray::Ray) -> f32 {
+fn intersect(triangle: &Triangle, ray: &obvhs::ray::Ray) -> f32 {
     let e1 = triangle.v0 - triangle.v1;
     let e2 = triangle.v2 - triangle.v0;
     let n = e1.cross(e2);
@@ -589,15 +594,9 @@ impl PosedBvh {
             Triangle { v0, v1, v2 }
         };
         let mut hit = RayHit::none();
-        let found = self.bvh.ray_traverse(query(ray), &mut hit, |r, id| {
-            let t = intersect(&triangle(id), r);
-            // Zero-distance hits are the ray's own start surface, not a return.
-            if t > 0.0 {
-                t
-            } else {
-                f32::INFINITY
-            }
-        });
+        let found = self
+            .bvh
+            .ray_traverse(query(ray), &mut hit, |r, id| surface_hit(&triangle(id), r));
         if !found {
             return None;
         }

@@ -474,6 +474,31 @@ pub struct CrowdSimulation {
     agents: Vec<Agent>,
 }
 
+/// Puts each obstacle footprint into `colliders` as a box 3 m high standing on the floor, and into the
+/// broad phase: the static colliders of every floor-plane simulation (the crowd, a driven platform).
+pub(crate) fn insert_obstacles(
+    obstacles: &[Footprint],
+    params: &IntegrationParameters,
+    colliders: &mut ColliderSet,
+    broad_phase: &mut BroadPhaseBvh,
+) {
+    for o in obstacles {
+        let h = colliders.insert(
+            ColliderBuilder::cuboid(o.half_extents.x, o.half_extents.y, 1.5)
+                .translation(o.center.extend(1.5))
+                .rotation(Vec3::Z * o.yaw_rad),
+        );
+        let aabb = colliders[h].compute_aabb();
+        broad_phase.set_aabb(params, h, aabb);
+    }
+}
+
+/// A vertical capsule of `radius_m` from 0.1 to 1.9 m above the floor when centred at 1 m (a person, a
+/// platform); a radius over 0.9 m makes it a sphere.
+pub(crate) fn upright_capsule(radius_m: f32) -> ColliderBuilder {
+    ColliderBuilder::capsule_z((0.9 - radius_m).max(0.0), radius_m)
+}
+
 impl CrowdSimulation {
     /// A crowd of `agents` among `obstacles`. Checks the settings (a positive step rate and duration, a
     /// goal area and floor with extent).
@@ -523,22 +548,12 @@ impl CrowdSimulation {
         let mut colliders = ColliderSet::new();
         let mut broad_phase = BroadPhaseBvh::new();
         let narrow_phase = NarrowPhase::new();
-        for o in &obstacles {
-            let h = colliders.insert(
-                ColliderBuilder::cuboid(o.half_extents.x, o.half_extents.y, 1.5)
-                    .translation(o.center.extend(1.5))
-                    .rotation(Vec3::Z * o.yaw_rad),
-            );
-            let aabb = colliders[h].compute_aabb();
-            broad_phase.set_aabb(&params, h, aabb);
-        }
+        insert_obstacles(&obstacles, &params, &mut colliders, &mut broad_phase);
         let mut live: Vec<Live> = agents
             .into_iter()
             .map(|a| {
-                let collider = colliders.insert(
-                    ColliderBuilder::capsule_z(0.9 - a.radius_m, a.radius_m)
-                        .translation(a.start.extend(1.0)),
-                );
+                let collider =
+                    colliders.insert(upright_capsule(a.radius_m).translation(a.start.extend(1.0)));
                 let aabb = colliders[collider].compute_aabb();
                 broad_phase.set_aabb(&params, collider, aabb);
                 let mut rng = a.rng;

@@ -49,11 +49,13 @@
 use glam::{Vec2, Vec3};
 use rapier3d::control::{CharacterLength, KinematicCharacterController};
 use rapier3d::prelude::{
-    BroadPhaseBvh, ColliderBuilder, ColliderHandle, ColliderSet, IntegrationParameters,
-    NarrowPhase, QueryFilter, RigidBodySet,
+    BroadPhaseBvh, ColliderHandle, ColliderSet, IntegrationParameters, NarrowPhase, QueryFilter,
+    RigidBodySet,
 };
 
-use crate::crowd::{Footprint, Sample, Trajectory, CONTACT_GAP_M};
+use crate::crowd::{
+    insert_obstacles, upright_capsule, Footprint, Sample, Trajectory, CONTACT_GAP_M,
+};
 use crate::geometry::wrap_angle;
 
 /// Seconds of travel ahead of the platform that pure pursuit aims at.
@@ -518,24 +520,17 @@ impl DriveSimulation {
         let mut colliders = ColliderSet::new();
         let mut broad_phase = BroadPhaseBvh::new();
         let narrow_phase = NarrowPhase::new();
-        for o in &obstacles {
-            let h = colliders.insert(
-                ColliderBuilder::cuboid(o.half_extents.x, o.half_extents.y, 1.5)
-                    .translation(o.center.extend(1.5))
-                    .rotation(Vec3::Z * o.yaw_rad),
-            );
-            let aabb = colliders[h].compute_aabb();
-            broad_phase.set_aabb(&params, h, aabb);
-        }
-        let capsule = |radius: f32| ColliderBuilder::capsule_z((0.9 - radius).max(0.0), radius);
-        let body = colliders
-            .insert(capsule(settings.radius_m).translation(drive.state.position.extend(1.0)));
+        insert_obstacles(&obstacles, &params, &mut colliders, &mut broad_phase);
+        let body = colliders.insert(
+            upright_capsule(settings.radius_m).translation(drive.state.position.extend(1.0)),
+        );
         let aabb = colliders[body].compute_aabb();
         broad_phase.set_aabb(&params, body, aabb);
         let leader: Option<ColliderHandle> = match &controller {
             Controller::FollowPerson(f) => {
-                let h = colliders
-                    .insert(capsule(f.leader_radius_m).translation(f.leader[0].extend(1.0)));
+                let h = colliders.insert(
+                    upright_capsule(f.leader_radius_m).translation(f.leader[0].extend(1.0)),
+                );
                 let aabb = colliders[h].compute_aabb();
                 broad_phase.set_aabb(&params, h, aabb);
                 Some(h)

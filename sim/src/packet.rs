@@ -22,6 +22,8 @@ use std::mem::MaybeUninit;
 
 use obvhs::{cwbvh::CwBvh, ray::Ray as ObRay, triangle::Triangle};
 
+use crate::bvh::surface_hit;
+
 /// Rays in a packet.
 pub(crate) const LANES: usize = 8;
 
@@ -136,7 +138,7 @@ pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize
             let t = if testing.count_ones() == 1 {
                 let lane = testing.trailing_zeros() as usize;
                 let mut t = [f32::INFINITY; LANES];
-                t[lane] = triangle_hit(&tri, &packet.rays[lane]);
+                t[lane] = surface_hit(&tri, &packet.rays[lane]);
                 t
             } else {
                 lanes::triangle_hits(&tri, &packet.rays, testing)
@@ -190,17 +192,6 @@ pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize
             // SAFETY: entry `depth` was written when `depth` last rose past it.
             group = unsafe { stack[depth].assume_init() };
         }
-    }
-}
-
-/// [`crate::bvh`]'s triangle test for one ray, and its rule that a zero distance is no hit.
-#[inline(always)]
-fn triangle_hit(triangle: &Triangle, ray: &ObRay) -> f32 {
-    let t = crate::bvh::intersect(triangle, ray);
-    if t > 0.0 {
-        t
-    } else {
-        f32::INFINITY
     }
 }
 
@@ -304,7 +295,7 @@ mod lanes {
         }
     }
 
-    /// [`super::triangle_hit`] for every lane at once (unused lanes compute values nobody reads): the same
+    /// [`crate::bvh::surface_hit`] for every lane at once (unused lanes compute values nobody reads): the same
     /// operations per lane as glam's `Vec3A` cross and dot products (no fused multiply-adds; a dot product
     /// sums x and y, then z), so the same bits.
     #[inline(always)]
@@ -404,7 +395,7 @@ mod lanes {
 /// The same tests one lane at a time, for targets without x86-64's SIMD: obvhs' own node test per ray.
 #[cfg(not(target_arch = "x86_64"))]
 mod lanes {
-    use super::{triangle_hit, ObRay, Triangle, LANES};
+    use super::{surface_hit, ObRay, Triangle, LANES};
     use obvhs::cwbvh::node::CwBvhNode;
 
     #[inline(always)]
@@ -430,7 +421,7 @@ mod lanes {
         rays: &[ObRay; LANES],
         _testing: u32,
     ) -> [f32; LANES] {
-        std::array::from_fn(|l| triangle_hit(triangle, &rays[l]))
+        std::array::from_fn(|l| surface_hit(triangle, &rays[l]))
     }
 }
 
@@ -479,7 +470,7 @@ mod tests {
                 if testing & (1 << l) == 0 {
                     continue;
                 }
-                let one = triangle_hit(&tri, ray);
+                let one = surface_hit(&tri, ray);
                 hits += usize::from(one.is_finite());
                 assert_eq!(one.to_bits(), lanes[l].to_bits(), "{tri:?} {ray:?}");
             }
