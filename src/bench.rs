@@ -420,6 +420,9 @@ pub fn bench_bodies(factory: &BodyFactory) -> anyhow::Result<()> {
 /// Samples timed one at a time on one thread for the phase breakdown.
 const PHASE_SAMPLES: u64 = 2_000;
 
+/// Samples in a block of the fan-against-tree comparison.
+const CAST_BLOCK: u64 = 100;
+
 /// `bodyscan bench --generate`: training-set throughput of `spec` (the seed 001 spec by default): the
 /// body pool's build time, then `samples` samples made and written to shard files in a temporary folder
 /// exactly as `bodyscan generate` does (every core), then one thread's time per sample by phase.
@@ -489,6 +492,29 @@ pub fn bench_generate(
         ms(t.pose_s),
         ms(t.cast_s),
         ms(t.label_s)
+    );
+    // The person cast as a fan against its refitted tree, on the same samples, in alternating blocks so
+    // that a change in the machine's speed falls on both.
+    let tree = sample::Generator::new(&plan, plan.spec.seed, &ids, &pool)
+        .with_target_cast(bodyscan_sensors::TargetCast::Tree);
+    let (mut fan_s, mut tree_s) = (0.0, 0.0);
+    let (mut fan_scratch, mut tree_scratch) =
+        (sample::Scratch::default(), sample::Scratch::default());
+    for block in (0..n).step_by(CAST_BLOCK as usize) {
+        let samples = block..(block + CAST_BLOCK).min(n);
+        for (g, scratch) in [(&generator, &mut fan_scratch), (&tree, &mut tree_scratch)] {
+            for i in samples.clone() {
+                std::hint::black_box(g.sample(i, scratch));
+            }
+        }
+    }
+    fan_s += fan_scratch.timings.pose_s + fan_scratch.timings.cast_s;
+    tree_s += tree_scratch.timings.pose_s + tree_scratch.timings.cast_s;
+    println!(
+        "one thread, the same {n} samples: pose + cast {:.3} ms a sample with the person cast as a fan, {:.3} ms with its refitted BVH ({:.2}x)",
+        1e3 * fan_s / n as f64,
+        1e3 * tree_s / n as f64,
+        tree_s / fan_s.max(1e-12)
     );
     println!(
         "{:.0} samples/s",

@@ -38,7 +38,7 @@ pub use pan_scanner::{
     PanPoint, PanScan, PanScanCaster, PanScanner, PanScannerProfile, PanScannerSettings,
 };
 pub use pan_sensor::{PanAim, PanCapture, PanOutput, PanSensor, ScanLineObservation, SwingCapture};
-pub use person_sample::{cast_person_sample, PersonSample, SampleView};
+pub use person_sample::{cast_person_sample, PersonSample, SampleView, TargetCast};
 pub use pose_windows::{PoseWindows, WindowCut};
 pub use profile::{BuiltInProfile, Laser, ProfileError, RotatingLidarProfile};
 pub use range::{RangeDraw, RangeMeasurement};

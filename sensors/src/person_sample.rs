@@ -24,6 +24,7 @@
 
 use glam::{Affine3A, Vec3};
 
+use bodyscan_sim::fan::FanCaster;
 use bodyscan_sim::geometry::{wrap_angle, Aabb, Ray};
 use bodyscan_sim::rng::SimRng;
 use bodyscan_sim::world::{CastScene, Hit, PosedPerson, StaticScene, StaticSceneBuilder};
@@ -47,6 +48,20 @@ pub struct SampleView {
     /// them. Then, with no other people, a ray that meets the person needs no second cast, nor does any
     /// ray when no background is kept.
     pub statics_in_front: bool,
+    /// How the person's own hits are found; the points are the same either way.
+    pub target_cast: TargetCast,
+}
+
+/// How [`cast_person_sample`] finds the rays' hits on the person: the same hits either way (but at ties,
+/// two triangles within a few units in the last place, see [`bodyscan_sim::fan`]), at different costs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TargetCast {
+    /// The person's skin projected onto the rays ([`PosedPerson::cast_fan`]), with no BVH refitted; the
+    /// refitted BVH when the sensor is too near the person for a fan.
+    #[default]
+    Fan,
+    /// The person's refitted BVH, always.
+    Tree,
 }
 
 /// What one sample measured.
@@ -121,13 +136,21 @@ fn reach(target: &PosedPerson, view: &SampleView) -> Reach {
     Reach { sensor_box, keep }
 }
 
+thread_local! {
+    /// Each thread's buffers for casting targets as fans.
+    static FAN: std::cell::RefCell<FanCaster> = std::cell::RefCell::default();
+}
+
 /// Casts one sample: the rays of `lidar` that can reach `target` (posed, with id ≥ 1), against the target
 /// and against `others` (the people who may stand in the way) and `statics` (floor, walls, boxes). With
 /// `noise`, every hit draws its dropout and range error from it in ray order (see [`RangeMeasurement`]).
+///
+/// The target's BVH need not be refitted ([`PosedPerson::skinned_reusing`]): its skin is cast as a fan
+/// ([`PosedPerson::cast_fan`]), and refitted here only when the sensor stands too near it for one.
 pub fn cast_person_sample(
     lidar: &RotatingLidar,
     range: &RangeMeasurement,
-    target: &PosedPerson,
+    target: &mut PosedPerson,
     others: &[&PosedPerson],
     statics: &StaticScene,
     view: &SampleView,
@@ -218,24 +241,18 @@ pub fn cast_person_sample(
         })
         .collect();
 
-    // The target is cast a column at a time in packets of neighbouring rays: beams by ring (elevation).
+    // Each column's rays, beams by ring (elevation): neighbours in a packet when a tree is walked.
     let mut by_ring: Vec<usize> = (0..beams.len()).collect();
     by_ring.sort_by_key(|&b| beams[b].0);
     let mut slot_of_beam = vec![0; beams.len()];
     for (slot, &b) in by_ring.iter().enumerate() {
         slot_of_beam[b] = slot;
     }
-    let mut column_rays = vec![Ray::new(Vec3::ZERO, Vec3::X, 0.0); beams.len()];
-    let mut on_targets = vec![None; beams.len()];
-    let mut in_fronts = vec![None; beams.len()];
-    let (mut limited, mut limited_slot, mut front) = (Vec::new(), Vec::new(), Vec::new());
-
-    let target_scene = CastScene::new(empty, [target]);
-    let rest_scene = CastScene::new(statics, others.iter().copied());
-    let mut out = PersonSample::default();
     let max_range = range.max_range_m();
     let origin_at_cross: Vec3 = view.world_from_sensor.translation.into();
-    let nothing_in_front = !view.statics_in_front && others.is_empty();
+    let column_count = (last - first + 1).max(0) as usize;
+    let mut columns = Vec::with_capacity(column_count);
+    let mut rays = Vec::with_capacity(column_count * beams.len());
     for k in first..=last {
         // Seconds from the crossing instant to the column's start.
         let column_t = (k as f64 - centre_column) * column_s;
@@ -243,25 +260,42 @@ pub fn cast_person_sample(
             translation: (origin_at_cross + view.relative_velocity_mps * column_t as f32).into(),
             ..view.world_from_sensor
         };
-        let sensor_from_world = world_from_sensor.inverse();
         // The head's angle at the column's start, as a rotation of the beams.
         let world_from_head =
             world_from_sensor * Affine3A::from_rotation_z(lidar.head_angle_at_column(k));
-        for (&b, ray) in by_ring.iter().zip(column_rays.iter_mut()) {
+        rays.extend(by_ring.iter().map(|&b| {
             let (_, _, origin, direction) = beams[b];
-            *ray = Ray::new(
+            Ray::new(
                 world_from_head.transform_point3(origin),
                 world_from_head.transform_vector3(direction),
                 max_range,
-            );
-        }
-        on_targets.fill(None);
-        target_scene.cast_people_each(&column_rays, &mut on_targets);
+            )
+        }));
+        columns.push((column_t, world_from_sensor.inverse()));
+    }
+
+    // The target alone: its skin projected onto the rays, all columns at once (a fan from about the
+    // sensor's origin), or, when the sensor is too near for a fan, its refitted tree.
+    let mut on_targets = vec![None; rays.len()];
+    let fanned = view.target_cast == TargetCast::Fan
+        && FAN.with_borrow_mut(|fan| target.cast_fan(fan, &rays, &mut on_targets));
+    if !fanned {
+        target.refit();
+        CastScene::new(empty, [&*target]).cast_people_each(&rays, &mut on_targets);
+    }
+    let rest_scene = CastScene::new(statics, others.iter().copied());
+    let mut in_fronts = vec![None; beams.len()];
+    let (mut limited, mut limited_slot, mut front) = (Vec::new(), Vec::new(), Vec::new());
+    let mut out = PersonSample::default();
+    let nothing_in_front = !view.statics_in_front && others.is_empty();
+    for (c, &(column_t, sensor_from_world)) in columns.iter().enumerate() {
+        let column_rays = &rays[c * beams.len()..(c + 1) * beams.len()];
+        let on_targets = &on_targets[c * beams.len()..(c + 1) * beams.len()];
         // What stands in front of the target (or, for a ray that misses it, whatever it hits that the
         // sample keeps): the rest of the scene, up to the target.
         limited.clear();
         limited_slot.clear();
-        for (slot, (ray, on_target)) in column_rays.iter().zip(&on_targets).enumerate() {
+        for (slot, (ray, on_target)) in column_rays.iter().zip(on_targets).enumerate() {
             if nothing_in_front && (on_target.is_some() || reach.keep.is_none()) {
                 continue;
             }
@@ -384,6 +418,7 @@ mod tests {
             relative_velocity_mps: Vec3::ZERO,
             background_margin_m: margin,
             statics_in_front: false,
+            target_cast: TargetCast::Fan,
         }
     }
 
@@ -416,14 +451,14 @@ mod tests {
             .enumerate()
         {
             let person = person_at(1, Vec2::new(x, y), i as f32);
-            let posed = PosedPerson::new(0, &person, SimTime::START);
+            let mut posed = PosedPerson::new(0, &person, SimTime::START);
             let sample =
-                cast_person_sample(&lidar, &range, &posed, &[], &statics, &view(None), None);
+                cast_person_sample(&lidar, &range, &mut posed, &[], &statics, &view(None), None);
             // The floor cannot stand in front of a person on it: casting it anyway changes nothing.
             let floor_cast = cast_person_sample(
                 &lidar,
                 &range,
-                &posed,
+                &mut posed,
                 &[],
                 &statics,
                 &SampleView {
@@ -453,8 +488,9 @@ mod tests {
         let lidar = hdl32e();
         let range = RangeMeasurement::new(lidar.profile(), false);
         let person = person_at(1, Vec2::new(4.0, 1.0), 0.3);
-        let posed = PosedPerson::new(0, &person, SimTime::START);
-        let sample = cast_person_sample(&lidar, &range, &posed, &[], &floor(), &view(None), None);
+        let mut posed = PosedPerson::new(0, &person, SimTime::START);
+        let sample =
+            cast_person_sample(&lidar, &range, &mut posed, &[], &floor(), &view(None), None);
         let bounds = posed.bounds();
         for p in &sample.points {
             // Sensor frame: the sensor is 1.35 m up, so world z = sensor z + 1.35.
@@ -477,12 +513,12 @@ mod tests {
         let statics = floor();
         let target = person_at(1, Vec2::new(6.0, 0.0), 0.0);
         let blocker = person_at(2, Vec2::new(3.0, 0.1), 0.0);
-        let posed_target = PosedPerson::new(0, &target, SimTime::START);
+        let mut posed_target = PosedPerson::new(0, &target, SimTime::START);
         let posed_blocker = PosedPerson::new(1, &blocker, SimTime::START);
         let alone = cast_person_sample(
             &lidar,
             &range,
-            &posed_target,
+            &mut posed_target,
             &[],
             &statics,
             &view(Some(0.5)),
@@ -491,7 +527,7 @@ mod tests {
         let hidden = cast_person_sample(
             &lidar,
             &range,
-            &posed_target,
+            &mut posed_target,
             &[&posed_blocker],
             &statics,
             &view(Some(0.5)),
@@ -514,18 +550,74 @@ mod tests {
     }
 
     #[test]
+    fn a_fan_and_the_refitted_tree_give_the_same_sample() {
+        let lidar = hdl32e();
+        let range = RangeMeasurement::new(lidar.profile(), false);
+        let statics = floor();
+        let blocker = person_at(2, Vec2::new(1.5, 0.2), 0.4);
+        let posed_blocker = PosedPerson::new(1, &blocker, SimTime::START);
+        let mut fans = 0;
+        // Near (where a fast sensor's spread of origins may leave it to the tree) and far, still and
+        // moving fast relative to the person, alone and behind someone, with and without background.
+        for (i, (x, y)) in [(0.6, 0.1), (1.2, -0.8), (3.0, 0.5), (9.0, -2.0)]
+            .into_iter()
+            .enumerate()
+        {
+            for speed in [0.0, 2.5] {
+                let person = person_at(1, Vec2::new(x, y), i as f32);
+                let velocity = Vec3::new(0.6, -0.8, 0.0) * speed;
+                let others: &[&PosedPerson] = if x > 2.0 { &[&posed_blocker] } else { &[] };
+                let cast = |target_cast, margin| {
+                    let mut posed = PosedPerson::skinned_reusing(
+                        0,
+                        &person,
+                        SimTime::START,
+                        person.state_at(SimTime::START),
+                        None,
+                    );
+                    let sample = cast_person_sample(
+                        &lidar,
+                        &range,
+                        &mut posed,
+                        others,
+                        &statics,
+                        &SampleView {
+                            relative_velocity_mps: velocity,
+                            target_cast,
+                            ..view(margin)
+                        },
+                        None,
+                    );
+                    (sample, posed.is_fitted())
+                };
+                for margin in [None, Some(0.5)] {
+                    let (fan, refitted) = cast(TargetCast::Fan, margin);
+                    let (tree, _) = cast(TargetCast::Tree, margin);
+                    assert!(fan.unoccluded_rays > 20, "person at ({x}, {y})");
+                    assert_eq!(fan, tree, "person at ({x}, {y}), {speed} m/s");
+                    fans += u32::from(!refitted);
+                    // Beyond arm's reach it is always a fan.
+                    assert!(x < 2.0 || !refitted, "person at ({x}, {y}), {speed} m/s");
+                }
+            }
+        }
+        // Near ones too, while the sensor's spread of origins is small for the distance.
+        assert!(fans > 8, "{fans} of 16 samples cast as fans");
+    }
+
+    #[test]
     fn noise_draws_follow_the_ray_order_of_one_stream() {
         let profile = RotatingLidarProfile::built_in("velodyne_hdl32e").unwrap();
         let lidar = hdl32e();
         let range = RangeMeasurement::new(&profile, true);
         let person = person_at(1, Vec2::new(2.0, -1.0), 1.0);
-        let posed = PosedPerson::new(0, &person, SimTime::START);
         let run = |sample: u64| {
+            let mut posed = PosedPerson::new(0, &person, SimTime::START);
             let mut rng = stream(3, StreamKey::DatasetNoise { sample });
             cast_person_sample(
                 &lidar,
                 &range,
-                &posed,
+                &mut posed,
                 &[],
                 &floor(),
                 &view(None),

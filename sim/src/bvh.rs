@@ -22,6 +22,7 @@ use obvhs::{
     BvhBuildParams,
 };
 
+use crate::fan::FanCaster;
 use crate::geometry::{Aabb, Ray};
 use crate::packet::{self, Packet, LANES};
 
@@ -194,7 +195,7 @@ fn obvhs_triangles(positions: &[Vec3], triangles: &[[u32; 3]]) -> Vec<Triangle> 
 
 /// `ray` as obvhs takes it.
 #[inline(always)]
-fn query(ray: &Ray) -> obvhs::ray::Ray {
+pub(crate) fn query(ray: &Ray) -> obvhs::ray::Ray {
     obvhs::ray::Ray::new(
         Vec3A::from(ray.origin),
         Vec3A::from(ray.direction),
@@ -271,6 +272,8 @@ pub struct RefitBvh {
     /// `mesh_index[slot]` = index in the caller's triangle list.
     mesh_index: Vec<u32>,
     vertex_count: usize,
+    /// Whether every vertex is a corner of some triangle (then a shape's bounds are its vertices' box).
+    every_vertex_a_corner: bool,
 }
 
 impl RefitBvh {
@@ -283,6 +286,7 @@ impl RefitBvh {
                 ordered: Vec::new(),
                 mesh_index: Vec::new(),
                 vertex_count: positions.len(),
+                every_vertex_a_corner: false,
             };
         }
         // No spatial splits: a refit needs each triangle in exactly one leaf.
@@ -293,11 +297,18 @@ impl RefitBvh {
         let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
         let mesh_index = bvh.primitive_indices.clone();
         let ordered = mesh_index.iter().map(|&i| triangles[i as usize]).collect();
+        let mut corner = vec![false; positions.len()];
+        for t in triangles {
+            for &i in t {
+                corner[i as usize] = true;
+            }
+        }
         RefitBvh {
             bvh,
             ordered,
             mesh_index,
             vertex_count: positions.len(),
+            every_vertex_a_corner: corner.iter().all(|&c| c),
         }
     }
 
@@ -323,7 +334,19 @@ impl RefitBvh {
         spare: Option<PosedBvh>,
         shape: impl FnOnce(&mut Vec<Vec3A>),
     ) -> PosedBvh {
-        let (mut vertices, mut nodes, mut exact) = match spare {
+        let mut posed = self.shape_with(spare, shape);
+        posed.refit();
+        posed
+    }
+
+    /// [`RefitBvh::fit_with`] without the refit: the shape and its bounds only, for casting fans
+    /// ([`PosedBvh::cast_fan`]). [`PosedBvh::refit`] makes it a tree to walk.
+    pub fn shape_with(
+        self: &Arc<Self>,
+        spare: Option<PosedBvh>,
+        shape: impl FnOnce(&mut Vec<Vec3A>),
+    ) -> PosedBvh {
+        let (mut vertices, nodes, exact) = match spare {
             Some(s) => (s.vertices, s.bvh.nodes, s.exact),
             None => (Vec::new(), Vec::new(), Vec::new()),
         };
@@ -334,51 +357,28 @@ impl RefitBvh {
             self.vertex_count,
             "a refit needs the mesh's own vertices"
         );
-        let triangle_box = |t: &[u32; 3]| {
-            let (a, b, c) = corners(&vertices, t);
-            ObAabb::new(a.min(b).min(c), a.max(b).max(c))
+        // The box of every triangle's corners, which a refit's root box is, bit for bit: min and max are
+        // exact.
+        let empty = (Vec3A::from(Aabb::EMPTY.min), Vec3A::from(Aabb::EMPTY.max));
+        let (lo, hi) = if self.every_vertex_a_corner || self.ordered.is_empty() {
+            vertices
+                .iter()
+                .fold(empty, |(lo, hi), &v| (lo.min(v), hi.max(v)))
+        } else {
+            self.ordered.iter().fold(empty, |(lo, hi), t| {
+                let (a, b, c) = corners(&vertices, t);
+                (lo.min(a).min(b).min(c), hi.max(a).max(b).max(c))
+            })
         };
-        nodes.clear();
-        nodes.extend_from_slice(&self.bvh.nodes);
-        exact.clear();
-        exact.resize(nodes.len(), ObAabb::empty());
-        // Children always come after their parent, so one backward pass sees every child before its parent.
-        for n in (0..nodes.len()).rev() {
-            let node = nodes[n];
-            let mut children = [ObAabb::empty(); 8];
-            let mut aabb = ObAabb::empty();
-            for (slot, child) in children.iter_mut().enumerate() {
-                let meta = node.child_meta[slot];
-                if meta == 0 {
-                    continue;
-                }
-                *child = if node.imask & (1 << slot) != 0 {
-                    let below = (node.imask & ((1u8 << slot) - 1)).count_ones();
-                    exact[(node.child_base_idx + below) as usize]
-                } else {
-                    let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
-                    let count = (meta >> 5).count_ones() as usize;
-                    self.ordered[first..first + count]
-                        .iter()
-                        .fold(ObAabb::empty(), |b, t| b.union(&triangle_box(t)))
-                };
-                aabb = aabb.union(child);
-            }
-            exact[n] = aabb;
-            quantise_children(&mut nodes[n], &aabb, &children);
-        }
-        let bounds = exact.first().map_or_else(
-            || Aabb::from_points(&vertices.iter().map(|&v| Vec3::from(v)).collect::<Vec<_>>()),
-            |root| Aabb {
-                min: Vec3::from(root.min),
-                max: Vec3::from(root.max),
-            },
-        );
+        let bounds = Aabb {
+            min: lo.into(),
+            max: hi.into(),
+        };
         PosedBvh {
             bvh: CwBvh {
                 nodes,
                 primitive_indices: Vec::new(),
-                total_aabb: exact.first().copied().unwrap_or_else(ObAabb::empty),
+                total_aabb: ObAabb::empty(),
                 exact_node_aabbs: None,
                 uses_spatial_splits: false,
             },
@@ -386,6 +386,7 @@ impl RefitBvh {
             exact,
             template: Arc::clone(self),
             bounds,
+            fitted: false,
         }
     }
 }
@@ -398,7 +399,7 @@ impl RefitBvh {
 /// the reference shape with every corner (so each is below `vertex_count`), and a fit refuses a shape of
 /// another size.
 #[inline(always)]
-fn corners(vertices: &[Vec3A], t: &[u32; 3]) -> (Vec3A, Vec3A, Vec3A) {
+pub(crate) fn corners(vertices: &[Vec3A], t: &[u32; 3]) -> (Vec3A, Vec3A, Vec3A) {
     debug_assert!(t.iter().all(|&i| (i as usize) < vertices.len()));
     // SAFETY: every index is below `vertices.len()`, as the conditions above guarantee.
     unsafe {
@@ -570,9 +571,95 @@ pub struct PosedBvh {
     exact: Vec<ObAabb>,
     template: Arc<RefitBvh>,
     bounds: Aabb,
+    /// Whether the tree's boxes are this shape's ([`PosedBvh::refit`]); only then can rays walk it.
+    fitted: bool,
 }
 
 impl PosedBvh {
+    /// Refits the tree's boxes to this shape (nothing when they already are), children first: each node's
+    /// exact box and the 8-bit quantised boxes of its children, the way obvhs quantises them when it
+    /// builds.
+    pub fn refit(&mut self) {
+        if self.fitted {
+            return;
+        }
+        let template = &*self.template;
+        let vertices = &self.vertices;
+        let triangle_box = |t: &[u32; 3]| {
+            let (a, b, c) = corners(vertices, t);
+            ObAabb::new(a.min(b).min(c), a.max(b).max(c))
+        };
+        let (nodes, exact) = (&mut self.bvh.nodes, &mut self.exact);
+        nodes.clear();
+        nodes.extend_from_slice(&template.bvh.nodes);
+        exact.clear();
+        exact.resize(nodes.len(), ObAabb::empty());
+        // Children always come after their parent, so one backward pass sees every child before its parent.
+        for n in (0..nodes.len()).rev() {
+            let node = nodes[n];
+            let mut children = [ObAabb::empty(); 8];
+            let mut aabb = ObAabb::empty();
+            for (slot, child) in children.iter_mut().enumerate() {
+                let meta = node.child_meta[slot];
+                if meta == 0 {
+                    continue;
+                }
+                *child = if node.imask & (1 << slot) != 0 {
+                    let below = (node.imask & ((1u8 << slot) - 1)).count_ones();
+                    exact[(node.child_base_idx + below) as usize]
+                } else {
+                    let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
+                    let count = (meta >> 5).count_ones() as usize;
+                    template.ordered[first..first + count]
+                        .iter()
+                        .fold(ObAabb::empty(), |b, t| b.union(&triangle_box(t)))
+                };
+                aabb = aabb.union(child);
+            }
+            exact[n] = aabb;
+            quantise_children(&mut nodes[n], &aabb, &children);
+        }
+        self.bvh.total_aabb = exact.first().copied().unwrap_or_else(ObAabb::empty);
+        self.fitted = true;
+    }
+
+    /// Whether rays can walk the tree ([`PosedBvh::refit`] has run for this shape).
+    pub fn is_fitted(&self) -> bool {
+        self.fitted
+    }
+
+    /// [`PosedBvh::cast_each`] of the rays `rays[i]`, `i` from `which`, by projecting the shape's triangles
+    /// onto them ([`FanCaster`]) rather than walking the tree, which need not be fitted: the same hits but
+    /// at ties, two triangles within a few units in the last place (see [`crate::fan`]). Returns `false`, having found nothing, when
+    /// the shape comes too near the rays' origins for a fan (see [`crate::fan`]).
+    pub fn cast_fan(
+        &self,
+        fan: &mut FanCaster,
+        rays: &[Ray],
+        which: impl IntoIterator<Item = usize>,
+        mut found: impl FnMut(usize, MeshHit),
+    ) -> bool {
+        let ordered = &self.template.ordered;
+        fan.cast(
+            rays,
+            which,
+            &self.vertices,
+            ordered,
+            self.bounds,
+            |i, slot, t| {
+                let (v0, v1, v2) = corners(&self.vertices, &ordered[slot as usize]);
+                found(
+                    i,
+                    MeshHit {
+                        t,
+                        triangle: self.template.mesh_index[slot as usize],
+                        normal: Vec3::from(Triangle { v0, v1, v2 }.compute_normal()),
+                    },
+                )
+            },
+        )
+    }
+
     /// Bounding box of this shape, metres.
     pub fn bounds(&self) -> Aabb {
         self.bounds
@@ -586,6 +673,10 @@ impl PosedBvh {
     /// The closest hit with `t` in `(0, ray.t_max]`, if any.
     #[inline]
     pub fn cast(&self, ray: &Ray) -> Option<MeshHit> {
+        assert!(
+            self.fitted,
+            "rays walk a posed tree only once it is refitted"
+        );
         if self.template.ordered.is_empty() {
             return None;
         }
@@ -610,6 +701,10 @@ impl PosedBvh {
 
     /// [`PosedBvh::cast`] of many rays at once, as [`MeshBvh::cast_each`].
     pub fn cast_each(&self, rays: &[Ray], mut found: impl FnMut(usize, MeshHit)) {
+        assert!(
+            self.fitted,
+            "rays walk a posed tree only once it is refitted"
+        );
         if self.template.ordered.is_empty() {
             return;
         }
@@ -978,6 +1073,93 @@ mod tests {
             |rays, found| bvh.cast_each(rays, found),
         );
         assert!(hits > rays.len() / 3, "{hits} of {} rays hit", rays.len());
+    }
+
+    #[test]
+    fn fans_find_each_rays_own_hit_but_at_ties() {
+        use rand::{Rng, SeedableRng};
+        let sphere = TriangleMesh::icosphere(0.5, 4);
+        let template = Arc::new(RefitBvh::build(&sphere.positions, &sphere.triangles));
+        // Posed away from the reference shape: a squashed, sheared ellipsoid 1 m tall.
+        let posed: Vec<Vec3> = (sphere.positions.iter())
+            .map(|p| Vec3::new(p.x * (0.6 + 0.4 * p.z), 0.5 * p.y + 0.2 * p.z, 1.0 + p.z))
+            .collect();
+        let tree = template.fit(&posed);
+        let shape = template.shape_with(None, |v| v.extend(posed.iter().map(|&p| Vec3A::from(p))));
+        assert!(!shape.is_fitted());
+        assert_eq!(shape.bounds(), tree.bounds());
+        let mut fan = FanCaster::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut hits, mut ties) = (0, 0);
+        // Near and far, origins in one point or spread along the sensor's path (up to 6 cm).
+        for (distance, spread) in [
+            (0.9, 0.0),
+            (0.9, 0.01),
+            (2.5, 0.06),
+            (6.0, 0.0),
+            (6.0, 0.02),
+        ] {
+            let centre = Vec3::new(-distance, 0.3, 1.35);
+            let path = Vec3::new(0.3, 0.9, 0.1).normalize() * spread;
+            let mut rays = Vec::new();
+            for k in 0..3000 {
+                let origin = centre + path * (k as f32 / 3000.0 - 0.5);
+                let aim = match k % 3 {
+                    0 => posed[rng.random_range(0..posed.len())],
+                    1 => {
+                        let t = sphere.triangles[rng.random_range(0..sphere.triangles.len())];
+                        0.5 * (posed[t[0] as usize] + posed[t[1] as usize])
+                    }
+                    _ => Vec3::new(
+                        rng.random_range(-0.8..0.8),
+                        rng.random_range(-0.8..0.8),
+                        rng.random_range(0.2..2.2),
+                    ),
+                };
+                let t_max = if k % 11 == 0 { distance } else { 50.0 };
+                rays.push(Ray::new(origin, (aim - origin).normalize(), t_max));
+            }
+            let mut fanned = vec![None; rays.len()];
+            assert!(
+                shape.cast_fan(&mut fan, &rays, 0..rays.len(), |i, h| fanned[i] = Some(h)),
+                "a fan {distance} m from the mesh is cast"
+            );
+            for (k, (ray, fanned)) in rays.iter().zip(&fanned).enumerate() {
+                let walked = tree.cast(ray);
+                match (walked, fanned) {
+                    (None, None) => {}
+                    (Some(w), Some(f)) => {
+                        hits += 1;
+                        if w != *f {
+                            // A tie at a shared edge or vertex: the fan's triangle is its own test's
+                            // hit, and as near as the tree's or (where the tree's box tests rounded
+                            // it away) a few units in the last place nearer.
+                            let [a, b, c] =
+                                sphere.triangles[f.triangle as usize].map(|i| posed[i as usize]);
+                            let tri = Triangle {
+                                v0: a.into(),
+                                v1: b.into(),
+                                v2: c.into(),
+                            };
+                            assert_eq!(surface_hit(&tri, &query(ray)).to_bits(), f.t.to_bits());
+                            assert!(
+                                f.t <= w.t && w.t - f.t <= 1e-6 * w.t,
+                                "{ray:?}: {w:?} {f:?}"
+                            );
+                            assert!(k % 3 != 2, "a ray aimed at no edge ties: {ray:?}");
+                            ties += 1;
+                        }
+                    }
+                    _ => panic!("{ray:?}: the tree finds {walked:?}, the fan {fanned:?}"),
+                }
+            }
+        }
+        assert!(hits > 5_000, "{hits} hits");
+        // Two rays in three are aimed at vertices and edges.
+        assert!(ties * 20 < hits, "{ties} ties in {hits} hits");
+        // Rays from inside the mesh are no fan: declined, nothing found.
+        let inside = [Ray::new(Vec3::new(0.0, 0.0, 1.0), Vec3::X, 10.0)];
+        assert!(!shape.cast_fan(&mut fan, &inside, 0..1, |_, _| panic!("nothing is found")));
     }
 
     #[test]

@@ -7,6 +7,7 @@
 pub mod bvh;
 pub mod crowd;
 pub mod drive;
+pub mod fan;
 pub mod geometry;
 pub mod motion;
 mod packet;

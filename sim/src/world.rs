@@ -9,6 +9,7 @@ use glam::{Affine3A, Vec2, Vec3, Vec3A};
 
 use crate::bvh::{BuildQuality, MeshBvh, PosedBvh, RefitBvh};
 use crate::crowd::Trajectory;
+use crate::fan::FanCaster;
 use crate::geometry::{yaw_translation, Aabb, Ray, TriangleMesh};
 use crate::motion::PlanarPath;
 use crate::time::SimTime;
@@ -443,11 +444,25 @@ impl PosedPerson {
         state: PersonState,
         spare: Option<PosedPerson>,
     ) -> PosedPerson {
+        let mut posed = PosedPerson::skinned_reusing(index, person, t, state, spare);
+        posed.refit();
+        posed
+    }
+
+    /// [`PosedPerson::from_state_reusing`] without refitting the BVH: the posed skin, for
+    /// [`PosedPerson::cast_fan`]. [`PosedPerson::refit`] readies it for every other cast.
+    pub fn skinned_reusing(
+        index: usize,
+        person: &Person,
+        t: SimTime,
+        state: PersonState,
+        spare: Option<PosedPerson>,
+    ) -> PosedPerson {
         let body = &person.body;
         let skeleton = body.pose_skeleton(&state.pose);
         let world_from_body = state.world_from_body();
         // The skin is written straight into the tree's own vertex buffer: one copy of the posed body.
-        let bvh = person.bvh.fit_with(spare.map(|s| s.bvh), |vertices| {
+        let bvh = person.bvh.shape_with(spare.map(|s| s.bvh), |vertices| {
             body.skin_into_aligned(&skeleton, &world_from_body, vertices)
         });
         let joints = skeleton.joints.map(|j| world_from_body.transform_point3(j));
@@ -461,6 +476,49 @@ impl PosedPerson {
             triangle_reflectance: Arc::clone(&person.triangle_reflectance),
             body: Arc::clone(body),
         }
+    }
+
+    /// Refits the BVH to the posed skin, if [`PosedPerson::skinned_reusing`] left it unfitted.
+    pub fn refit(&mut self) {
+        self.bvh.refit();
+    }
+
+    /// Whether the BVH is fitted to the posed skin (every cast but [`PosedPerson::cast_fan`] needs it).
+    pub fn is_fitted(&self) -> bool {
+        self.bvh.is_fitted()
+    }
+
+    /// [`CastScene::cast_people_each`] of `rays` on this person alone (`hits` all `None` on entry), by
+    /// projecting the skin's triangles onto the rays ([`FanCaster`]): no BVH walked, none refitted. The
+    /// hits are the same but at ties, two triangles within a few units in the last place (see
+    /// [`crate::fan`]).
+    /// Returns `false`, having found nothing, when the skin comes within a few centimetres of the rays'
+    /// origins (a sensor at or inside the person); cast with a refitted BVH then.
+    pub fn cast_fan(&self, fan: &mut FanCaster, rays: &[Ray], hits: &mut [Option<Hit>]) -> bool {
+        assert_eq!(rays.len(), hits.len(), "one hit per ray");
+        let bounds = self.bounds();
+        // The rays a scene's box test would let through to the person.
+        let entering = rays
+            .iter()
+            .enumerate()
+            .filter(|(_, ray)| bounds.ray_entry(ray, ray.direction.recip()).is_some())
+            .map(|(i, _)| i);
+        self.bvh.cast_fan(fan, rays, entering, |i, h| {
+            hits[i] = Some(self.hit(&rays[i], &h))
+        })
+    }
+
+    /// A hit of `ray` on this person's skin as the scene reports it.
+    fn hit(&self, ray: &Ray, h: &crate::bvh::MeshHit) -> Hit {
+        let tri = h.triangle as usize;
+        finish_hit(
+            ray,
+            h.t,
+            h.normal,
+            self.id.get(),
+            self.body.triangle_parts[tri].id(),
+            self.triangle_reflectance[tri],
+        )
     }
 
     /// Bounding box of the posed skin, world frame.
@@ -564,15 +622,7 @@ impl<'a> CastScene<'a> {
             // The BVH only reports hits closer than `limit.t_max`, so any hit is the new closest.
             if let Some(h) = person.bvh.cast(&limit) {
                 limit.t_max = h.t;
-                let tri = h.triangle as usize;
-                best = Some(finish_hit(
-                    ray,
-                    h.t,
-                    h.normal,
-                    person.id.get(),
-                    person.body.triangle_parts[tri].id(),
-                    person.triangle_reflectance[tri],
-                ));
+                best = Some(person.hit(ray, &h));
             }
         }
         best
@@ -627,15 +677,7 @@ impl CastScene<'_> {
             }
             person.bvh.cast_each(&limited, |k, h| {
                 let i = index[k];
-                let tri = h.triangle as usize;
-                hits[i] = Some(finish_hit(
-                    &rays[i],
-                    h.t,
-                    h.normal,
-                    person.id.get(),
-                    person.body.triangle_parts[tri].id(),
-                    person.triangle_reflectance[tri],
-                ));
+                hits[i] = Some(person.hit(&rays[i], &h));
             });
         }
     }

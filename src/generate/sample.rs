@@ -8,7 +8,7 @@ use glam::{Affine3A, Vec3};
 use bodyscan_estimators::{DepthImage, DepthImageSpec};
 use bodyscan_export::SampleLabel;
 use bodyscan_human::{walking_pose, Pose, PostureKind};
-use bodyscan_sensors::{cast_person_sample, PersonSample, SampleView, SweepPoint};
+use bodyscan_sensors::{cast_person_sample, PersonSample, SampleView, SweepPoint, TargetCast};
 use bodyscan_sim::geometry::{yaw_translation, TriangleMesh};
 use bodyscan_sim::rng::{stream, StreamKey};
 use bodyscan_sim::time::SimTime;
@@ -52,7 +52,7 @@ pub struct Scratch {
 /// Wall time of a worker's samples by phase, seconds.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PhaseTimings {
-    /// Drawing, skinning and refitting the person and the people in front.
+    /// Drawing and skinning the person, skinning and refitting the people in front.
     pub pose_s: f64,
     /// Casting the rays.
     pub cast_s: f64,
@@ -68,6 +68,7 @@ pub struct Generator<'a> {
     pool: &'a BodyPool,
     floor: StaticScene,
     depth: Option<DepthImageSpec>,
+    target_cast: TargetCast,
 }
 
 impl<'a> Generator<'a> {
@@ -85,6 +86,16 @@ impl<'a> Generator<'a> {
             pool,
             floor: statics(plan, None),
             depth: plan.spec.outputs.depth_image.then(DepthImageSpec::default),
+            target_cast: TargetCast::default(),
+        }
+    }
+
+    /// This generator casting each sample's person by `cast` (the same samples, at another cost: for
+    /// the benchmark).
+    pub fn with_target_cast(self, cast: TargetCast) -> Generator<'a> {
+        Generator {
+            target_cast: cast,
+            ..self
         }
     }
 
@@ -142,13 +153,9 @@ impl<'a> Generator<'a> {
             pose: *pose,
         };
         let clock = Instant::now();
-        let mut target = PosedPerson::from_state_reusing(
-            0,
-            person,
-            SimTime::START,
-            state,
-            scratch.target.take(),
-        );
+        // Skinned only: the sample casts the target as a fan, which needs no refitted tree.
+        let mut target =
+            PosedPerson::skinned_reusing(0, person, SimTime::START, state, scratch.target.take());
         target.id = PersonId::nth(0);
 
         let mut spare = std::mem::take(&mut scratch.others);
@@ -216,6 +223,7 @@ impl<'a> Generator<'a> {
                 .then_some(self.plan.spec.background.margin_m),
             // A wall stands behind the person, but a box may stand in front.
             statics_in_front: !floor_only,
+            target_cast: self.target_cast,
         };
         let mut noise = lidar
             .range
@@ -227,7 +235,7 @@ impl<'a> Generator<'a> {
         let measured = cast_person_sample(
             &lidar.lidar,
             &lidar.range,
-            &target,
+            &mut target,
             &other_refs,
             statics,
             &view,
