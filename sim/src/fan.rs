@@ -350,22 +350,24 @@ impl FanCaster {
         // key of the gap it lies in, any other vertex a key of its own: a triangle whose three keys agree
         // lies within one gap and is passed over after three loads.
         let bands = Bands::over(&self.binned, grid.min[1], grid.max[1]);
-        self.projected.clear();
-        self.keys.clear();
-        for (i, &p) in vertices.iter().enumerate() {
+        self.projected.resize(vertices.len(), Vec4::ZERO);
+        self.keys.resize(vertices.len(), 0);
+        let each = self.projected.iter_mut().zip(self.keys.iter_mut());
+        for (i, ((projected, key), &p)) in each.zip(vertices).enumerate() {
             let p = project(p);
             let [below, through] = bands.ranks(p.y, widest);
-            self.projected.push(p);
-            self.keys.push(if below == through {
+            *projected = p;
+            *key = if below == through {
                 below
             } else {
                 OWN_KEY | i as u32
-            });
+            };
         }
 
         for (slot, t) in triangles.iter().enumerate() {
             let (ka, kb, kc) = corners_of(&self.keys, t);
-            if ka == kb && kb == kc {
+            // One branch for the two comparisons.
+            if (ka ^ kb) | (kb ^ kc) == 0 {
                 continue;
             }
             let (a, b, c) = corners_of(&self.projected, t);
