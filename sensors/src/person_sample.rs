@@ -136,6 +136,50 @@ fn reach(target: &PosedPerson, view: &SampleView) -> Reach {
     Reach { sensor_box, keep }
 }
 
+/// Buffers of [`cast_on`].
+#[derive(Default)]
+struct CastScratch {
+    limits: Vec<Ray>,
+    found: Vec<Option<Hit>>,
+}
+
+/// [`CastScene::cast_people_each`] of `rays` on `person` alone: `hits[i]` holds ray `i`'s closest hit so
+/// far on entry, and on return the person's hit where it is closer. As a fan when `how` says so and the
+/// person is far enough from the rays' origins for one, else on the person's refitted BVH.
+fn cast_on(
+    person: &mut PosedPerson,
+    rays: &[Ray],
+    hits: &mut [Option<Hit>],
+    how: TargetCast,
+    scratch: &mut CastScratch,
+) {
+    let CastScratch { limits, found } = scratch;
+    limits.clear();
+    limits.extend(rays.iter().zip(hits.iter()).map(|(ray, best)| Ray {
+        t_max: best.map_or(ray.t_max, |b| b.t),
+        ..*ray
+    }));
+    found.clear();
+    found.resize(rays.len(), None);
+    let fanned =
+        how == TargetCast::Fan && FAN.with_borrow_mut(|fan| person.cast_fan(fan, limits, found));
+    if !fanned {
+        person.refit();
+        CastScene::new(empty_scene(), [&*person]).cast_people_each(limits, found);
+    }
+    for (hit, found) in hits.iter_mut().zip(found.iter()) {
+        if found.is_some() {
+            *hit = *found;
+        }
+    }
+}
+
+/// A static world with nothing in it, for casting people alone.
+fn empty_scene() -> &'static StaticScene {
+    static EMPTY: std::sync::OnceLock<StaticScene> = std::sync::OnceLock::new();
+    EMPTY.get_or_init(|| StaticSceneBuilder::default().build())
+}
+
 thread_local! {
     /// Each thread's buffers for casting targets as fans.
     static FAN: std::cell::RefCell<FanCaster> = std::cell::RefCell::default();
@@ -145,20 +189,18 @@ thread_local! {
 /// and against `others` (the people who may stand in the way) and `statics` (floor, walls, boxes). With
 /// `noise`, every hit draws its dropout and range error from it in ray order (see [`RangeMeasurement`]).
 ///
-/// The target's BVH need not be refitted ([`PosedPerson::skinned_reusing`]): its skin is cast as a fan
-/// ([`PosedPerson::cast_fan`]), and refitted here only when the sensor stands too near it for one.
+/// No one's BVH need be refitted ([`PosedPerson::skinned_reusing`]): each person's skin is cast as a fan
+/// ([`PosedPerson::cast_fan`]), and refitted here only when the sensor stands too near them for one (or
+/// `view.target_cast` asks for the tree).
 pub fn cast_person_sample(
     lidar: &RotatingLidar,
     range: &RangeMeasurement,
     target: &mut PosedPerson,
-    others: &[&PosedPerson],
+    others: &mut [PosedPerson],
     statics: &StaticScene,
     view: &SampleView,
     mut noise: Option<&mut SimRng>,
 ) -> PersonSample {
-    // The person is cast alone in a scene with no static geometry.
-    static EMPTY: std::sync::OnceLock<StaticScene> = std::sync::OnceLock::new();
-    let empty = EMPTY.get_or_init(|| StaticSceneBuilder::default().build());
     let reach = reach(target, view);
     let b = reach.sensor_box;
     let columns = lidar.columns() as f64;
@@ -277,43 +319,46 @@ pub fn cast_person_sample(
     // The target alone: its skin projected onto the rays, all columns at once (a fan from about the
     // sensor's origin), or, when the sensor is too near for a fan, its refitted tree.
     let mut on_targets = vec![None; rays.len()];
-    let fanned = view.target_cast == TargetCast::Fan
-        && FAN.with_borrow_mut(|fan| target.cast_fan(fan, &rays, &mut on_targets));
-    if !fanned {
-        target.refit();
-        CastScene::new(empty, [&*target]).cast_people_each(&rays, &mut on_targets);
-    }
-    let rest_scene = CastScene::new(statics, others.iter().copied());
-    let mut in_fronts = vec![None; beams.len()];
-    let (mut limited, mut limited_slot, mut front) = (Vec::new(), Vec::new(), Vec::new());
-    let mut out = PersonSample::default();
+    let mut scratch = CastScratch::default();
+    cast_on(
+        target,
+        &rays,
+        &mut on_targets,
+        view.target_cast,
+        &mut scratch,
+    );
+
+    // What stands in front of the target (or, for a ray that misses it, whatever it hits that the sample
+    // keeps): the rest of the scene, up to the target, the static world first and then each person in turn.
     let nothing_in_front = !view.statics_in_front && others.is_empty();
+    let (mut limited, mut limited_ray) = (Vec::new(), Vec::new());
+    for (i, (ray, on_target)) in rays.iter().zip(&on_targets).enumerate() {
+        if nothing_in_front && (on_target.is_some() || reach.keep.is_none()) {
+            continue;
+        }
+        limited.push(Ray {
+            t_max: on_target.map_or(max_range, |h| h.t),
+            ..*ray
+        });
+        limited_ray.push(i);
+    }
+    let mut in_fronts = vec![None; rays.len()];
+    if !limited.is_empty() {
+        let mut front = vec![None; limited.len()];
+        CastScene::new(statics, []).cast_background_each(&limited, &mut front);
+        for other in others.iter_mut() {
+            cast_on(other, &limited, &mut front, view.target_cast, &mut scratch);
+        }
+        for (&i, hit) in limited_ray.iter().zip(front) {
+            in_fronts[i] = hit;
+        }
+    }
+
+    let mut out = PersonSample::default();
     for (c, &(column_t, sensor_from_world)) in columns.iter().enumerate() {
-        let column_rays = &rays[c * beams.len()..(c + 1) * beams.len()];
-        let on_targets = &on_targets[c * beams.len()..(c + 1) * beams.len()];
-        // What stands in front of the target (or, for a ray that misses it, whatever it hits that the
-        // sample keeps): the rest of the scene, up to the target.
-        limited.clear();
-        limited_slot.clear();
-        for (slot, (ray, on_target)) in column_rays.iter().zip(on_targets).enumerate() {
-            if nothing_in_front && (on_target.is_some() || reach.keep.is_none()) {
-                continue;
-            }
-            limited.push(Ray {
-                t_max: on_target.map_or(max_range, |h| h.t),
-                ..*ray
-            });
-            limited_slot.push(slot);
-        }
-        in_fronts.fill(None);
-        if !limited.is_empty() {
-            front.resize(limited.len(), None);
-            rest_scene.cast_background_each(&limited, &mut front);
-            rest_scene.cast_people_each(&limited, &mut front);
-            for (&slot, hit) in limited_slot.iter().zip(&front) {
-                in_fronts[slot] = *hit;
-            }
-        }
+        let column = c * beams.len()..(c + 1) * beams.len();
+        let (column_rays, on_targets) = (&rays[column.clone()], &on_targets[column.clone()]);
+        let in_fronts = &in_fronts[column];
         for (&(ring, fire_s, _, _), &slot) in beams.iter().zip(&slot_of_beam) {
             let (ray, on_target, in_front) = (column_rays[slot], on_targets[slot], in_fronts[slot]);
             out.rays += 1;
@@ -452,14 +497,21 @@ mod tests {
         {
             let person = person_at(1, Vec2::new(x, y), i as f32);
             let mut posed = PosedPerson::new(0, &person, SimTime::START);
-            let sample =
-                cast_person_sample(&lidar, &range, &mut posed, &[], &statics, &view(None), None);
+            let sample = cast_person_sample(
+                &lidar,
+                &range,
+                &mut posed,
+                &mut [],
+                &statics,
+                &view(None),
+                None,
+            );
             // The floor cannot stand in front of a person on it: casting it anyway changes nothing.
             let floor_cast = cast_person_sample(
                 &lidar,
                 &range,
                 &mut posed,
-                &[],
+                &mut [],
                 &statics,
                 &SampleView {
                     statics_in_front: true,
@@ -489,8 +541,15 @@ mod tests {
         let range = RangeMeasurement::new(lidar.profile(), false);
         let person = person_at(1, Vec2::new(4.0, 1.0), 0.3);
         let mut posed = PosedPerson::new(0, &person, SimTime::START);
-        let sample =
-            cast_person_sample(&lidar, &range, &mut posed, &[], &floor(), &view(None), None);
+        let sample = cast_person_sample(
+            &lidar,
+            &range,
+            &mut posed,
+            &mut [],
+            &floor(),
+            &view(None),
+            None,
+        );
         let bounds = posed.bounds();
         for p in &sample.points {
             // Sensor frame: the sensor is 1.35 m up, so world z = sensor z + 1.35.
@@ -514,12 +573,11 @@ mod tests {
         let target = person_at(1, Vec2::new(6.0, 0.0), 0.0);
         let blocker = person_at(2, Vec2::new(3.0, 0.1), 0.0);
         let mut posed_target = PosedPerson::new(0, &target, SimTime::START);
-        let posed_blocker = PosedPerson::new(1, &blocker, SimTime::START);
         let alone = cast_person_sample(
             &lidar,
             &range,
             &mut posed_target,
-            &[],
+            &mut [],
             &statics,
             &view(Some(0.5)),
             None,
@@ -528,7 +586,7 @@ mod tests {
             &lidar,
             &range,
             &mut posed_target,
-            &[&posed_blocker],
+            &mut [PosedPerson::new(1, &blocker, SimTime::START)],
             &statics,
             &view(Some(0.5)),
             None,
@@ -555,7 +613,6 @@ mod tests {
         let range = RangeMeasurement::new(lidar.profile(), false);
         let statics = floor();
         let blocker = person_at(2, Vec2::new(1.5, 0.2), 0.4);
-        let posed_blocker = PosedPerson::new(1, &blocker, SimTime::START);
         let mut fans = 0;
         // Near (where a fast sensor's spread of origins may leave it to the tree) and far, still and
         // moving fast relative to the person, alone and behind someone, with and without background.
@@ -566,8 +623,19 @@ mod tests {
             for speed in [0.0, 2.5] {
                 let person = person_at(1, Vec2::new(x, y), i as f32);
                 let velocity = Vec3::new(0.6, -0.8, 0.0) * speed;
-                let others: &[&PosedPerson] = if x > 2.0 { &[&posed_blocker] } else { &[] };
+                let with_blocker = x > 2.0;
                 let cast = |target_cast, margin| {
+                    let mut others = Vec::new();
+                    if with_blocker {
+                        let at = SimTime::START;
+                        others.push(PosedPerson::skinned_reusing(
+                            1,
+                            &blocker,
+                            at,
+                            blocker.state_at(at),
+                            None,
+                        ));
+                    }
                     let mut posed = PosedPerson::skinned_reusing(
                         0,
                         &person,
@@ -579,7 +647,7 @@ mod tests {
                         &lidar,
                         &range,
                         &mut posed,
-                        others,
+                        &mut others,
                         &statics,
                         &SampleView {
                             relative_velocity_mps: velocity,
@@ -618,7 +686,7 @@ mod tests {
                 &lidar,
                 &range,
                 &mut posed,
-                &[],
+                &mut [],
                 &floor(),
                 &view(None),
                 Some(&mut rng),

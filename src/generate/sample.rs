@@ -52,7 +52,7 @@ pub struct Scratch {
 /// Wall time of a worker's samples by phase, seconds.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct PhaseTimings {
-    /// Drawing and skinning the person, skinning and refitting the people in front.
+    /// Drawing and skinning the person and the people in front.
     pub pose_s: f64,
     /// Casting the rays.
     pub cast_s: f64,
@@ -153,7 +153,8 @@ impl<'a> Generator<'a> {
             pose: *pose,
         };
         let clock = Instant::now();
-        // Skinned only: the sample casts the target as a fan, which needs no refitted tree.
+        // Skinned only, as are the people in front: the sample casts them as fans, which need no refitted
+        // tree.
         let mut target =
             PosedPerson::skinned_reusing(0, person, SimTime::START, state, scratch.target.take());
         target.id = PersonId::nth(0);
@@ -189,7 +190,7 @@ impl<'a> Generator<'a> {
                     posture,
                     pose,
                 };
-                let mut posed = PosedPerson::from_state_reusing(
+                let mut posed = PosedPerson::skinned_reusing(
                     others.len() + 1,
                     other,
                     SimTime::START,
@@ -229,14 +230,13 @@ impl<'a> Generator<'a> {
             .range
             .noisy()
             .then(|| stream(self.seed, StreamKey::DatasetNoise { sample: index }));
-        let other_refs: Vec<&PosedPerson> = others.iter().collect();
         let posed = Instant::now();
         scratch.timings.pose_s += (posed - clock).as_secs_f64();
         let measured = cast_person_sample(
             &lidar.lidar,
             &lidar.range,
             &mut target,
-            &other_refs,
+            &mut others,
             statics,
             &view,
             noise.as_mut(),
