@@ -497,7 +497,6 @@ pub fn bench_generate(
     // that a change in the machine's speed falls on both.
     let tree = sample::Generator::new(&plan, plan.spec.seed, &ids, &pool)
         .with_target_cast(bodyscan_sensors::TargetCast::Tree);
-    let (mut fan_s, mut tree_s) = (0.0, 0.0);
     let (mut fan_scratch, mut tree_scratch) =
         (sample::Scratch::default(), sample::Scratch::default());
     for block in (0..n).step_by(CAST_BLOCK as usize) {
@@ -508,8 +507,8 @@ pub fn bench_generate(
             }
         }
     }
-    fan_s += fan_scratch.timings.pose_s + fan_scratch.timings.cast_s;
-    tree_s += tree_scratch.timings.pose_s + tree_scratch.timings.cast_s;
+    let fan_s = fan_scratch.timings.pose_s + fan_scratch.timings.cast_s;
+    let tree_s = tree_scratch.timings.pose_s + tree_scratch.timings.cast_s;
     println!(
         "one thread, the same {n} samples: pose + cast {:.3} ms a sample with the person cast as a fan, {:.3} ms with its refitted BVH ({:.2}x)",
         1e3 * fan_s / n as f64,

@@ -43,8 +43,8 @@ use crate::geometry::{Aabb, Ray};
 /// metres: nearer, the projection's margins grow without bound.
 pub const NEAREST_DEPTH_M: f32 = 0.05;
 
-/// Grid cells per ray: many more cells than rays, so that most cells a small triangle covers are empty
-/// (a LiDAR's rays lie in rows far apart) and a full one holds about one ray.
+/// Grid cells per ray: more cells than rays, so that most cells a small triangle covers are empty (a
+/// LiDAR's rays lie in rows far apart) and a full one holds about one ray.
 const CELLS_PER_RAY: usize = 4;
 
 /// Bands of y per ray for the first test of a triangle (see [`Bands`]).
@@ -68,7 +68,7 @@ pub struct FanCaster {
     rays: Vec<FanRay>,
     /// Each vertex's projection (x, y), its depth z and 1 / z.
     projected: Vec<Vec4>,
-    /// Each vertex's key (see [`FanCaster::cast`]).
+    /// Each vertex's key: the gap between rows of rays it lies in, or its own (see the module doc).
     keys: Vec<u32>,
     /// `binned[cell_start[c]..cell_start[c + 1]]`: the rays whose direction point lies in cell `c`.
     cell_start: Vec<u32>,
