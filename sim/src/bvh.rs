@@ -1091,13 +1091,15 @@ mod tests {
         let mut fan = FanCaster::default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
         let (mut hits, mut ties) = (0, 0);
-        // Near and far, origins in one point or spread along the sensor's path (up to 6 cm).
-        for (distance, spread) in [
-            (0.9, 0.0),
-            (0.9, 0.01),
-            (2.5, 0.06),
-            (6.0, 0.0),
-            (6.0, 0.02),
+        // Near and far, origins in one point or spread along the sensor's path (up to 6 cm), and how
+        // many fans that takes: spread too far for how near, the rays are cast as two or four fans.
+        for (distance, spread, fans) in [
+            (0.9, 0.0, 1..=1),
+            (0.9, 0.01, 1..=1),
+            (0.9, 0.1, 2..=4),
+            (2.5, 0.06, 1..=1),
+            (6.0, 0.0, 1..=1),
+            (6.0, 0.02, 1..=1),
         ] {
             let centre = Vec3::new(-distance, 0.3, 1.35);
             let path = Vec3::new(0.3, 0.9, 0.1).normalize() * spread;
@@ -1124,6 +1126,7 @@ mod tests {
                 shape.cast_fan(&mut fan, &rays, 0..rays.len(), |i, h| fanned[i] = Some(h)),
                 "a fan {distance} m from the mesh is cast"
             );
+            assert!(fans.contains(&fan.fans()), "{} fans", fan.fans());
             for (k, (ray, fanned)) in rays.iter().zip(&fanned).enumerate() {
                 let walked = tree.cast(ray);
                 match (walked, fanned) {

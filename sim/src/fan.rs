@@ -13,9 +13,11 @@
 //! the triangle of its projected corners, so a triangle's projection lies in the box of its corners'
 //! projections. A ray from C + δ (|δ| ≤ Δ) along d, with direction point r = (d·U, d·V) / (d·A), crosses
 //! depth z at P = r + w / z, w = δ_UV − r δ_A, |w| ≤ Δ (1 + |r|) in each coordinate. The ray is binned at
-//! its crossing of depth z*, halfway in 1 / z through the mesh's box, and a hit between depths z_near and
-//! z_far lies within Δ (1 + |r|) max(1/z_near − 1/z*, 1/z* − 1/z_far) of it ([`Margin`]). A triangle
-//! visits the grid cells its box, grown by that margin, covers and tests the rays in them that lie in it.
+//! its crossing of depth z*, halfway in 1 / z between the mesh's nearest and farthest vertex, and a hit
+//! between depths z_near and z_far lies within Δ (1 + |r|) max(1/z_near − 1/z*, 1/z* − 1/z_far) of it
+//! ([`Margin`]). A triangle visits the grid cells its box, grown by that margin, covers and tests the rays
+//! in them that lie in it; a ray whose point lies farther than the widest margin outside the box of all
+//! the vertices' projections meets no triangle and is not binned.
 //!
 //! **Passing over most triangles.** A LiDAR's lasers are a degree or more apart, and most triangles lie
 //! between two rows of rays. Each vertex gets the rank of the gap between rows it lies in (with the
@@ -29,17 +31,19 @@
 //! traversal the first one it visits; and a traversal's box tests may round the nearer one away, which
 //! a fan never does. Seed 001's training sets come out byte-identical either way.
 //!
-//! A fan needs the whole mesh in front of C: when the mesh's box comes within [`NEAREST_DEPTH_M`] + 2Δ of
-//! C in depth (a sensor at or inside a person), or the margin is wider than a grid cell (a sensor moving
-//! fast past a person close by), [`FanCaster::cast`] declines and the caller walks a tree.
+//! A fan needs the whole mesh in front of C: when a vertex comes within [`NEAREST_DEPTH_M`] + 2Δ of C in
+//! depth (a sensor at or inside a person), [`FanCaster::cast`] declines and the caller walks a tree. When
+//! the margin is wider than a grid cell (a sensor moving fast past a person close by), the rays are halved
+//! in their given order (a LiDAR's columns, so each half spans half the sensor's path and Δ about halves)
+//! and each half cast as a fan of its own, twice at most ([`MAX_SPLITS`]); still too wide, it declines.
 
-use glam::{Vec3A, Vec4};
+use glam::{Mat3A, Vec3A, Vec4};
 use obvhs::{ray::Ray as ObRay, triangle::Triangle};
 
 use crate::bvh::{corners, query, surface_hit};
 use crate::geometry::{Aabb, Ray};
 
-/// Nearest depth a mesh's corner may have in front of the fan's centre, beyond twice the origins' spread,
+/// Nearest depth a mesh's vertex may have in front of the fan's centre, beyond twice the origins' spread,
 /// metres: nearer, the projection's margins grow without bound.
 pub const NEAREST_DEPTH_M: f32 = 0.05;
 
@@ -54,8 +58,11 @@ const BANDS_PER_RAY: usize = 16;
 const MAX_CELLS: usize = 1 << 16;
 
 /// Largest margin the origins' spread may add to a triangle's box, in cells; beyond it [`FanCaster::cast`]
-/// declines.
+/// halves the fan.
 const MAX_MARGIN_CELLS: f32 = 1.0;
+
+/// Times [`FanCaster::cast`] may halve a fan whose margin is too wide before it declines.
+const MAX_SPLITS: u32 = 2;
 
 /// Slack on every projected box, in projected units (tangents) per unit of the box's largest coordinate:
 /// a hundred times the rounding of the projections and of the triangle test's edges.
@@ -76,6 +83,8 @@ pub struct FanCaster {
     /// Buffers for sorting the rays into cells.
     points: Vec<Binned>,
     next: Vec<u32>,
+    /// Fans the last [`FanCaster::cast`] cast (more than one where it halved the rays).
+    fans: u32,
 }
 
 #[derive(Clone, Copy)]
@@ -207,11 +216,16 @@ impl Grid {
 }
 
 impl FanCaster {
+    /// Fans the last [`FanCaster::cast`] cast: 1, or more where its rays' origins lay too far apart.
+    pub fn fans(&self) -> u32 {
+        self.fans
+    }
+
     /// The closest hit of each ray `rays[i]`, `i` from `which` (each at most once), on the triangles
     /// `triangles` (corner indices into `vertices`, world frame, metres) that lie in `bounds`:
     /// `found(i, position of the triangle in triangles, t)` for each ray that hits, with `t` in
     /// `(0, t_max]`. Returns `false`, having found nothing, when the mesh comes too near the rays' origins
-    /// for a fan (see the module doc).
+    /// for a fan, or they lie too far apart for four (see the module doc).
     pub(crate) fn cast(
         &mut self,
         rays: &[Ray],
@@ -222,19 +236,41 @@ impl FanCaster {
         mut found: impl FnMut(usize, u32, f32),
     ) -> bool {
         self.rays.clear();
-        let (mut lo, mut hi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-        for i in which {
-            let ray = &rays[i];
-            lo = lo.min(ray.origin.into());
-            hi = hi.max(ray.origin.into());
-            self.rays.push(FanRay {
-                query: query(ray),
-                index: i as u32,
-                slot: u32::MAX,
-            });
-        }
+        self.fans = 0;
+        self.rays.extend(which.into_iter().map(|i| FanRay {
+            query: query(&rays[i]),
+            index: i as u32,
+            slot: u32::MAX,
+        }));
         if self.rays.is_empty() || triangles.is_empty() {
             return true;
+        }
+        if !self.cast_group(0..self.rays.len(), vertices, triangles, bounds, 0) {
+            return false;
+        }
+        for ray in &self.rays {
+            if ray.slot != u32::MAX {
+                found(ray.index as usize, ray.slot, ray.query.tmax);
+            }
+        }
+        true
+    }
+
+    /// Casts `self.rays[group]` as one fan, or, when their origins lie too far apart for one ([`Margin`]
+    /// wider than [`MAX_MARGIN_CELLS`]), as two fans of half the rays each (in the given order: a LiDAR's
+    /// columns, and so half the sensor's motion), [`MAX_SPLITS`] deep. Returns `false` when it cannot.
+    fn cast_group(
+        &mut self,
+        group: std::ops::Range<usize>,
+        vertices: &[Vec3A],
+        triangles: &[[u32; 3]],
+        bounds: Aabb,
+        splits: u32,
+    ) -> bool {
+        let (mut lo, mut hi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
+        for ray in &self.rays[group.clone()] {
+            lo = lo.min(ray.query.origin);
+            hi = hi.max(ray.query.origin);
         }
         let centre = 0.5 * (lo + hi);
         // Rounded up: the bound needs every origin within it.
@@ -251,53 +287,52 @@ impl FanCaster {
             axis.any_orthonormal_vector()
         };
         let v = axis.cross(u);
+        // Rows U, V, A: one product gives a point's three coordinates (three dots cost twice as much).
+        let frame = Mat3A::from_cols(u, v, axis).transpose();
         let project = |p: Vec3A| {
-            let q = p - centre;
-            let z = q.dot(axis);
-            let inv_z = 1.0 / z;
-            Vec4::new(q.dot(u) * inv_z, q.dot(v) * inv_z, z, inv_z)
+            let q = frame * (p - centre);
+            let inv_z = 1.0 / q.z;
+            let r = q * inv_z;
+            Vec4::new(r.x, r.y, q.z, inv_z)
         };
 
-        // The mesh's box bounds every vertex's depth and, projected, its coordinates (a central
-        // projection of a box in front of C lies within its corners' projections).
-        let (mut nearest, mut farthest, mut largest) = (f32::INFINITY, 0.0f32, 0.0f32);
-        for i in 0..8 {
-            let corner = Vec3A::new(
-                if i & 1 == 0 {
-                    bounds.min.x
-                } else {
-                    bounds.max.x
-                },
-                if i & 2 == 0 {
-                    bounds.min.y
-                } else {
-                    bounds.max.y
-                },
-                if i & 4 == 0 {
-                    bounds.min.z
-                } else {
-                    bounds.max.z
-                },
-            );
-            let p = project(corner);
-            nearest = nearest.min(p.z);
-            farthest = farthest.max(p.z);
-            largest = largest.max(p.x.abs()).max(p.y.abs());
-        }
-        // A NaN declines too.
-        if nearest.is_nan() || nearest < NEAREST_DEPTH_M + 2.0 * spread {
+        // Every vertex projected, and the nearest and farthest depths and the largest coordinate of any:
+        // with every vertex in front of C, so is every point of every triangle, and the triangle's
+        // projection lies within its corners' (tighter than the mesh box's corners, which stand in air).
+        self.projected.clear();
+        let (mut low, mut high, mut sum) = (Vec4::INFINITY, Vec4::NEG_INFINITY, Vec4::ZERO);
+        self.projected.extend(vertices.iter().map(|&p| {
+            let p = project(p);
+            (low, high, sum) = (low.min(p), high.max(p), sum + p);
+            p
+        }));
+        let (nearest, farthest) = (low.z, high.z);
+        let largest = (low.x.abs().max(high.x.abs())).max(low.y.abs().max(high.y.abs()));
+        // A NaN declines too (a sum keeps it where a minimum may not).
+        if nearest < NEAREST_DEPTH_M + 2.0 * spread || !sum.is_finite() {
             return false;
         }
         // Each ray's direction point is shifted to where the ray crosses the depth z* halfway (in 1 / z)
-        // through the mesh's, which leaves the least offset anywhere in it.
+        // between the nearest and farthest vertex, which leaves the least offset anywhere in the mesh.
         let inv_mid = 0.5 * (1.0 / nearest + 1.0 / farthest);
         let margin = Margin { spread, inv_mid };
+        // No triangle's margin is wider: none has a larger coordinate or a nearer or farther corner.
+        let widest = margin.of(largest, 1.0 / nearest, 1.0 / farthest);
 
         // A ray that does not head away from C along the axis stays within Δ of C's depth, short of
-        // every vertex: it cannot hit and is not binned.
+        // every vertex, and one whose point lies farther than the widest margin outside the vertices'
+        // projections misses every triangle: neither is binned.
+        let (x_lo, x_hi) = (low.x - widest, high.x + widest);
+        let (y_lo, y_hi) = (low.y - widest, high.y + widest);
         let mut points = std::mem::take(&mut self.points);
         points.clear();
-        for (k, ray) in self.rays.iter().enumerate() {
+        for (k, ray) in self
+            .rays
+            .iter()
+            .enumerate()
+            .take(group.end)
+            .skip(group.start)
+        {
             let d = ray.query.direction;
             let dz = d.dot(axis);
             if dz > 0.0 {
@@ -305,11 +340,17 @@ impl FanCaster {
                 let offset = ray.query.origin - centre;
                 let (along, depth) = (offset.dot(u), offset.dot(axis));
                 let up = offset.dot(v);
-                points.push(Binned {
-                    x: x + (along - x * depth) * inv_mid,
-                    y: y + (up - y * depth) * inv_mid,
-                    ray: k as u32,
-                });
+                let (x, y) = (
+                    x + (along - x * depth) * inv_mid,
+                    y + (up - y * depth) * inv_mid,
+                );
+                if (x >= x_lo) & (x <= x_hi) & (y >= y_lo) & (y <= y_hi) {
+                    points.push(Binned {
+                        x,
+                        y,
+                        ray: k as u32,
+                    });
+                }
             }
         }
         if points.is_empty() {
@@ -319,11 +360,15 @@ impl FanCaster {
         let grid = Grid::over(&points);
         // Origins spread far apart for how near the mesh is (a sensor moving fast past a person close by)
         // grow every triangle's box by many cells: a tree is cheaper then.
-        let widest = margin.of(largest, 1.0 / nearest, 1.0 / farthest);
         if widest > MAX_MARGIN_CELLS * grid.side {
             self.points = points;
-            return false;
+            let (n, mid) = (group.len(), group.start + group.len() / 2);
+            return splits < MAX_SPLITS
+                && n >= 2
+                && self.cast_group(group.start..mid, vertices, triangles, bounds, splits + 1)
+                && self.cast_group(mid..group.end, vertices, triangles, bounds, splits + 1);
         }
+        self.fans += 1;
         // A counting sort of the points by cell.
         let cell_count = grid.cells[0] * grid.cells[1];
         self.cell_start.clear();
@@ -350,19 +395,16 @@ impl FanCaster {
         // key of the gap it lies in, any other vertex a key of its own: a triangle whose three keys agree
         // lies within one gap and is passed over after three loads.
         let bands = Bands::over(&self.binned, grid.min[1], grid.max[1]);
-        self.projected.resize(vertices.len(), Vec4::ZERO);
-        self.keys.resize(vertices.len(), 0);
-        let each = self.projected.iter_mut().zip(self.keys.iter_mut());
-        for (i, ((projected, key), &p)) in each.zip(vertices).enumerate() {
-            let p = project(p);
-            let [below, through] = bands.ranks(p.y, widest);
-            *projected = p;
-            *key = if below == through {
-                below
-            } else {
-                OWN_KEY | i as u32
-            };
-        }
+        self.keys.clear();
+        self.keys
+            .extend(self.projected.iter().enumerate().map(|(i, p)| {
+                let [below, through] = bands.ranks(p.y, widest);
+                if below == through {
+                    below
+                } else {
+                    OWN_KEY | i as u32
+                }
+            }));
 
         for (slot, t) in triangles.iter().enumerate() {
             let (ka, kb, kc) = corners_of(&self.keys, t);
@@ -404,11 +446,6 @@ impl FanCaster {
                         ray.slot = slot as u32;
                     }
                 }
-            }
-        }
-        for ray in &self.rays {
-            if ray.slot != u32::MAX {
-                found(ray.index as usize, ray.slot, ray.query.tmax);
             }
         }
         true

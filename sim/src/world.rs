@@ -493,7 +493,8 @@ impl PosedPerson {
     /// hits are the same but at ties, two triangles within a few units in the last place (see
     /// [`crate::fan`]).
     /// Returns `false`, having found nothing, when the skin comes within a few centimetres of the rays'
-    /// origins (a sensor at or inside the person); cast with a refitted BVH then.
+    /// origins (a sensor at or inside the person) or a sensor moving fast passes close by (see
+    /// [`crate::fan`]); cast with a refitted BVH then.
     pub fn cast_fan(&self, fan: &mut FanCaster, rays: &[Ray], hits: &mut [Option<Hit>]) -> bool {
         assert_eq!(rays.len(), hits.len(), "one hit per ray");
         let bounds = self.bounds();
