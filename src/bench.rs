@@ -510,10 +510,12 @@ pub fn bench_generate(
     let fan_s = fan_scratch.timings.pose_s + fan_scratch.timings.cast_s;
     let tree_s = tree_scratch.timings.pose_s + tree_scratch.timings.cast_s;
     println!(
-        "one thread, the same {n} samples: pose + cast {:.3} ms a sample with the person cast as a fan, {:.3} ms with its refitted BVH ({:.2}x)",
+        "one thread, the same {n} samples: pose + cast {:.3} ms a sample with the person cast as a fan, {:.3} ms with its refitted BVH ({:.2}x); as fans, {} of {} people posed had their BVH refitted (too near the sensor or passed too fast)",
         1e3 * fan_s / n as f64,
         1e3 * tree_s / n as f64,
-        tree_s / fan_s.max(1e-12)
+        tree_s / fan_s.max(1e-12),
+        fan_scratch.timings.refitted,
+        fan_scratch.timings.people
     );
     println!(
         "{:.0} samples/s",

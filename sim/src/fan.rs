@@ -326,13 +326,7 @@ impl FanCaster {
         let (y_lo, y_hi) = (low.y - widest, high.y + widest);
         let mut points = std::mem::take(&mut self.points);
         points.clear();
-        for (k, ray) in self
-            .rays
-            .iter()
-            .enumerate()
-            .take(group.end)
-            .skip(group.start)
-        {
+        for (k, ray) in group.clone().zip(&self.rays[group.clone()]) {
             let d = ray.query.direction;
             let dz = d.dot(axis);
             if dz > 0.0 {
@@ -359,7 +353,8 @@ impl FanCaster {
         }
         let grid = Grid::over(&points);
         // Origins spread far apart for how near the mesh is (a sensor moving fast past a person close by)
-        // grow every triangle's box by many cells: a tree is cheaper then.
+        // grow every triangle's box by many cells: half the rays each, from half the sensor's path, do
+        // better.
         if widest > MAX_MARGIN_CELLS * grid.side {
             self.points = points;
             let (n, mid) = (group.len(), group.start + group.len() / 2);

@@ -58,6 +58,10 @@ pub struct PhaseTimings {
     pub cast_s: f64,
     /// Labels and the depth image.
     pub label_s: f64,
+    /// People posed (each sample's person and those in front of them).
+    pub people: u64,
+    /// Of those, the people whose BVH was refitted: too near the sensor for a fan, or cast as trees.
+    pub refitted: u64,
 }
 
 /// Everything a sample needs, shared by all samples of a run.
@@ -242,6 +246,11 @@ impl<'a> Generator<'a> {
             noise.as_mut(),
         );
         scratch.timings.cast_s += posed.elapsed().as_secs_f64();
+        scratch.timings.people += 1 + others.len() as u64;
+        scratch.timings.refitted += std::iter::once(&target)
+            .chain(&others)
+            .filter(|p| p.is_fitted())
+            .count() as u64;
         spare.extend(others);
         scratch.others = spare;
         scratch.target = Some(target);
