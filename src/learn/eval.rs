@@ -96,9 +96,15 @@ pub struct GenderMetrics {
     pub accuracy_by_distance: Vec<BinMetric>,
     /// Accuracy per 30° of body angle.
     pub accuracy_by_body_angle: Vec<BinMetric>,
+    /// Accuracy per age group ([`AGE_EDGES_YEARS`]): children's bodies carry fewer cues of sex.
+    pub accuracy_by_age: Vec<BinMetric>,
     /// `confusion[truth][estimate]`, 0 = female, 1 = male.
     pub confusion: [[u64; 2]; 2],
 }
+
+/// Edges of the age groups gender accuracy is also broken down by, years: children (the `civilian`
+/// population's 4–17-year-olds) first, then adults in four groups.
+pub const AGE_EDGES_YEARS: [f64; 6] = [0.0, 18.0, 30.0, 45.0, 60.0, 120.0];
 
 /// `metrics.json`.
 #[derive(Clone, Debug, Serialize)]
@@ -246,6 +252,12 @@ fn eval_dataset(request: &EvalRequest) -> anyhow::Result<Metrics> {
                 accuracy: mean(&correct),
                 accuracy_by_distance: binned(correct.len(), 1.0, distance, |i| correct[i]),
                 accuracy_by_body_angle: binned(correct.len(), 30.0, body_angle_deg, |i| correct[i]),
+                accuracy_by_age: binned_at(
+                    &AGE_EDGES_YEARS,
+                    correct.len(),
+                    |i| f64::from(samples[i].label.age_years),
+                    |i| correct[i],
+                ),
                 confusion,
             })
         }
@@ -285,6 +297,34 @@ pub(super) fn binned(
         .map(|(b, (count, sum))| BinMetric {
             lo: b as f64 * width,
             hi: (b + 1) as f64 * width,
+            count,
+            value: sum / count as f64,
+        })
+        .collect()
+}
+
+/// Mean of `value(i)` over the samples, in the bins between consecutive `edges` (ascending; a key
+/// outside them joins the nearest end bin); empty bins are left out.
+pub(super) fn binned_at(
+    edges: &[f64],
+    n: usize,
+    key: impl Fn(usize) -> f64,
+    value: impl Fn(usize) -> f64,
+) -> Vec<BinMetric> {
+    let bins = edges.len().saturating_sub(1);
+    let mut sums = vec![(0usize, 0.0f64); bins];
+    for i in 0..n {
+        let k = key(i);
+        let b = edges[1..bins].partition_point(|&e| e <= k);
+        sums[b].0 += 1;
+        sums[b].1 += value(i);
+    }
+    sums.into_iter()
+        .enumerate()
+        .filter(|(_, (count, _))| *count > 0)
+        .map(|(b, (count, sum))| BinMetric {
+            lo: edges[b],
+            hi: edges[b + 1],
             count,
             value: sum / count as f64,
         })
@@ -438,6 +478,7 @@ fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result
             &g.accuracy_by_body_angle,
             3,
         );
+        table(&mut md, "age (years)", "accuracy", &g.accuracy_by_age, 3);
         binned_chart(
             &dir.join("gender_accuracy_vs_distance.png"),
             "Gender accuracy versus distance",
@@ -475,4 +516,30 @@ pub(crate) fn write_metrics(dir: &Path, metrics: &impl Serialize) -> anyhow::Res
 pub(crate) fn write_summary(dir: &Path, markdown: &str) -> anyhow::Result<()> {
     let path = dir.join("summary.md");
     std::fs::write(&path, markdown).with_context(|| format!("cannot write {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::binned_at;
+
+    #[test]
+    fn edge_bins_take_their_lower_edge_and_the_ends_take_what_lies_outside() {
+        let keys = [5.0, 18.0, 29.9, 200.0, -1.0, 17.99];
+        let values = [1.0, 0.0, 1.0, 1.0, 0.0, 0.0];
+        let edges = [0.0, 18.0, 30.0, 45.0, 60.0];
+        let bins = binned_at(&edges, keys.len(), |i| keys[i], |i| values[i]);
+        let got: Vec<(f64, f64, usize, f64)> = bins
+            .iter()
+            .map(|b| (b.lo, b.hi, b.count, b.value))
+            .collect();
+        // 30–45 holds nothing and is left out; 200 joins the last bin, −1 the first.
+        assert_eq!(
+            got,
+            [
+                (0.0, 18.0, 3, 1.0 / 3.0),
+                (18.0, 30.0, 2, 0.5),
+                (45.0, 60.0, 1, 1.0)
+            ]
+        );
+    }
 }

@@ -42,6 +42,7 @@ def main() -> int:
         ("angle MAE by distance", angle["mae_by_distance"], angle["samples"]),
         ("gender accuracy by distance", gender["accuracy_by_distance"], gender["samples"]),
         ("gender accuracy by body angle", gender["accuracy_by_body_angle"], gender["samples"]),
+        ("gender accuracy by age", gender["accuracy_by_age"], gender["samples"]),
     ]:
         if sum(b["count"] for b in bins) != n:
             problems.append(f"the bins of {what} do not add up to its {n} samples")
