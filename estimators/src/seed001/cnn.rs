@@ -33,6 +33,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use super::conv_block::conv3x3_relu_pool2;
 use super::DepthImageSpec;
 
 /// Share of a hidden layer's outputs that dropout zeroes during training.
@@ -254,13 +255,13 @@ struct Net {
     out: Linear,
 }
 
-/// A 3 × 3 convolution with "same" padding on channels-last images (batch, rows, columns, channels), as
-/// one matrix product: the nine shifted copies of the input side by side times a (9 · in, out) weight
-/// matrix whose rows run over the taps (row-major, top-left first), then the input channels.
+/// A 3 × 3 convolution with "same" padding on channels-last images (batch, rows, columns, channels),
+/// followed by ReLU and 2 × 2 max pooling ([`conv3x3_relu_pool2`]): a (9 · in, out) weight matrix whose
+/// rows run over the taps (row-major, top-left first), then the input channels.
 ///
 /// Written out rather than candle's `conv2d` because the latter's backward pass finds the kernel's
 /// gradient as a convolution of the whole batch with itself, which on a CPU made a training step ten
-/// times slower than these matrix products.
+/// times slower than matrix products.
 struct Conv3x3 {
     weight: Tensor,
     bias: Tensor,
@@ -274,46 +275,10 @@ impl Conv3x3 {
         })
     }
 
-    fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let (n, h, w, c) = x.dims4()?;
-        let (hp, wp) = (h + 2, w + 2);
-        // The patch matrix gathers, for each output pixel, the nine padded-input pixels around it: one
-        // row gather forward and one scatter-add backward (concatenating nine shifted views along the
-        // channels instead copied element by element).
-        let rows = x
-            .pad_with_zeros(1, 1, 1)?
-            .pad_with_zeros(2, 1, 1)?
-            .reshape((n * hp * wp, c))?;
-        let mut index = Vec::with_capacity(n * h * w * 9);
-        for b in 0..n {
-            for i in 0..h {
-                for j in 0..w {
-                    for dy in 0..3 {
-                        for dx in 0..3 {
-                            index.push(((b * hp + i + dy) * wp + j + dx) as u32);
-                        }
-                    }
-                }
-            }
-        }
-        let index = Tensor::from_vec(index, n * h * w * 9, x.device())?;
-        rows.index_select(&index, 0)?
-            .reshape((n * h * w, 9 * c))?
-            .matmul(&self.weight)?
-            .broadcast_add(&self.bias)?
-            .reshape((n, h, w, ()))
+    /// `x` (n, h, w, in) to (n, h / 2, w / 2, out): convolution, ReLU, pooling.
+    fn forward_relu_pool(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        conv3x3_relu_pool2(x, &self.weight, &self.bias)
     }
-}
-
-/// 2 × 2 max pooling of channels-last images; an odd last row or column is dropped.
-fn max_pool2(x: &Tensor) -> candle_core::Result<Tensor> {
-    let (n, h, w, c) = x.dims4()?;
-    let (h2, w2) = (h / 2, w / 2);
-    x.narrow(1, 0, 2 * h2)?
-        .narrow(2, 0, 2 * w2)?
-        .reshape((n, h2, 2, w2, 2, c))?
-        .max(4)?
-        .max(2)
 }
 
 /// Batch normalisation of channels-last images: every pixel of the batch is one observation of its
@@ -363,12 +328,12 @@ impl Net {
             None => Ok(x),
         };
         // Pooling before normalising: the same features, a quarter of the element-wise work.
-        let x = max_pool2(&self.conv1.forward(x)?.relu()?)?;
+        let x = self.conv1.forward_relu_pool(x)?;
         let x = drop(
             batch_norm_channels(&self.bn1, &x, train)?,
             masks.map(|m| &m.conv1),
         )?;
-        let x = max_pool2(&self.conv2.forward(&x)?.relu()?)?;
+        let x = self.conv2.forward_relu_pool(&x)?;
         let x = drop(
             batch_norm_channels(&self.bn2, &x, train)?,
             masks.map(|m| &m.conv2),

@@ -6,6 +6,7 @@
 //! radians.
 
 mod cnn;
+mod conv_block;
 mod depth_image;
 mod filters;
 
