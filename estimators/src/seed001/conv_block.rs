@@ -8,7 +8,7 @@
 //! **Why one operation.** Built from candle's own operations, the block took two paddings, an index
 //! tensor of nine entries a pixel, a gather, the ReLU and two reductions at full resolution, and,
 //! backward, comparisons, masks, a scatter-add, and for every intermediate a zeroed gradient buffer that
-//! the gradient was then added into. That cost about as much as the matrix products. Here the forward
+//! the gradient was then added into: half of a training step, twice the matrix products. Here the forward
 //! pass keeps the neighbourhood matrix and, for each pooled value, the pixel it came from; the backward
 //! pass is two matrix products (three where the input needs a gradient) and a scatter.
 //!
