@@ -10,7 +10,7 @@
 //! backward, comparisons, masks, a scatter-add, and for every intermediate a zeroed gradient buffer that
 //! the gradient was then added into: half of a training step, twice the matrix products. Here the forward
 //! pass keeps the neighbourhood matrix and, for each pooled value, the pixel it came from; the backward
-//! pass is two matrix products (three where the input needs a gradient) and a scatter.
+//! pass is a scatter and one matrix product (two where the input needs a gradient).
 //!
 //! **Pooling.** ReLU commutes with the maximum, so `relu(max(y + bias))` equals pooling after ReLU. A
 //! pooled value's gradient goes to the first (row-major) of its window's maxima, as in Keras and PyTorch;
