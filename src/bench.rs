@@ -434,7 +434,7 @@ pub fn bench_generate(
 ) -> anyhow::Result<()> {
     use crate::generate::{self, pool, sample};
 
-    let (plan, _) = generate::load_plan(spec, Some(samples), None)?;
+    let (plan, _) = generate::load_plan(spec, &[], Some(samples), None)?;
     let ids = pool::identities(&plan, plan.spec.seed);
     let started = Instant::now();
     let pool = generate::build_pool(&plan, &ids, factory, true)?;

@@ -106,6 +106,9 @@ enum Command {
         /// Overrides the spec's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Overrides a spec value, e.g. --set bodies.identities=5000 (repeatable; --samples and --seed win).
+        #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
+        set: Vec<String>,
         /// Keeps the shards already done in the folder and makes the rest (after a killed run).
         #[arg(long)]
         resume: bool,
@@ -619,12 +622,18 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             samples,
             shard,
             seed,
+            set,
             resume,
             threads,
             quiet,
             cache_dir,
         } => {
             let stop = signals::Stop::install()?;
+            let set = set
+                .iter()
+                .map(|s| scenario::Override::parse(s))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(anyhow::Error::msg)?;
             let shard = shard
                 .as_deref()
                 .map(generate::ShardSelection::parse)
@@ -644,6 +653,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                 out: output.clone(),
                 samples,
                 seed,
+                set,
                 shard,
                 resume,
                 quiet,

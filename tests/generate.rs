@@ -271,3 +271,49 @@ fn bad_specs_are_rejected_with_every_problem_located() {
         .unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("0 <= I < N"));
 }
+
+#[test]
+fn set_gives_the_files_of_the_spec_edited_to_its_value() {
+    let tmp = tempfile::tempdir().unwrap();
+    let edited = tmp.path().join("edited.toml");
+    let text = std::fs::read_to_string(ci_spec()).unwrap();
+    assert!(text.contains("identities = 40\n"));
+    std::fs::write(
+        &edited,
+        text.replace("identities = 40\n", "identities = 25\n"),
+    )
+    .unwrap();
+    let by_file = tmp.path().join("by_file");
+    let by_set = tmp.path().join("by_set");
+    ok(&bodyscan()
+        .arg("generate")
+        .arg(&edited)
+        .arg("-o")
+        .arg(&by_file)
+        .args(["--samples", "300", "--quiet"])
+        .output()
+        .unwrap());
+    ok(&generate(&by_set, &["--set", "bodies.identities=25"], 2));
+    let (a, b) = (files(&by_file), files(&by_set));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (name, bytes) in &a {
+        assert!(
+            bytes == &b[name],
+            "{name} differs between --set and the edited spec"
+        );
+    }
+    let spec = String::from_utf8_lossy(&b["spec.toml"]);
+    assert!(spec.contains("identities = 25\n"), "{spec}");
+
+    let o = generate(
+        &tmp.path().join("bad"),
+        &["--set", "bodies.identitis=25"],
+        2,
+    );
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--set bodies.identitis=25") && err.contains("unknown field `identitis`"),
+        "{err}"
+    );
+}

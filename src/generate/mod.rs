@@ -77,6 +77,8 @@ pub struct GenerateRequest {
     pub samples: Option<u64>,
     /// Overrides the spec's seed.
     pub seed: Option<u64>,
+    /// Overrides of spec values (`--set bodies.identities=5000`), applied before `samples` and `seed`.
+    pub set: Vec<Override>,
     /// Only some shards.
     pub shard: Option<ShardSelection>,
     /// Keep the shards already done.
@@ -110,20 +112,20 @@ pub struct GenerateReport {
     pub stopped_by: Option<i32>,
 }
 
-/// The spec of `file` with `--samples`/`--seed`, checked.
+/// The spec of `file` with `--set`, `--samples` and `--seed` (in that order, so the named flags win),
+/// checked.
 pub fn load_plan(
     file: &Path,
+    set: &[Override],
     samples: Option<u64>,
     seed: Option<u64>,
 ) -> anyhow::Result<(DatasetPlan, String)> {
-    let overrides: Vec<Override> = samples
-        .map(|n| Override {
-            path: KeyPath::default().key("samples"),
-            value: toml_edit::Value::from(n as i64),
-            text: format!("samples={n} (from --samples)"),
-        })
-        .into_iter()
-        .collect();
+    let mut overrides = set.to_vec();
+    overrides.extend(samples.map(|n| Override {
+        path: KeyPath::default().key("samples"),
+        value: toml_edit::Value::from(n as i64),
+        text: format!("samples={n} (from --samples)"),
+    }));
     let loaded = load_as::<DatasetSpec>(DATASET_SPEC, file, &overrides, seed)?;
     let plan = resolve(&loaded).map_err(|problems| loaded.error(&problems))?;
     Ok((plan, loaded.effective_toml))
@@ -131,7 +133,7 @@ pub fn load_plan(
 
 /// Runs `bodyscan generate`.
 pub fn generate(request: &GenerateRequest, stop: &Arc<Stop>) -> anyhow::Result<GenerateReport> {
-    let (plan, spec_toml) = load_plan(&request.spec, request.samples, request.seed)?;
+    let (plan, spec_toml) = load_plan(&request.spec, &request.set, request.samples, request.seed)?;
     let dir = &request.out;
     prepare_folder(dir, &spec_toml)?;
     let seed = plan.spec.seed;
@@ -466,7 +468,7 @@ pub fn verify(dir: &Path) -> anyhow::Result<Result<shards::Manifest, Vec<String>
             dir.display()
         );
     }
-    let (plan, spec_toml) = load_plan(&spec_path, None, None)?;
+    let (plan, spec_toml) = load_plan(&spec_path, &[], None, None)?;
     let ids = identities(&plan, plan.spec.seed);
     write_manifest(dir, &plan, &spec_toml, &ids)
 }
@@ -495,7 +497,7 @@ mod tests {
     /// The CI spec (procedural bodies, every posture, occluders, walls, background, two LiDARs).
     fn ci_plan() -> DatasetPlan {
         let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("datasets/ci_small.toml");
-        load_plan(&spec, None, None)
+        load_plan(&spec, &[], None, None)
             .expect("the CI spec is valid")
             .0
     }

@@ -98,6 +98,10 @@ pub struct GenderMetrics {
     pub accuracy_by_body_angle: Vec<BinMetric>,
     /// Accuracy per age group ([`AGE_EDGES_YEARS`]): children's bodies carry fewer cues of sex.
     pub accuracy_by_age: Vec<BinMetric>,
+    /// Accuracy per 1 m of ground distance of the adults (18 years and over) alone.
+    pub adult_accuracy_by_distance: Vec<BinMetric>,
+    /// Accuracy from 1 to 5 m ([`CLOSE_RANGE_M`]), where the paper finds its best: everyone, then adults.
+    pub close_range: [BinMetric; 2],
     /// `confusion[truth][estimate]`, 0 = female, 1 = male.
     pub confusion: [[u64; 2]; 2],
 }
@@ -105,6 +109,10 @@ pub struct GenderMetrics {
 /// Edges of the age groups gender accuracy is also broken down by, years: children (the `civilian`
 /// population's 4–17-year-olds) first, then adults in four groups.
 pub const AGE_EDGES_YEARS: [f64; 6] = [0.0, 18.0, 30.0, 45.0, 60.0, 120.0];
+
+/// The ground distances, metres, of [`GenderMetrics::close_range`]: seed 001's Fig. 8 is best between 1
+/// and 2 m and above 0.8 out to 5 m.
+pub const CLOSE_RANGE_M: (f64, f64) = (1.0, 5.0);
 
 /// `metrics.json`.
 #[derive(Clone, Debug, Serialize)]
@@ -246,6 +254,11 @@ fn eval_dataset(request: &EvalRequest) -> anyhow::Result<Metrics> {
                     f64::from(u8::from(truth == estimate))
                 })
                 .collect();
+            let adult = |i: usize| samples[i].label.age_years >= AGE_EDGES_YEARS[1] as f32;
+            let near = |i: usize| (CLOSE_RANGE_M.0..CLOSE_RANGE_M.1).contains(&distance(i));
+            let adults: Vec<usize> = (0..samples.len()).filter(|&i| adult(i)).collect();
+            let close: Vec<usize> = (0..samples.len()).filter(|&i| near(i)).collect();
+            let close_adults: Vec<usize> = adults.iter().copied().filter(|&i| near(i)).collect();
             Some(GenderMetrics {
                 model: path.display().to_string(),
                 samples: correct.len(),
@@ -258,6 +271,18 @@ fn eval_dataset(request: &EvalRequest) -> anyhow::Result<Metrics> {
                     |i| f64::from(samples[i].label.age_years),
                     |i| correct[i],
                 ),
+                adult_accuracy_by_distance: binned(
+                    adults.len(),
+                    1.0,
+                    |k| distance(adults[k]),
+                    |k| correct[adults[k]],
+                ),
+                close_range: [&close[..], &close_adults[..]].map(|group| BinMetric {
+                    lo: CLOSE_RANGE_M.0,
+                    hi: CLOSE_RANGE_M.1,
+                    count: group.len(),
+                    value: mean(&group.iter().map(|&i| correct[i]).collect::<Vec<_>>()),
+                }),
                 confusion,
             })
         }
@@ -450,8 +475,9 @@ fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result
     if let Some(g) = &m.gender {
         let _ = writeln!(
             md,
-            "## Gender\n\nModel `{}`, {} samples: **accuracy {:.3}**. The paper: 0.86 at 1–2 m, trained on \
-             real people; trained on its 110 simulated bodies it \"did not result in a good accuracy\".\n\n\
+            "## Gender\n\nModel `{}`, {} samples: **accuracy {:.3}**; from {} to {} m {:.3} ({} samples), \
+             adults (18 and over) alone {:.3} ({} samples). The paper: 0.86 at 1–2 m, trained on real \
+             people; trained on its 110 simulated bodies it \"did not result in a good accuracy\".\n\n\
              ![Accuracy versus distance](gender_accuracy_vs_distance.png)\n\
              ![Accuracy versus body angle](gender_accuracy_vs_body_angle.png)\n\
              ![Confusion matrix](gender_confusion.png)\n\n\
@@ -459,6 +485,12 @@ fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result
             g.model,
             g.samples,
             g.accuracy,
+            g.close_range[0].lo,
+            g.close_range[0].hi,
+            g.close_range[0].value,
+            g.close_range[0].count,
+            g.close_range[1].value,
+            g.close_range[1].count,
             g.confusion[0][0],
             g.confusion[0][1],
             g.confusion[1][0],
@@ -479,11 +511,21 @@ fn write_report(dir: &Path, m: &Metrics, data: &LoadedDataset) -> anyhow::Result
             3,
         );
         table(&mut md, "age (years)", "accuracy", &g.accuracy_by_age, 3);
+        table(
+            &mut md,
+            "distance (m), adults",
+            "accuracy",
+            &g.adult_accuracy_by_distance,
+            3,
+        );
         binned_chart(
             &dir.join("gender_accuracy_vs_distance.png"),
             "Gender accuracy versus distance",
             ("ground distance (m, bin centre)", "accuracy"),
-            &[(INSTANTANEOUS, &g.accuracy_by_distance)],
+            &[
+                ("everyone", &g.accuracy_by_distance),
+                ("adults (18 and over)", &g.adult_accuracy_by_distance),
+            ],
             (0.0, 1.0),
         )?;
         binned_chart(

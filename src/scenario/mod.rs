@@ -64,7 +64,10 @@ impl Override {
     /// Parses `key.path=value`; the value is TOML (`20`, `true`, `"x"`, `[1, 2]`), else taken as a string.
     pub fn parse(text: &str) -> Result<Override, String> {
         let (key, value) = text.split_once('=').ok_or_else(|| {
-            format!("--set {text}: expected key.path=value, e.g. --set sensors[0].rate_hz=20")
+            format!(
+                "--set {text}: expected key.path=value, e.g. --set sensors[0].rate_hz=20 (a scenario) \
+                 or --set bodies.identities=5000 (a dataset spec)"
+            )
         })?;
         let path = KeyPath::parse(key.trim()).ok_or_else(|| {
             format!("--set {text}: `{key}` is not a key path (use names and [index], e.g. people[0].stature_m)")

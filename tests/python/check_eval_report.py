@@ -46,6 +46,17 @@ def main() -> int:
     ]:
         if sum(b["count"] for b in bins) != n:
             problems.append(f"the bins of {what} do not add up to its {n} samples")
+    adults = sum(b["count"] for b in gender["accuracy_by_age"] if b["lo"] >= 18)
+    if sum(b["count"] for b in gender["adult_accuracy_by_distance"]) != adults:
+        problems.append(f"the adults' bins by distance do not add up to the {adults} adults of the age bins")
+    everyone, grown = gender["close_range"]
+    for what, close, bins in [("everyone", everyone, gender["accuracy_by_distance"]),
+                              ("adults", grown, gender["adult_accuracy_by_distance"])]:
+        inside = [b for b in bins if b["lo"] >= close["lo"] and b["hi"] <= close["hi"]]
+        n = sum(b["count"] for b in inside)
+        pooled = sum(b["count"] * b["value"] for b in inside) / max(n, 1)
+        if close["count"] != n or abs(close["value"] - pooled) > 1e-9:
+            problems.append(f"the close-range accuracy of {what} is not that of its distance bins")
     if sum(sum(row) for row in gender["confusion"]) != gender["samples"]:
         problems.append("the confusion matrix does not add up to the samples")
     print(
