@@ -189,13 +189,32 @@ pub fn line_chart(
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(legend_corner(lines, xs, ys))
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 15))
             .draw()?;
         Ok(())
     })
+}
+
+/// The left corner the lines keep clear of: upper left unless the points in the left 40 % of the chart lie
+/// mostly in its upper half (accuracies near 1, say), then lower left.
+fn legend_corner(lines: &[Line], xs: (f64, f64), ys: (f64, f64)) -> SeriesLabelPosition {
+    let left_edge = xs.0 + 0.4 * (xs.1 - xs.0);
+    let middle = 0.5 * (ys.0 + ys.1);
+    let (high, all) = lines
+        .iter()
+        .flat_map(|l| &l.points)
+        .filter(|p| p.0 <= left_edge)
+        .fold((0usize, 0usize), |(high, all), p| {
+            (high + usize::from(p.1 > middle), all + 1)
+        });
+    if 2 * high > all {
+        SeriesLabelPosition::LowerLeft
+    } else {
+        SeriesLabelPosition::UpperLeft
+    }
 }
 
 /// A chart of bars over x intervals; `y_range` fixes the y axis (else it fits the data from 0).
@@ -265,4 +284,46 @@ pub fn confusion_matrix(
         }
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(points: &[(f64, f64)]) -> Line {
+        Line {
+            name: "l".into(),
+            points: points.to_vec(),
+            color: PALETTE[0],
+            markers: true,
+        }
+    }
+
+    #[test]
+    fn the_legend_takes_the_left_corner_the_lines_leave_free() {
+        // Accuracy falling from 0.9 at close range: the upper left is taken.
+        let accuracy = line(&[
+            (0.5, 0.85),
+            (1.5, 0.9),
+            (2.5, 0.88),
+            (7.5, 0.8),
+            (14.5, 0.7),
+        ]);
+        assert!(matches!(
+            legend_corner(&[accuracy], (0.0, 15.0), (0.0, 1.0)),
+            SeriesLabelPosition::LowerLeft
+        ));
+        // An error rising from near 0: the lower left is taken.
+        let error = line(&[
+            (0.5, 20.0),
+            (1.5, 8.0),
+            (2.5, 8.0),
+            (7.5, 30.0),
+            (14.5, 60.0),
+        ]);
+        assert!(matches!(
+            legend_corner(&[error], (0.0, 15.0), (0.0, 100.0)),
+            SeriesLabelPosition::UpperLeft
+        ));
+    }
 }
