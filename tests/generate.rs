@@ -13,9 +13,14 @@ fn ci_spec() -> PathBuf {
 }
 
 fn generate(out: &Path, extra: &[&str], threads: usize) -> Output {
+    generate_from(&ci_spec(), out, extra, threads)
+}
+
+/// 300 samples of `spec` into `out` on `threads` threads.
+fn generate_from(spec: &Path, out: &Path, extra: &[&str], threads: usize) -> Output {
     bodyscan()
         .arg("generate")
-        .arg(ci_spec())
+        .arg(spec)
         .arg("-o")
         .arg(out)
         .args([
@@ -285,14 +290,7 @@ fn set_gives_the_files_of_the_spec_edited_to_its_value() {
     .unwrap();
     let by_file = tmp.path().join("by_file");
     let by_set = tmp.path().join("by_set");
-    ok(&bodyscan()
-        .arg("generate")
-        .arg(&edited)
-        .arg("-o")
-        .arg(&by_file)
-        .args(["--samples", "300", "--quiet"])
-        .output()
-        .unwrap());
+    ok(&generate_from(&edited, &by_file, &[], 2));
     ok(&generate(&by_set, &["--set", "bodies.identities=25"], 2));
     let (a, b) = (files(&by_file), files(&by_set));
     assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
