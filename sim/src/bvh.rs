@@ -1048,10 +1048,18 @@ mod tests {
         );
         let target = Vec3::new(0.0, 0.0, 1.0);
         let rays = fans(target, &world.positions);
+        // With the CPU's widest lane tests (AVX2 on most), then with the baseline ones (SSE2 on x86-64).
+        for baseline in [false, true] {
+            crate::packet::BASELINE_ONLY.set(baseline);
+            packets_find_each_rays_own_hit_on(&world, &rays, target);
+        }
+    }
+
+    fn packets_find_each_rays_own_hit_on(world: &TriangleMesh, rays: &[Ray], target: Vec3) {
         for quality in [BuildQuality::Fast, BuildQuality::High] {
             let bvh = MeshBvh::build(&world.positions, &world.triangles, quality);
             let hits = assert_same_hits(
-                &rays,
+                rays,
                 |r| bvh.cast(r),
                 |rays, found| bvh.cast_each(rays, found),
             );

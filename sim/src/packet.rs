@@ -20,7 +20,11 @@
 
 use std::mem::MaybeUninit;
 
-use obvhs::{cwbvh::CwBvh, ray::Ray as ObRay, triangle::Triangle};
+use obvhs::{
+    cwbvh::{node::CwBvhNode, CwBvh},
+    ray::Ray as ObRay,
+    triangle::Triangle,
+};
 
 use crate::bvh::surface_hit;
 
@@ -98,6 +102,53 @@ struct Group {
 /// ray's own start surface) do not count.
 #[inline]
 pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize) -> Triangle) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") && !baseline_only() {
+        // SAFETY: the CPU has AVX2.
+        return unsafe { traverse_avx2(bvh, packet, triangle) };
+    }
+    walk::<lanes::Baseline>(bvh, packet, triangle)
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Set by a test to walk with [`lanes::Baseline`] even where the CPU has more.
+    pub(crate) static BASELINE_ONLY: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+#[inline(always)]
+fn baseline_only() -> bool {
+    #[cfg(test)]
+    return BASELINE_ONLY.get();
+    #[cfg(not(test))]
+    false
+}
+
+/// [`walk`] compiled for AVX2, so that its lane tests' 8-wide instructions inline into the loop.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn traverse_avx2(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize) -> Triangle) {
+    walk::<lanes::Avx2>(bvh, packet, triangle)
+}
+
+/// A packet's box and triangle tests, per instruction set; every one gives the same bits.
+trait LaneTests {
+    /// Each lane's hit mask for `node`'s children in obvhs' encoding (internal children's traversal bits
+    /// in the high byte, leaf primitives' bits below), for the lanes in `entering` (the others get 0).
+    fn node_hits(
+        node: &CwBvhNode,
+        rays: &[ObRay; LANES],
+        entering: u32,
+        oct_inv4: u32,
+        negative: [bool; 3],
+    ) -> [u32; LANES];
+
+    /// [`crate::bvh::surface_hit`] for the lanes in `testing` (others: values nobody reads).
+    fn triangle_hits(triangle: &Triangle, rays: &[ObRay; LANES], testing: u32) -> [f32; LANES];
+}
+
+#[inline(always)]
+fn walk<T: LaneTests>(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize) -> Triangle) {
     let active = packet.lanes;
     if bvh.nodes.is_empty() || active == 0 {
         return;
@@ -141,7 +192,7 @@ pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize
                 t[lane] = surface_hit(&tri, &packet.rays[lane]);
                 t
             } else {
-                lanes::triangle_hits(&tri, &packet.rays, testing)
+                T::triangle_hits(&tri, &packet.rays, testing)
             };
             for (lane, &t) in t.iter().enumerate() {
                 let ray = &mut packet.rays[lane];
@@ -168,7 +219,7 @@ pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize
             let relative_index = (hits_imask & !(0xffff_ffffu32 << slot_index)).count_ones();
             let node = &bvh.nodes[(base + relative_index) as usize];
 
-            let lane_bits = lanes::node_hits(node, &packet.rays, entering, oct_inv4, negative);
+            let lane_bits = T::node_hits(node, &packet.rays, entering, oct_inv4, negative);
             let union = lane_bits.iter().fold(0, |u, b| u | b);
             group = Group {
                 base: node.child_base_idx,
@@ -198,20 +249,69 @@ pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize
 /// The box and triangle tests, SIMD on x86-64.
 #[cfg(target_arch = "x86_64")]
 mod lanes {
-    use super::{ObRay, Triangle, LANES, NODE_T_MIN};
+    use super::{LaneTests, ObRay, Triangle, LANES, NODE_T_MIN};
     use glam::Vec3A;
     use obvhs::cwbvh::node::CwBvhNode;
     use std::arch::x86_64::*;
 
-    /// Each lane's hit mask for `node`'s children in obvhs' encoding (internal children's traversal bits in
-    /// the high byte, leaf primitives' bits below), for the lanes in `entering` (the others get 0).
-    ///
+    /// The tests in SSE2, which every x86-64 CPU has: four children, or four rays, an instruction.
+    pub(super) struct Sse2;
+
+    /// The tests every CPU of the target has.
+    pub(super) type Baseline = Sse2;
+
+    impl LaneTests for Sse2 {
+        #[inline(always)]
+        fn node_hits(
+            node: &CwBvhNode,
+            rays: &[ObRay; LANES],
+            entering: u32,
+            oct_inv4: u32,
+            negative: [bool; 3],
+        ) -> [u32; LANES] {
+            node_hits_sse2(node, rays, entering, oct_inv4, negative)
+        }
+
+        #[inline(always)]
+        fn triangle_hits(triangle: &Triangle, rays: &[ObRay; LANES], testing: u32) -> [f32; LANES] {
+            triangle_hits_sse2(triangle, rays, testing)
+        }
+    }
+
+    /// The tests in AVX2: a lane's eight children, or the packet's eight rays, an instruction. Only
+    /// [`super::traverse_avx2`] uses it, once the CPU is known to have AVX2.
+    pub(super) struct Avx2;
+
+    impl LaneTests for Avx2 {
+        #[inline(always)]
+        fn node_hits(
+            node: &CwBvhNode,
+            rays: &[ObRay; LANES],
+            entering: u32,
+            oct_inv4: u32,
+            negative: [bool; 3],
+        ) -> [u32; LANES] {
+            // SAFETY: used only where AVX2 was detected (see the type's doc).
+            unsafe { node_hits_avx2(node, rays, entering, oct_inv4, negative) }
+        }
+
+        #[inline(always)]
+        fn triangle_hits(
+            triangle: &Triangle,
+            rays: &[ObRay; LANES],
+            _testing: u32,
+        ) -> [f32; LANES] {
+            // SAFETY: as above.
+            unsafe { triangle_hits_avx2(triangle, rays) }
+        }
+    }
+
     /// obvhs' `CwBvhNode::intersect_ray_simd` per lane, each against its own `tmax`: the same products and
     /// sums in the same order. What the lanes share is done once: the 48 quantised planes are widened to
     /// floats and put in near/far order for the packet's octant (`negative`: the direction's sign per
     /// axis), and each child's hit bits are laid out so that a lane's mask is an AND and an OR.
     #[inline(always)]
-    pub(super) fn node_hits(
+    fn node_hits_sse2(
         node: &CwBvhNode,
         rays: &[ObRay; LANES],
         entering: u32,
@@ -295,11 +395,11 @@ mod lanes {
         }
     }
 
-    /// [`crate::bvh::surface_hit`] for every lane at once (unused lanes compute values nobody reads): the same
-    /// operations per lane as glam's `Vec3A` cross and dot products (no fused multiply-adds; a dot product
+    /// [`crate::bvh::surface_hit`] for every lane at once, four at a time (unused lanes compute values nobody
+    /// reads): the same operations per lane as glam's `Vec3A` cross and dot products (no fused multiply-adds; a dot product
     /// sums x and y, then z), so the same bits.
     #[inline(always)]
-    pub(super) fn triangle_hits(
+    fn triangle_hits_sse2(
         triangle: &Triangle,
         rays: &[ObRay; LANES],
         testing: u32,
@@ -390,38 +490,213 @@ mod lanes {
             out
         }
     }
+
+    /// [`node_hits_sse2`] with a lane's eight children in one 256-bit register instead of two halves: the
+    /// same products, sums, maxima and minima per child, so the same bits.
+    // Not `#[target_feature]`, which would keep it from being inlined: it inlines into
+    // `traverse_avx2`, whose AVX2 its intrinsics then use.
+    #[inline(always)]
+    unsafe fn node_hits_avx2(
+        node: &CwBvhNode,
+        rays: &[ObRay; LANES],
+        entering: u32,
+        oct_inv4: u32,
+        negative: [bool; 3],
+    ) -> [u32; LANES] {
+        let widen = |q: &[u8; 8]| {
+            // SAFETY: reads the array's eight bytes.
+            let bytes = unsafe { _mm_loadl_epi64(q.as_ptr() as *const __m128i) };
+            _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(bytes))
+        };
+        let planes = [
+            (widen(&node.child_min_x), widen(&node.child_max_x)),
+            (widen(&node.child_min_y), widen(&node.child_max_y)),
+            (widen(&node.child_min_z), widen(&node.child_max_z)),
+        ];
+        let pick = |a: usize, far: bool| {
+            let (lo, hi) = planes[a];
+            if negative[a] != far {
+                hi
+            } else {
+                lo
+            }
+        };
+        let near = [pick(0, false), pick(1, false), pick(2, false)];
+        let far = [pick(0, true), pick(1, true), pick(2, true)];
+        let (child_bits8, bit_index8) = node.get_child_and_index_bits(oct_inv4);
+        let bits: [u32; 8] = std::array::from_fn(|c| {
+            (((child_bits8 >> (c * 8)) & 0xff) as u32) << ((bit_index8 >> (c * 8)) & 0xff)
+        });
+        // SAFETY: reads the array's 32 bytes.
+        let bits = unsafe { _mm256_loadu_si256(bits.as_ptr() as *const __m256i) };
+        let extent = node.compute_extent();
+        let p = Vec3A::from(node.p);
+        let mut lane_bits = [0u32; LANES];
+        for (lane, (out, ray)) in lane_bits.iter_mut().zip(rays).enumerate() {
+            if entering & (1 << lane) == 0 {
+                continue;
+            }
+            let scale = extent * ray.inv_direction;
+            let shift = (p - ray.origin) * ray.inv_direction;
+            let scale = [
+                _mm256_set1_ps(scale.x),
+                _mm256_set1_ps(scale.y),
+                _mm256_set1_ps(scale.z),
+            ];
+            let shift = [
+                _mm256_set1_ps(shift.x),
+                _mm256_set1_ps(shift.y),
+                _mm256_set1_ps(shift.z),
+            ];
+            let t =
+                |q: &[__m256; 3], a: usize| _mm256_add_ps(_mm256_mul_ps(q[a], scale[a]), shift[a]);
+            let entry = _mm256_max_ps(t(&near, 0), _mm256_max_ps(t(&near, 1), t(&near, 2)));
+            let exit = _mm256_min_ps(t(&far, 0), _mm256_min_ps(t(&far, 1), t(&far, 2)));
+            let entry = _mm256_max_ps(entry, _mm256_set1_ps(NODE_T_MIN));
+            let exit = _mm256_min_ps(exit, _mm256_set1_ps(ray.tmax));
+            // `_mm_cmple_ps`'s predicate.
+            let hit = _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OS>(entry, exit));
+            let mask = _mm256_and_si256(hit, bits);
+            let mut mask = _mm_or_si128(
+                _mm256_castsi256_si128(mask),
+                _mm256_extracti128_si256::<1>(mask),
+            );
+            mask = _mm_or_si128(mask, _mm_shuffle_epi32(mask, 0b01_00_11_10));
+            mask = _mm_or_si128(mask, _mm_shuffle_epi32(mask, 0b10_11_00_01));
+            *out = _mm_cvtsi128_si32(mask) as u32;
+        }
+        lane_bits
+    }
+
+    /// [`triangle_hits_sse2`] for all eight lanes in one pass of 256-bit registers: the same operations per
+    /// lane, so the same bits.
+    // Not `#[target_feature]`, which would keep it from being inlined: it inlines into
+    // `traverse_avx2`, whose AVX2 its intrinsics then use.
+    #[inline(always)]
+    unsafe fn triangle_hits_avx2(triangle: &Triangle, rays: &[ObRay; LANES]) -> [f32; LANES] {
+        let e1 = triangle.v0 - triangle.v1;
+        let e2 = triangle.v2 - triangle.v0;
+        let n = e1.cross(e2);
+        let lanes = |f: &dyn Fn(&ObRay) -> f32| {
+            let v: [f32; LANES] = std::array::from_fn(|l| f(&rays[l]));
+            // SAFETY: reads the array's eight floats.
+            unsafe { _mm256_loadu_ps(v.as_ptr()) }
+        };
+        let o = [
+            lanes(&|r| r.origin.x),
+            lanes(&|r| r.origin.y),
+            lanes(&|r| r.origin.z),
+        ];
+        let d = [
+            lanes(&|r| r.direction.x),
+            lanes(&|r| r.direction.y),
+            lanes(&|r| r.direction.z),
+        ];
+        let (tmin, tmax) = (lanes(&|r| r.tmin), lanes(&|r| r.tmax));
+        let splat = |v: Vec3A| {
+            [
+                _mm256_set1_ps(v.x),
+                _mm256_set1_ps(v.y),
+                _mm256_set1_ps(v.z),
+            ]
+        };
+        let (v0, e1, e2, n) = (splat(triangle.v0), splat(e1), splat(e2), splat(n));
+        let dot = |a: &[__m256; 3], b: &[__m256; 3]| {
+            _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(a[0], b[0]), _mm256_mul_ps(a[1], b[1])),
+                _mm256_mul_ps(a[2], b[2]),
+            )
+        };
+        let c = [
+            _mm256_sub_ps(v0[0], o[0]),
+            _mm256_sub_ps(v0[1], o[1]),
+            _mm256_sub_ps(v0[2], o[2]),
+        ];
+        let r = [
+            _mm256_sub_ps(_mm256_mul_ps(d[1], c[2]), _mm256_mul_ps(c[1], d[2])),
+            _mm256_sub_ps(_mm256_mul_ps(d[2], c[0]), _mm256_mul_ps(c[2], d[0])),
+            _mm256_sub_ps(_mm256_mul_ps(d[0], c[1]), _mm256_mul_ps(c[0], d[1])),
+        ];
+        let det = dot(&n, &d);
+        let (r_e2, r_e1) = (dot(&r, &e2), dot(&r, &e1));
+        let sign_bit = _mm256_set1_ps(-0.0);
+        let sign = _mm256_and_ps(det, sign_bit);
+        let wrong_side = _mm256_and_ps(
+            _mm256_or_ps(_mm256_xor_ps(r_e2, sign), _mm256_xor_ps(r_e1, sign)),
+            sign_bit,
+        );
+        let inv_det = _mm256_div_ps(_mm256_set1_ps(1.0), det);
+        let u = _mm256_mul_ps(r_e2, inv_det);
+        let v = _mm256_mul_ps(r_e1, inv_det);
+        let w = _mm256_sub_ps(_mm256_sub_ps(_mm256_set1_ps(1.0), u), v);
+        let outside = _mm256_and_ps(_mm256_or_ps(_mm256_or_ps(u, v), w), sign_bit);
+        let t = _mm256_mul_ps(dot(&n, &c), inv_det);
+        let zero = _mm256_setzero_ps();
+        // A set sign bit in either means a miss: spread it over the lane.
+        let signed_miss = _mm256_castps_si256(_mm256_or_ps(wrong_side, outside));
+        let miss = _mm256_or_ps(
+            _mm256_castsi256_ps(_mm256_srai_epi32::<31>(signed_miss)),
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(inv_det, zero),
+        );
+        let hit = _mm256_andnot_ps(
+            miss,
+            _mm256_and_ps(
+                _mm256_and_ps(
+                    _mm256_cmp_ps::<_CMP_GE_OS>(t, tmin),
+                    _mm256_cmp_ps::<_CMP_LE_OS>(t, tmax),
+                ),
+                _mm256_cmp_ps::<_CMP_GT_OS>(t, zero),
+            ),
+        );
+        let t = _mm256_or_ps(
+            _mm256_and_ps(hit, t),
+            _mm256_andnot_ps(hit, _mm256_set1_ps(f32::INFINITY)),
+        );
+        let mut out = [0.0; LANES];
+        // SAFETY: writes the array's eight floats.
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), t) };
+        out
+    }
 }
 
 /// The same tests one lane at a time, for targets without x86-64's SIMD: obvhs' own node test per ray.
 #[cfg(not(target_arch = "x86_64"))]
 mod lanes {
-    use super::{surface_hit, ObRay, Triangle, LANES};
+    use super::{surface_hit, LaneTests, ObRay, Triangle, LANES};
     use obvhs::cwbvh::node::CwBvhNode;
 
-    #[inline(always)]
-    pub(super) fn node_hits(
-        node: &CwBvhNode,
-        rays: &[ObRay; LANES],
-        entering: u32,
-        oct_inv4: u32,
-        _negative: [bool; 3],
-    ) -> [u32; LANES] {
-        std::array::from_fn(|l| {
-            if entering & (1 << l) != 0 {
-                node.intersect_ray(&rays[l], oct_inv4)
-            } else {
-                0
-            }
-        })
-    }
+    /// One lane at a time: obvhs' own node test per ray.
+    pub(super) struct Scalar;
 
-    #[inline(always)]
-    pub(super) fn triangle_hits(
-        triangle: &Triangle,
-        rays: &[ObRay; LANES],
-        _testing: u32,
-    ) -> [f32; LANES] {
-        std::array::from_fn(|l| surface_hit(triangle, &rays[l]))
+    /// The tests every CPU of the target has.
+    pub(super) type Baseline = Scalar;
+
+    impl LaneTests for Scalar {
+        #[inline(always)]
+        fn node_hits(
+            node: &CwBvhNode,
+            rays: &[ObRay; LANES],
+            entering: u32,
+            oct_inv4: u32,
+            _negative: [bool; 3],
+        ) -> [u32; LANES] {
+            std::array::from_fn(|l| {
+                if entering & (1 << l) != 0 {
+                    node.intersect_ray(&rays[l], oct_inv4)
+                } else {
+                    0
+                }
+            })
+        }
+
+        #[inline(always)]
+        fn triangle_hits(
+            triangle: &Triangle,
+            rays: &[ObRay; LANES],
+            _testing: u32,
+        ) -> [f32; LANES] {
+            std::array::from_fn(|l| surface_hit(triangle, &rays[l]))
+        }
     }
 }
 
@@ -429,8 +704,8 @@ mod lanes {
 mod tests {
     use super::*;
     use glam::Vec3A;
-    /// The SIMD triangle test against the single-ray one on random triangles and rays, misses, hits behind
-    /// the origin and near-parallel rays among them.
+    /// The SIMD triangle tests (SSE2, and AVX2 where the CPU has it) against the single-ray one on random
+    /// triangles and rays, misses, hits behind the origin and near-parallel rays among them.
     #[test]
     fn lanes_triangle_test_matches_the_single_ray_one_bit_for_bit() {
         use rand::{Rng, SeedableRng};
@@ -465,14 +740,23 @@ mod tests {
                 )
             });
             let testing = (k % 255 + 1) as u32;
-            let lanes = lanes::triangle_hits(&tri, &rays, testing);
+            let baseline = <lanes::Baseline as LaneTests>::triangle_hits(&tri, &rays, testing);
+            #[cfg(target_arch = "x86_64")]
+            // `Avx2` only where the CPU has AVX2, as its doc asks.
+            let avx2 = std::arch::is_x86_feature_detected!("avx2")
+                .then(|| <lanes::Avx2 as LaneTests>::triangle_hits(&tri, &rays, testing));
+            #[cfg(not(target_arch = "x86_64"))]
+            let avx2: Option<[f32; LANES]> = None;
             for (l, ray) in rays.iter().enumerate() {
                 if testing & (1 << l) == 0 {
                     continue;
                 }
                 let one = surface_hit(&tri, ray);
                 hits += usize::from(one.is_finite());
-                assert_eq!(one.to_bits(), lanes[l].to_bits(), "{tri:?} {ray:?}");
+                assert_eq!(one.to_bits(), baseline[l].to_bits(), "{tri:?} {ray:?}");
+                if let Some(avx2) = avx2 {
+                    assert_eq!(one.to_bits(), avx2[l].to_bits(), "AVX2: {tri:?} {ray:?}");
+                }
             }
         }
         assert!(hits > 10_000, "{hits} hits");
