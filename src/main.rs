@@ -145,6 +145,9 @@ enum Command {
         /// Seed of the initial weights, the example order and dropout.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Adam's learning rate (the paper: Keras's default, 0.001).
+        #[arg(long, default_value_t = 1e-3)]
+        learning_rate: f64,
         /// Worker threads (default: every core this process may use).
         #[arg(long)]
         threads: Option<usize>,
@@ -696,12 +699,16 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             patience,
             batch_size,
             seed,
+            learning_rate,
             threads,
             quiet,
         } => {
             let target = learn::parse_estimator(&estimator)?;
             if batch_size < 2 {
                 anyhow::bail!("--batch-size {batch_size}: batch normalisation needs at least 2");
+            }
+            if !(learning_rate.is_finite() && learning_rate > 0.0) {
+                anyhow::bail!("--learning-rate {learning_rate}: give a positive rate, e.g. 0.001");
             }
             if let Some(n) = threads {
                 if n == 0 {
@@ -724,7 +731,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
                     patience,
                     batch_size,
                     seed,
-                    ..Default::default()
+                    learning_rate,
                 },
                 quiet,
             })?;

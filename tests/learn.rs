@@ -224,6 +224,22 @@ fn train_and_eval_refuse_bad_requests_with_the_fix() {
         e.contains("manifest.json") && e.contains("dataset verify"),
         "{e}"
     );
+    for rate in ["0", "-0.001", "NaN"] {
+        let e = failed(
+            &bodyscan()
+                .args(["train", "--estimator", "seed001_gender"])
+                .arg(format!("--learning-rate={rate}"))
+                .arg(tmp.path())
+                .arg("-o")
+                .arg(&model)
+                .output()
+                .unwrap(),
+        );
+        assert!(
+            e.contains("--learning-rate") && e.contains("0.001"),
+            "{rate}: {e}"
+        );
+    }
     let e = failed(
         &bodyscan()
             .arg("eval")

@@ -15,7 +15,8 @@
 //!
 //! **Training** is the paper's: Adam (Keras's defaults: learning rate 10⁻³, β = 0.9 / 0.999, ε = 10⁻⁷),
 //! batches of 512, at most 200 epochs, early stopping when the validation loss has not improved for 10
-//! epochs, here keeping the best epoch's weights. Weights start as Keras's (Glorot uniform, zero biases).
+//! epochs, here keeping the best epoch's weights. The paper names no learning rate, so it is an option
+//! ([`TrainingOptions::learning_rate`]): a run cut to a few epochs learns faster with a larger one. Weights start as Keras's (Glorot uniform, zero biases).
 //! Everything random (initial weights, the order of the examples, dropout) comes from one seed through
 //! ChaCha8, so a training run is reproducible: the same examples, options and seed give the same model
 //! file, byte for byte, at any thread count.
