@@ -7,6 +7,11 @@
 //! eight child boxes are tested (in SIMD lanes, as obvhs does) against each ray that entered it, one stack
 //! serves all, and a leaf's triangle is tested against four rays at a time (one ray per SIMD lane).
 //!
+//! **Instruction sets.** The tests are SSE2 (every x86-64 CPU: four children or four rays an instruction),
+//! or AVX2 where the CPU has it, checked at run time (eight of each): the AVX2 code is the SSE2 code line
+//! for line at twice the width, so that a reader can check that both do the same operations in the same
+//! order, and `bvh.rs`'s packet test runs both against single rays.
+//!
 //! **Each ray's result is bit for bit that of its own single-ray traversal** (obvhs' `ray_traverse` with
 //! [`crate::bvh`]'s triangle test):
 //! - the packet walks the tree in obvhs' order (depth first, children by the octant of the direction, which
