@@ -483,6 +483,16 @@ fn resolve(
     Ok((loaded, setup))
 }
 
+/// `--set KEY.PATH=VALUE` arguments, in order; the first malformed one is the error.
+fn parse_overrides(
+    texts: impl IntoIterator<Item = String>,
+) -> anyhow::Result<Vec<scenario::Override>> {
+    texts
+        .into_iter()
+        .map(|s| scenario::Override::parse(&s).map_err(anyhow::Error::msg))
+        .collect()
+}
+
 fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
     match command {
         Command::Run {
@@ -500,13 +510,11 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             // A path that cannot be written is an error now, not after the set-up.
             bodyscan_export::resolve_output(&output)?;
             // `--profile` is `--set output.profile=…` given last, so it wins over the file and `--set`.
-            let overrides = set
-                .iter()
-                .cloned()
-                .chain(profile.map(|p| format!("output.profile={p}")))
-                .map(|s| scenario::Override::parse(&s))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(anyhow::Error::msg)?;
+            let overrides = parse_overrides(
+                set.iter()
+                    .cloned()
+                    .chain(profile.map(|p| format!("output.profile={p}"))),
+            )?;
             let dump_world = match dump_world.as_slice() {
                 [] => None,
                 [t, path] => {
@@ -632,11 +640,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             cache_dir,
         } => {
             let stop = signals::Stop::install()?;
-            let set = set
-                .iter()
-                .map(|s| scenario::Override::parse(s))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(anyhow::Error::msg)?;
+            let set = parse_overrides(set)?;
             let shard = shard
                 .as_deref()
                 .map(generate::ShardSelection::parse)

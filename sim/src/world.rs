@@ -660,22 +660,15 @@ impl CastScene<'_> {
         // Each ray meets the people in the scene's order, as in `cast_people`: a person's packets take
         // each ray limited to its closest hit so far.
         let (mut limited, mut index) = (Vec::new(), Vec::new());
-        // Once per ray, not once per ray and person: three divisions each.
-        let inv_directions: Vec<Vec3> = rays.iter().map(|r| r.direction.recip()).collect();
         for (person, bounds) in &self.people {
             limited.clear();
             index.clear();
-            for (i, ((ray, best), inv_direction)) in rays
-                .iter()
-                .zip(hits.iter())
-                .zip(&inv_directions)
-                .enumerate()
-            {
+            for (i, (ray, best)) in rays.iter().zip(hits.iter()).enumerate() {
                 let limit = Ray {
                     t_max: best.as_ref().map_or(ray.t_max, |b| b.t),
                     ..*ray
                 };
-                if bounds.ray_entry(&limit, *inv_direction).is_some() {
+                if bounds.ray_entry(&limit, ray.direction.recip()).is_some() {
                     limited.push(limit);
                     index.push(i);
                 }
