@@ -14,7 +14,7 @@
 //!    centre, and the column's rays span a known azimuth range ([`Wedge`]).
 //! 2. *pose*: everyone some column of a window can reach, once per window; people outside every column of a
 //!    window are never posed.
-//! 3. *cast*: every column's rays ([`ray_of`]) against the static world and the people it can reach, and
+//! 3. *cast*: every column's rays ([`Beams`]) against the static world and the people it can reach, and
 //!    each hit through the range model ([`measure`]).
 //! 4. *assemble*: the ring-major organised cloud and its counts.
 //!
@@ -310,17 +310,50 @@ impl ColumnCounts {
     }
 }
 
-/// The beam of `laser` fired in `column` of the sweep starting at `t_start` (ns), world frame: from the
-/// head angle at the laser's own firing instant, with the sensor pose at the column's start; cast up to
-/// the profile's maximum range (m).
-fn ray_of(lidar: &RotatingLidar, t_start: SimTime, column: &ColumnPlan, laser: &Laser) -> Ray {
-    let t_fire = column.t_nanos + laser.firing_offset_nanos;
-    let (origin, direction) = lidar.beam(laser, lidar.head_angle_in_sweep(t_fire - t_start));
-    Ray::new(
-        column.world_from_sensor.transform_point3(origin),
-        column.world_from_sensor.transform_vector3(direction),
-        lidar.profile().max_range_m,
-    )
+/// Every laser's beam in every column in view, sensor frame. A column's lasers fire at the same offsets from
+/// their sweep's start in every sweep, so the beams (each from the head angle at its laser's own firing
+/// instant) are the same sweep after sweep: computed once per caster instead of a sine and cosine per ray.
+struct Beams {
+    rings: usize,
+    max_range_m: f32,
+    /// `(origin, unit direction)`, column-major (columns in view, in order), lasers in firing order.
+    beams: Vec<(Vec3, Vec3)>,
+}
+
+impl Beams {
+    fn new(lidar: &RotatingLidar) -> Beams {
+        let lasers = lidar.lasers();
+        let beams = lidar
+            .columns_in_view()
+            .par_iter()
+            .flat_map_iter(|&c| {
+                let column_offset = lidar.column_offset(c);
+                lasers.iter().map(move |l| {
+                    lidar.beam(
+                        l,
+                        lidar.head_angle_in_sweep(column_offset + l.firing_offset_nanos),
+                    )
+                })
+            })
+            .collect();
+        Beams {
+            rings: lasers.len(),
+            max_range_m: lidar.profile().max_range_m,
+            beams,
+        }
+    }
+
+    /// The beam of laser `laser` (index in firing order) in `column`, the column at `position` in the view,
+    /// world frame: with the sensor pose at the column's start; cast up to the profile's maximum range (m).
+    #[inline]
+    fn ray(&self, position: usize, column: &ColumnPlan, laser: usize) -> Ray {
+        let (origin, direction) = self.beams[position * self.rings + laser];
+        Ray::new(
+            column.world_from_sensor.transform_point3(origin),
+            column.world_from_sensor.transform_vector3(direction),
+            self.max_range_m,
+        )
+    }
 }
 
 /// What the LiDAR reports for `hit` on `ray` (fired in `column`), with `draw`'s noise: the range model's
@@ -380,6 +413,8 @@ pub struct LidarCaster<'w> {
     world: &'w World,
     settings: ScanSettings,
     range: RangeMeasurement,
+    /// Every beam of a revolution, sensor frame.
+    beams: Beams,
     /// A static sensor's rays and their hits on the static world, from its first sweep on.
     static_rays: Option<StaticRays>,
     /// People's poses, kept while their state stays the same.
@@ -401,6 +436,7 @@ impl<'w> LidarCaster<'w> {
             track,
             world,
             range: RangeMeasurement::new(lidar.profile(), lidar.noise()),
+            beams: Beams::new(lidar),
             poses: PoseWindows::new(world.people.len(), settings.keep_work),
             settings,
             static_rays: None,
@@ -607,17 +643,14 @@ impl<'w> LidarCaster<'w> {
     /// standing still) for all later sweeps, and without noise also each ray's whole background outcome.
     /// Returns the poses built for it.
     fn record_static_rays(&mut self, plan: &SweepPlan) -> u64 {
-        let (lidar, world, range) = (self.lidar, self.world, &self.range);
+        let (lidar, world, range, beams) = (self.lidar, self.world, &self.range, &self.beams);
         let lasers = lidar.lasers();
         let rings = lidar.rings();
         let rays: Vec<Ray> = plan
             .columns
             .par_iter()
-            .flat_map_iter(|column| {
-                lasers
-                    .iter()
-                    .map(move |l| ray_of(lidar, plan.t_start, column, l))
-            })
+            .enumerate()
+            .flat_map_iter(|(c, column)| (0..rings).map(move |l| beams.ray(c, column, l)))
             .collect();
         // Standing people never change pose: posed once, they are as static as the walls.
         let still: Vec<PosedPerson> = world
@@ -670,6 +703,7 @@ impl<'w> LidarCaster<'w> {
             world: self.world,
             settings: &self.settings,
             range: &self.range,
+            beams: &self.beams,
             plan,
             poses,
             static_rays: self.static_rays.as_ref().filter(|_| plan.keep_static),
@@ -679,7 +713,12 @@ impl<'w> LidarCaster<'w> {
             .par_chunks_mut(rings)
             .zip(plan.columns.par_iter().zip(&poses.column_slots))
             .enumerate()
-            .map(|(c, (out, (column, slots)))| caster.cast_column(c, column, slots, out))
+            .map_init(
+                ColumnScratch::default,
+                |scratch, (c, (out, (column, slots)))| {
+                    caster.cast_column(c, column, slots, out, scratch)
+                },
+            )
             .reduce(ColumnCounts::default, ColumnCounts::merge);
         (counts, background_poses)
     }
@@ -717,7 +756,8 @@ impl<'w> LidarCaster<'w> {
                 .flat_map(|&i| {
                     plan.columns
                         .iter()
-                        .map(move |column| ray_of(lidar, plan.t_start, column, &lasers[i]))
+                        .enumerate()
+                        .map(move |(c, column)| self.beams.ray(c, column, i))
                 })
                 .collect()
         } else {
@@ -754,12 +794,21 @@ impl<'w> LidarCaster<'w> {
     }
 }
 
+/// A column's rays and hits by ring, reused from column to column by each casting task.
+#[derive(Default)]
+struct ColumnScratch {
+    rays: Vec<Ray>,
+    backgrounds: Vec<Option<Hit>>,
+    hits: Vec<Option<Hit>>,
+}
+
 /// What casting a column reads: the sensor, the sweep's plan and poses, and a static sensor's kept rays.
 struct ColumnCaster<'a> {
     lidar: &'a RotatingLidar,
     world: &'a World,
     settings: &'a ScanSettings,
     range: &'a RangeMeasurement,
+    beams: &'a Beams,
     plan: &'a SweepPlan,
     poses: &'a SweepPoses,
     static_rays: Option<&'a StaticRays>,
@@ -774,6 +823,7 @@ impl ColumnCaster<'_> {
         column: &ColumnPlan,
         slots: &[usize],
         out: &mut [RayOutcome],
+        scratch: &mut ColumnScratch,
     ) -> ColumnCounts {
         let (lidar, plan, poses, range) = (self.lidar, self.plan, self.poses, self.range);
         let lasers = lidar.lasers();
@@ -816,8 +866,13 @@ impl ColumnCaster<'_> {
         }
         // The column's rays and background hits by ring, that is in elevation order, so that neighbouring
         // rays make the casts' packets; firing order is kept for everything that follows.
-        let mut rays = vec![Ray::new(Vec3::ZERO, Vec3::X, 0.0); rings];
-        let mut backgrounds = vec![None; rings];
+        let ColumnScratch {
+            rays,
+            backgrounds,
+            hits,
+        } = scratch;
+        rays.resize(rings, Ray::new(Vec3::ZERO, Vec3::X, 0.0));
+        backgrounds.resize(rings, None);
         match self.static_rays {
             Some(s) => {
                 for (laser, (ray, back)) in lasers
@@ -829,14 +884,14 @@ impl ColumnCaster<'_> {
                 }
             }
             None => {
-                for laser in lasers {
-                    rays[laser.ring as usize] = ray_of(lidar, plan.t_start, column, laser);
+                for (i, laser) in lasers.iter().enumerate() {
+                    rays[laser.ring as usize] = self.beams.ray(c, column, i);
                 }
-                scene.cast_background_each(&rays, &mut backgrounds);
+                scene.cast_background_each(rays, backgrounds);
             }
         }
-        let mut hits = backgrounds.clone();
-        scene.cast_people_each(&rays, &mut hits);
+        hits.clone_from(backgrounds);
+        scene.cast_people_each(rays, hits);
         if known.is_some() {
             for (laser, out) in lasers.iter().zip(out.iter_mut()) {
                 let ring = laser.ring as usize;

@@ -653,6 +653,19 @@ impl CastScene<'_> {
     /// [`CastScene::cast_background_each`]: `hits[i]` holds ray `i`'s background hit on entry and its
     /// closest hit on return.
     pub fn cast_people_each(&self, rays: &[Ray], hits: &mut [Option<Hit>]) {
+        self.cast_people_each_within(rays, hits, |_| 0..rays.len());
+    }
+
+    /// [`CastScene::cast_people_each`] for callers that know which rays can reach a box: only
+    /// `rays[reach(bounds)]` are tested against the person whose world-frame box is `bounds`. The range
+    /// must hold every ray that can meet the box (it may hold more); the hits are then the same, bit for
+    /// bit.
+    pub fn cast_people_each_within(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Option<Hit>],
+        reach: impl Fn(&Aabb) -> std::ops::Range<usize>,
+    ) {
         assert_eq!(rays.len(), hits.len(), "one hit per ray");
         if self.people.is_empty() {
             return;
@@ -663,7 +676,14 @@ impl CastScene<'_> {
         for (person, bounds) in &self.people {
             limited.clear();
             index.clear();
-            for (i, (ray, best)) in rays.iter().zip(hits.iter()).enumerate() {
+            let within = reach(bounds);
+            let first = within.start;
+            for (i, (ray, best)) in rays[within.clone()]
+                .iter()
+                .zip(hits[within].iter())
+                .enumerate()
+            {
+                let i = first + i;
                 let limit = Ray {
                     t_max: best.as_ref().map_or(ray.t_max, |b| b.t),
                     ..*ray

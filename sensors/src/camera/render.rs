@@ -19,7 +19,7 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 use bodyscan_human::BodyPart;
-use bodyscan_sim::geometry::Ray;
+use bodyscan_sim::geometry::{Aabb, Ray};
 use bodyscan_sim::rng::{stream, StreamKey};
 use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, Hit, PersonId, PersonState, PosedPerson, World};
@@ -95,6 +95,10 @@ pub struct PinholeCamera {
     sample_rays: Vec<Vec3>,
     /// Smallest and largest y/z slope of each row's rays.
     row_slopes: Vec<(f32, f32)>,
+    /// The x/z slope of each pixel's centre ray where its row's are in order (every finite one in front
+    /// of the camera, not decreasing from left to right): there, the rays that can meet a box are one run
+    /// of the row. `None` for a row that is not.
+    centre_xz: Vec<Option<Vec<f32>>>,
 }
 
 impl PinholeCamera {
@@ -158,8 +162,18 @@ impl PinholeCamera {
                 (lo - 1e-4, hi + 1e-4)
             })
             .collect();
+        let centre_xz = centre_rays
+            .chunks(w)
+            .map(|rays| {
+                let finite = rays.iter().filter(|d| d.is_finite());
+                let xz: Vec<f32> = finite.clone().map(|d| d.x / d.z).collect();
+                (finite.clone().all(|d| d.z > 0.0) && xz.windows(2).all(|p| p[0] <= p[1]))
+                    .then_some(xz)
+            })
+            .collect();
         Ok(PinholeCamera {
             depth: DepthModel::of(&profile, &intrinsics),
+            centre_xz,
             profile,
             intrinsics,
             settings,
@@ -440,6 +454,28 @@ fn sphere_meets_slab(c: Vec3, r: f32, (lo, hi): (f32, f32)) -> bool {
         && (c.y - hi * c.z) <= r * (1.0 + hi * hi).sqrt()
 }
 
+/// The x/z slopes, widened by a margin for rounding, of every optical-frame point of the world-frame box
+/// `bounds`; `None` unless the box lies wholly in front of the camera. A ray from the optical centre can only
+/// meet the box if its direction's x/z slope is within: x/z over a convex body in front of the camera is
+/// extreme at a vertex.
+fn xz_span(optical_from_world: &Affine3A, bounds: &Aabb) -> Option<(f32, f32)> {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for corner in 0..8 {
+        let pick = |bit: u32, min: f32, max: f32| if corner & bit == 0 { min } else { max };
+        let p = optical_from_world.transform_point3(Vec3::new(
+            pick(1, bounds.min.x, bounds.max.x),
+            pick(2, bounds.min.y, bounds.max.y),
+            pick(4, bounds.min.z, bounds.max.z),
+        ));
+        if p.z <= 1e-3 {
+            return None;
+        }
+        lo = lo.min(p.x / p.z);
+        hi = hi.max(p.x / p.z);
+    }
+    Some((lo - 1e-3 * (1.0 + lo.abs()), hi + 1e-3 * (1.0 + hi.abs())))
+}
+
 impl<'w> CameraRenderer<'w> {
     /// A renderer for `camera` on `track` in `world`.
     pub fn new(
@@ -634,7 +670,15 @@ impl<'w> CameraRenderer<'w> {
                         }
                         None => scene.cast_background_each(&rays, &mut hits),
                     }
-                    scene.cast_people_each(&rays, &mut hits);
+                    let xz = camera.centre_xz[row].as_deref();
+                    scene.cast_people_each_within(&rays, &mut hits, |bounds| {
+                        match (xz, xz_span(&optical_from_world, bounds)) {
+                            (Some(xz), Some((lo, hi))) => {
+                                xz.partition_point(|&s| s < lo)..xz.partition_point(|&s| s <= hi)
+                            }
+                            _ => 0..rays.len(),
+                        }
+                    });
                     for ((hit, ray), &col) in hits.iter().zip(&rays).zip(&cols) {
                         centres[col] = hit.map(|hit| (hit, ray.at(hit.t)));
                     }
@@ -743,5 +787,88 @@ impl RowOut {
             part: vec![0; w],
             normals: normals.then(|| vec![f32::NAN; 3 * w]),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Culling a row's rays by a box's x/z span keeps every ray that meets the box, and is not vacuous.
+    #[test]
+    fn every_ray_that_meets_a_box_is_within_its_xz_span() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+        let world_from_optical = Affine3A::from_rotation_translation(
+            Quat::from_rotation_z(0.4) * body_from_optical() * Quat::from_rotation_x(0.1),
+            Vec3::new(0.5, -1.0, 1.3),
+        );
+        let optical_from_world = world_from_optical.inverse();
+        let (mut met, mut outside) = (0, 0);
+        for _ in 0..200 {
+            // A box 1-8 m in front, person-sized, somewhere in a 90-degree field.
+            let centre = world_from_optical.transform_point3(Vec3::new(
+                rng.random_range(-4.0..4.0),
+                rng.random_range(-2.0..2.0),
+                rng.random_range(1.0..8.0),
+            ));
+            let half = Vec3::new(
+                rng.random_range(0.1..0.5),
+                rng.random_range(0.1..0.5),
+                rng.random_range(0.2..1.0),
+            );
+            let bounds = Aabb {
+                min: centre - half,
+                max: centre + half,
+            };
+            let Some((lo, hi)) = xz_span(&optical_from_world, &bounds) else {
+                continue;
+            };
+            for _ in 0..500 {
+                let d = Vec3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    1.0,
+                )
+                .normalize();
+                let direction = world_from_optical.transform_vector3(d);
+                let ray = Ray::new(world_from_optical.translation.into(), direction, 100.0);
+                let slope = d.x / d.z;
+                if bounds.ray_entry(&ray, direction.recip()).is_some() {
+                    met += 1;
+                    assert!(
+                        (lo..=hi).contains(&slope),
+                        "slope {slope} outside [{lo}, {hi}]"
+                    );
+                } else if !(lo..=hi).contains(&slope) {
+                    outside += 1;
+                }
+            }
+        }
+        assert!(met > 1000, "only {met} rays met a box");
+        assert!(outside > 50_000, "the span culled only {outside} rays");
+    }
+
+    /// Every shipped lens keeps each row's rays in x/z order, so its rows are culled by span.
+    #[test]
+    fn every_row_of_every_shipped_camera_is_in_xz_order() {
+        use crate::profile::BuiltInProfile;
+        for name in CameraProfile::built_in_names() {
+            let profile = CameraProfile::built_in(name).unwrap();
+            let rate = profile.rates_hz[0];
+            let camera = PinholeCamera::new(profile, CameraSettings::new(rate)).unwrap();
+            let rows = camera.centre_xz.iter().filter(|r| r.is_some()).count();
+            assert_eq!(rows, camera.intrinsics.height_px as usize, "{name}");
+        }
+    }
+
+    /// A box reaching behind the camera has no span: every ray is tested.
+    #[test]
+    fn a_box_reaching_behind_the_camera_has_no_xz_span() {
+        let bounds = Aabb {
+            min: Vec3::new(-1.0, -1.0, -1.0),
+            max: Vec3::new(1.0, 1.0, 1.0),
+        };
+        assert_eq!(xz_span(&Affine3A::IDENTITY, &bounds), None);
     }
 }
