@@ -25,10 +25,10 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use glam::{Affine3A, Vec3};
+use glam::{Affine3A, DVec2, Vec3};
 use rayon::prelude::*;
 
-use bodyscan_sim::geometry::{wrap_angle, Ray};
+use bodyscan_sim::geometry::Ray;
 use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, Hit, Motion, PersonState, PosedPerson, World};
 
@@ -152,36 +152,68 @@ pub struct Sweep {
     pub timings: SweepTimings,
 }
 
-/// Where a person's reach circle lies from the sensor: azimuth and angular half-width (sensor frame), or
-/// `near` when the sensor is inside it (every azimuth can reach).
+/// The head directions from which a column's rays can reach a person's circle on the floor plan: those
+/// within `asin(radius / distance) + spread` of the direction to its centre, every one when the sensor is
+/// inside it. Kept as that direction and the half-width's cosine (f64, so that rounding stays far inside the
+/// spread's margin) so that a column tests a person with a dot product, not an arctangent and an arcsine.
 #[derive(Clone, Copy)]
 struct Wedge {
-    azimuth: f32,
-    half_width: f32,
-    near: bool,
+    /// Unit direction to the circle's centre, sensor frame (x, y).
+    towards: DVec2,
+    /// A head direction `h` is within when `h · towards ≥ cos_half_width`.
+    cos_half_width: f64,
+}
+
+/// The azimuth a column's rays span around its head angle (rad), with its cosine and sine.
+#[derive(Clone, Copy)]
+struct Spread {
+    rad: f32,
+    cos: f64,
+    sin: f64,
+}
+
+impl Spread {
+    fn new(rad: f32) -> Spread {
+        let (sin, cos) = f64::from(rad).sin_cos();
+        Spread { rad, cos, sin }
+    }
+}
+
+/// The unit direction of head angle `head` (rad), sensor frame (x, y).
+fn heading(head: f32) -> DVec2 {
+    let (sin, cos) = f64::from(head).sin_cos();
+    DVec2::new(cos, sin)
 }
 
 impl Wedge {
     /// The wedge of the circle of `radius` (m) around `centre` (world frame) seen from a sensor at
     /// `sensor_from_world`, widened by `spread` (rad) for the azimuths a column's rays span.
-    fn new(sensor_from_world: &Affine3A, centre: Vec3, radius: f32, spread: f32) -> Wedge {
-        let p = sensor_from_world.transform_point3(centre);
-        let d = p.truncate().length();
+    fn new(sensor_from_world: &Affine3A, centre: Vec3, radius: f32, spread: Spread) -> Wedge {
+        let p = sensor_from_world
+            .transform_point3(centre)
+            .truncate()
+            .as_dvec2();
+        let (d, radius) = (p.length(), f64::from(radius));
+        // Past a quarter turn of spread the half-width could pass π, where its cosine stops falling.
+        if d <= radius || spread.rad >= std::f32::consts::FRAC_PI_2 {
+            return Wedge {
+                towards: DVec2::X,
+                cos_half_width: f64::NEG_INFINITY,
+            };
+        }
+        let sin = radius / d;
+        let cos = (1.0 - sin * sin).sqrt();
         Wedge {
-            azimuth: p.y.atan2(p.x),
-            half_width: if d > radius {
-                (radius / d).asin() + spread
-            } else {
-                0.0
-            },
-            near: d <= radius,
+            towards: p / d,
+            // cos(asin(radius / d) + spread)
+            cos_half_width: cos * spread.cos - sin * spread.sin,
         }
     }
 
-    /// Whether a column whose head angle (sensor frame, rad) is `head` can reach the circle.
+    /// Whether a column whose head direction is `heading` (unit, sensor frame x, y) can reach the circle.
     #[inline]
-    fn contains(&self, head: f32) -> bool {
-        self.near || wrap_angle(self.azimuth - head).abs() <= self.half_width
+    fn contains(&self, heading: DVec2) -> bool {
+        self.towards.dot(heading) >= self.cos_half_width
     }
 }
 
@@ -209,7 +241,7 @@ struct SweepPlan {
     states: Vec<Vec<PersonState>>,
     /// Azimuth the rays of one column span around the head angle at its start, rad: the lasers' azimuth
     /// offsets, the head's turn during the firing sequence, and a margin for rounding.
-    spread: f32,
+    spread: Spread,
     /// Offset of the beam origins from the spin axis, m (inflates every reach circle).
     beam_radius: f32,
     /// A static sensor's `(world_from_sensor, sensor_from_world)`.
@@ -499,7 +531,7 @@ impl<'w> LidarCaster<'w> {
             .collect();
         let spin_during_firing =
             (std::f64::consts::TAU * lidar.rate_hz() * max_fire.as_secs_f64()) as f32;
-        let spread = lidar.max_abs_azimuth_offset_rad() + spin_during_firing + 1e-4;
+        let spread = Spread::new(lidar.max_abs_azimuth_offset_rad() + spin_during_firing + 1e-4);
         // A static sensor sees each reach sphere under one wedge per window.
         let static_pose = track.is_static().then(|| {
             let pose = track.world_from_sensor(t_start);
@@ -530,7 +562,7 @@ impl<'w> LidarCaster<'w> {
             .map(|&c| {
                 let t = lidar.column_start(sweep, c);
                 let window = windows.window_of(t);
-                let head = lidar.head_angle_in_sweep(t - t_start);
+                let head = heading(lidar.head_angle_in_sweep(t - t_start));
                 let (world_from_sensor, sensor_from_world, reachable) =
                     match (&static_wedges, static_pose) {
                         (Some(wedges), Some((pose, inverse))) => (
@@ -829,7 +861,7 @@ impl ColumnCaster<'_> {
         let lasers = lidar.lasers();
         let rings = lasers.len();
         let pose_t = plan.windows.pose_time(column.window);
-        let head = plan.head(lidar, column);
+        let head = heading(plan.head(lidar, column));
         let scene = CastScene::new(
             &self.world.statics,
             slots
@@ -947,4 +979,62 @@ pub fn scan_sweep(
     settings: &ScanSettings,
 ) -> Sweep {
     LidarCaster::new(lidar, track, world, settings.clone()).sweep(sweep)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bodyscan_sim::geometry::wrap_angle;
+    use rand::{Rng, SeedableRng};
+
+    /// A wedge holds exactly the head angles within `asin(radius / distance) + spread` of the direction to
+    /// the circle (away from the boundary, where rounding may go either way inside the spread's margin),
+    /// and every head angle when the sensor is inside the circle.
+    #[test]
+    fn a_wedge_holds_the_head_angles_within_its_half_width() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(14);
+        let sensor_from_world = Affine3A::from_rotation_translation(
+            glam::Quat::from_rotation_z(0.7),
+            Vec3::new(1.0, -2.0, -1.3),
+        );
+        let (mut inside, mut outside) = (0, 0);
+        for _ in 0..2_000 {
+            let centre = Vec3::new(
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+                rng.random_range(0.0..2.0),
+            );
+            let radius = rng.random_range(0.2..1.5);
+            let spread = rng.random_range(1e-4..0.1);
+            let wedge = Wedge::new(&sensor_from_world, centre, radius, Spread::new(spread));
+            let p = sensor_from_world.transform_point3(centre);
+            let d = p.truncate().length();
+            for _ in 0..50 {
+                let head: f32 = rng.random_range(-4.0..4.0);
+                if d <= radius {
+                    assert!(wedge.contains(heading(head)));
+                    continue;
+                }
+                let off = wrap_angle(p.y.atan2(p.x) - head).abs();
+                let half_width = (radius / d).asin() + spread;
+                if (off - half_width).abs() < 1e-5 {
+                    continue;
+                }
+                assert_eq!(
+                    wedge.contains(heading(head)),
+                    off < half_width,
+                    "head {head} rad, {off} rad off a circle of half-width {half_width} rad"
+                );
+                if off < half_width {
+                    inside += 1;
+                } else {
+                    outside += 1;
+                }
+            }
+        }
+        assert!(
+            inside > 2_000 && outside > 50_000,
+            "{inside} in, {outside} out"
+        );
+    }
 }
