@@ -164,30 +164,9 @@ struct Wedge {
     cos_half_width: f64,
 }
 
-/// The azimuth a column's rays span around its head angle (rad), with its cosine and sine.
-#[derive(Clone, Copy)]
-struct Spread {
-    rad: f32,
-    cos: f64,
-    sin: f64,
-}
-
-impl Spread {
-    fn new(rad: f32) -> Spread {
-        let (sin, cos) = f64::from(rad).sin_cos();
-        Spread { rad, cos, sin }
-    }
-}
-
-/// The unit direction of head angle `head` (rad), sensor frame (x, y).
-fn heading(head: f32) -> DVec2 {
-    let (sin, cos) = f64::from(head).sin_cos();
-    DVec2::new(cos, sin)
-}
-
 impl Wedge {
     /// The wedge of the circle of `radius` (m) around `centre` (world frame) seen from a sensor at
-    /// `sensor_from_world`, widened by `spread` (rad) for the azimuths a column's rays span.
+    /// `sensor_from_world`, widened by `spread` for the azimuths a column's rays span.
     fn new(sensor_from_world: &Affine3A, centre: Vec3, radius: f32, spread: Spread) -> Wedge {
         let p = sensor_from_world
             .transform_point3(centre)
@@ -215,6 +194,27 @@ impl Wedge {
     fn contains(&self, heading: DVec2) -> bool {
         self.towards.dot(heading) >= self.cos_half_width
     }
+}
+
+/// The azimuth a column's rays span around its head angle (rad), with its cosine and sine.
+#[derive(Clone, Copy)]
+struct Spread {
+    rad: f32,
+    cos: f64,
+    sin: f64,
+}
+
+impl Spread {
+    fn new(rad: f32) -> Spread {
+        let (sin, cos) = f64::from(rad).sin_cos();
+        Spread { rad, cos, sin }
+    }
+}
+
+/// The unit direction of head angle `head` (rad), sensor frame (x, y).
+fn heading(head: f32) -> DVec2 {
+    let (sin, cos) = f64::from(head).sin_cos();
+    DVec2::new(cos, sin)
 }
 
 /// What one column needs: its time, the sensor pose, and the people its rays can reach.
