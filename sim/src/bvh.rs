@@ -24,7 +24,7 @@ use obvhs::{
 
 use crate::fan::FanCaster;
 use crate::geometry::{Aabb, Ray};
-use crate::packet::{self, Packet, LANES};
+use crate::packet::{self, Packet, Primitives, LANES};
 
 /// How much effort to put into building: better trees trace faster but build slower.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -129,7 +129,7 @@ impl MeshBvh {
         cast_packets(
             &self.bvh,
             rays,
-            |i| self.triangles[i],
+            &SoupTriangles(&self.triangles),
             |key, slot, t| {
                 let id = slot as usize;
                 found(
@@ -152,12 +152,12 @@ impl MeshBvh {
 fn cast_packets(
     bvh: &CwBvh,
     rays: &[Ray],
-    triangle: impl Fn(usize) -> Triangle,
+    primitives: &impl Primitives,
     mut found: impl FnMut(usize, u32, f32),
 ) {
     let mut packet = Packet::new();
     let mut flush = |packet: &mut Packet, first: usize| {
-        packet::traverse(bvh, packet, &triangle);
+        packet::traverse(bvh, packet, primitives);
         for lane in 0..LANES {
             if packet.lanes & (1 << lane) != 0 && packet.hits[lane] != u32::MAX {
                 found(first + lane, packet.hits[lane], packet.rays[lane].tmax);
@@ -180,6 +180,58 @@ fn cast_packets(
     if packet.lanes != 0 {
         flush(&mut packet, first);
     }
+}
+
+/// A static mesh's triangles, stored whole in BVH order.
+struct SoupTriangles<'a>(&'a [Triangle]);
+
+impl Primitives for SoupTriangles<'_> {
+    #[inline(always)]
+    fn triangle(&self, slot: usize) -> Triangle {
+        self.0[slot]
+    }
+}
+
+/// A posed mesh's triangles: corner indices in BVH order into the skinned vertices.
+struct IndexedTriangles<'a> {
+    vertices: &'a [Vec3A],
+    ordered: &'a [[u32; 3]],
+}
+
+impl Primitives for IndexedTriangles<'_> {
+    #[inline(always)]
+    fn triangle(&self, slot: usize) -> Triangle {
+        let (v0, v1, v2) = corners(self.vertices, &self.ordered[slot]);
+        Triangle { v0, v1, v2 }
+    }
+
+    #[inline(always)]
+    fn prefetch(&self, slots: std::ops::Range<usize>) {
+        if slots.end <= self.ordered.len() && !slots.is_empty() {
+            prefetch_lines(&self.ordered[slots]);
+        }
+    }
+}
+
+/// Asks the processor to fetch every cache line of `data`.
+#[inline(always)]
+fn prefetch_lines<T>(data: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let start = data.as_ptr().cast::<i8>();
+        let bytes = std::mem::size_of_val(data);
+        // The first line, then the start of each later line the data reaches.
+        let mut offset = 0;
+        while offset < bytes {
+            // SAFETY: a prefetch never faults and changes nothing a program can see; the address is
+            // within `data`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(offset)) };
+            offset += 64 - (start.wrapping_add(offset) as usize & 63);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = data;
 }
 
 /// The triangles of an indexed mesh as obvhs takes them.
@@ -411,6 +463,13 @@ pub(crate) fn corners(vertices: &[Vec3A], t: &[u32; 3]) -> (Vec3A, Vec3A, Vec3A)
     }
 }
 
+/// How many nodes ahead of the refit's backward pass a node's triangles are fetched.
+const PREFETCH_NODES_AHEAD: usize = 4;
+
+/// Most corner-index triples of one node's leaves fetched ahead (four cache lines; a node's leaves hold
+/// at most 32 triangles, mostly fewer).
+const PREFETCH_TRIANGLES: usize = 21;
+
 /// Sets a CWBVH node's origin, exponents and 8-bit child boxes for its box `aabb` and its children's boxes
 /// (empty slots are left as they are).
 fn quantise_children(
@@ -597,6 +656,13 @@ impl PosedBvh {
         // Children always come after their parent, so one backward pass sees every child before its parent.
         for n in (0..nodes.len()).rev() {
             let node = nodes[n];
+            // The corner indices come from the template, which may have left the cache since another
+            // person was posed; fetched ahead, they wait for the node instead of the other way round.
+            if let Some(ahead) = n.checked_sub(PREFETCH_NODES_AHEAD) {
+                let first = (nodes[ahead].primitive_base_idx as usize).min(template.ordered.len());
+                let last = (first + PREFETCH_TRIANGLES).min(template.ordered.len());
+                prefetch_lines(&template.ordered[first..last]);
+            }
             let mut children = [ObAabb::empty(); 8];
             let mut aabb = ObAabb::empty();
             for (slot, child) in children.iter_mut().enumerate() {
@@ -708,18 +774,18 @@ impl PosedBvh {
         if self.template.ordered.is_empty() {
             return;
         }
-        let triangle = |id: usize| {
-            let (v0, v1, v2) = corners(&self.vertices, &self.template.ordered[id]);
-            Triangle { v0, v1, v2 }
+        let primitives = IndexedTriangles {
+            vertices: &self.vertices,
+            ordered: &self.template.ordered,
         };
-        cast_packets(&self.bvh, rays, triangle, |key, slot, t| {
+        cast_packets(&self.bvh, rays, &primitives, |key, slot, t| {
             let id = slot as usize;
             found(
                 key,
                 MeshHit {
                     t,
                     triangle: self.template.mesh_index[id],
-                    normal: Vec3::from(triangle(id).compute_normal()),
+                    normal: Vec3::from(primitives.triangle(id).compute_normal()),
                 },
             )
         });

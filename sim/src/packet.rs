@@ -106,13 +106,26 @@ struct Group {
 /// `ray_traverse` does one ray at a time with [`crate::bvh`]'s triangle test: hits at zero distance (a
 /// ray's own start surface) do not count.
 #[inline]
-pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize) -> Triangle) {
+pub(crate) fn traverse(bvh: &CwBvh, packet: &mut Packet, primitives: &impl Primitives) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && !baseline_only() {
         // SAFETY: the CPU has AVX2.
-        return unsafe { traverse_avx2(bvh, packet, triangle) };
+        return unsafe { traverse_avx2(bvh, packet, primitives) };
     }
-    walk::<lanes::Baseline>(bvh, packet, triangle)
+    walk::<lanes::Baseline>(bvh, packet, primitives)
+}
+
+/// A tree's primitives as a walk reads them: by slot (BVH order).
+pub(crate) trait Primitives {
+    /// Slot `slot`'s triangle.
+    fn triangle(&self, slot: usize) -> Triangle;
+
+    /// Asks the processor to fetch what [`Primitives::triangle`] will read for the slots `slots`, where
+    /// it reads through an index (a posed mesh's corner indices): the walk tests them right after.
+    #[inline(always)]
+    fn prefetch(&self, slots: std::ops::Range<usize>) {
+        let _ = slots;
+    }
 }
 
 #[cfg(test)]
@@ -132,8 +145,8 @@ fn baseline_only() -> bool {
 /// [`walk`] compiled for AVX2, so that its lane tests' 8-wide instructions inline into the loop.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn traverse_avx2(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize) -> Triangle) {
-    walk::<lanes::Avx2>(bvh, packet, triangle)
+unsafe fn traverse_avx2(bvh: &CwBvh, packet: &mut Packet, primitives: &impl Primitives) {
+    walk::<lanes::Avx2>(bvh, packet, primitives)
 }
 
 /// A packet's box and triangle tests, per instruction set; every one gives the same bits.
@@ -153,7 +166,7 @@ trait LaneTests {
 }
 
 #[inline(always)]
-fn walk<T: LaneTests>(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize) -> Triangle) {
+fn walk<T: LaneTests>(bvh: &CwBvh, packet: &mut Packet, mesh: &impl Primitives) {
     let active = packet.lanes;
     if bvh.nodes.is_empty() || active == 0 {
         return;
@@ -190,7 +203,7 @@ fn walk<T: LaneTests>(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize)
             let testing = (0..LANES).fold(0u32, |m, l| {
                 m | ((primitives.lane_bits[l] >> offset) & 1) << l
             });
-            let tri = triangle(slot as usize);
+            let tri = mesh.triangle(slot as usize);
             let t = if testing.count_ones() == 1 {
                 let lane = testing.trailing_zeros() as usize;
                 let mut t = [f32::INFINITY; LANES];
@@ -226,6 +239,15 @@ fn walk<T: LaneTests>(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize)
 
             let lane_bits = T::node_hits(node, &packet.rays, entering, oct_inv4, negative);
             let union = lane_bits.iter().fold(0, |u, b| u | b);
+            prefetch_children(bvh, node, union >> 24, oct_inv4);
+            let leaves = union & 0x00ff_ffff;
+            if leaves != 0 {
+                let base = node.primitive_base_idx as usize;
+                mesh.prefetch(
+                    base + leaves.trailing_zeros() as usize
+                        ..base + 32 - leaves.leading_zeros() as usize,
+                );
+            }
             group = Group {
                 base: node.child_base_idx,
                 bits: (union & 0xff00_0000) | u32::from(node.imask),
@@ -249,6 +271,35 @@ fn walk<T: LaneTests>(bvh: &CwBvh, packet: &mut Packet, triangle: impl Fn(usize)
             group = unsafe { stack[depth].assume_init() };
         }
     }
+}
+
+/// Asks the processor to fetch the internal children of `node` that some lane entered (`entered`: bit
+/// `k` for the child in octant-ordered place `k`, as the walk numbers them): a walk's time goes mostly to
+/// waiting for nodes, and a child is visited only after its parent's leaves and the nearer siblings.
+#[inline(always)]
+fn prefetch_children(bvh: &CwBvh, node: &CwBvhNode, entered: u32, oct_inv4: u32) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        let mut bits = entered & 0xff;
+        while bits != 0 {
+            let place = bits.trailing_zeros();
+            bits &= bits - 1;
+            let slot = place ^ (oct_inv4 & 0xff);
+            let below = (u32::from(node.imask) & ((1 << slot) - 1)).count_ones();
+            if let Some(child) = bvh.nodes.get((node.child_base_idx + below) as usize) {
+                let at = (child as *const CwBvhNode).cast::<i8>();
+                // SAFETY: both addresses lie within the child node (80 bytes); a prefetch never faults and
+                // changes nothing a program can see.
+                unsafe {
+                    _mm_prefetch::<_MM_HINT_T0>(at);
+                    _mm_prefetch::<_MM_HINT_T0>(at.add(64));
+                }
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (bvh, node, entered, oct_inv4);
 }
 
 /// The box and triangle tests, SIMD on x86-64.
