@@ -175,31 +175,34 @@ impl PoseWindows {
         world: &World,
         requests: &[PoseRequest],
     ) -> (Vec<Arc<PosedPerson>>, u64) {
-        let mut spares: Vec<Option<PosedPerson>> = Vec::with_capacity(requests.len());
-        for r in requests {
-            let spare = match self.kept(r.person, r.state) {
-                Some(_) => None,
-                None => self.spares.pop(),
-            };
-            spares.push(spare);
-        }
-        let this = &*self;
+        let prepared = self.prepare(requests);
         let posed: Vec<Arc<PosedPerson>> = requests
             .par_iter()
-            .zip(spares.par_iter_mut())
-            .map(|(r, spare)| match this.kept(r.person, r.state) {
-                Some(kept) => Arc::clone(kept),
-                None => Arc::new(PosedPerson::from_state_reusing(
-                    r.person,
-                    &world.people[r.person],
-                    r.t_nanos,
-                    r.state.clone(),
-                    spare.take(),
-                )),
+            .zip(prepared)
+            .map(|(r, prepared)| match prepared {
+                Prepared::Kept(kept) => kept,
+                Prepared::New(spare) => Arc::new(build(world, r, spare)),
             })
             .collect();
-        // Spares not needed after all go back.
-        self.spares.extend(spares.into_iter().flatten());
+        let built = self.adopt(&posed);
+        (posed, built)
+    }
+
+    /// What each request needs, in request order: the kept pose, or a spare pose's buffers (if any) to
+    /// build it in with [`build`]. Hand the poses to [`PoseWindows::adopt`] once they are built.
+    pub fn prepare(&mut self, requests: &[PoseRequest]) -> Vec<Prepared> {
+        requests
+            .iter()
+            .map(|r| match self.kept(r.person, r.state) {
+                Some(kept) => Prepared::Kept(Arc::clone(kept)),
+                None => Prepared::New(self.spares.pop()),
+            })
+            .collect()
+    }
+
+    /// Takes the poses of [`PoseWindows::prepare`]'s requests, in request order: each person's latest
+    /// pose becomes the one with the latest pose time. Returns how many were built rather than kept.
+    pub fn adopt(&mut self, posed: &[Arc<PosedPerson>]) -> u64 {
         let built = posed
             .iter()
             .filter(|pose| {
@@ -208,7 +211,7 @@ impl PoseWindows {
                     .is_some_and(|cached| Arc::ptr_eq(cached, pose))
             })
             .count() as u64;
-        for pose in &posed {
+        for pose in posed {
             let newer = self.latest[pose.person]
                 .as_ref()
                 .is_none_or(|cached| cached.t <= pose.t);
@@ -218,7 +221,7 @@ impl PoseWindows {
                 }
             }
         }
-        (posed, built)
+        built
     }
 
     /// Hands back a pose no longer needed: if nobody else holds it, its buffers serve the next new pose.
@@ -229,6 +232,28 @@ impl PoseWindows {
             }
         }
     }
+}
+
+/// A request as [`PoseWindows::prepare`] found it.
+// A capture prepares a few dozen requests and moves each spare on once: a box would only add an
+// allocation per pose.
+#[allow(clippy::large_enum_variant)]
+pub enum Prepared {
+    /// The person's kept pose, which has the request's state.
+    Kept(Arc<PosedPerson>),
+    /// To be built ([`build`]), in a spare pose's buffers when there is one.
+    New(Option<PosedPerson>),
+}
+
+/// Poses `request`'s person (skin and refitted BVH), in the buffers of `spare` if given.
+pub fn build(world: &World, request: &PoseRequest, spare: Option<PosedPerson>) -> PosedPerson {
+    PosedPerson::from_state_reusing(
+        request.person,
+        &world.people[request.person],
+        request.t_nanos,
+        request.state.clone(),
+        spare,
+    )
 }
 
 #[cfg(test)]

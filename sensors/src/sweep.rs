@@ -10,20 +10,23 @@
 //! A sweep is cast in four phases, each timed in [`SweepTimings`]:
 //! 1. *plan*: each column's time, sensor pose, window and the people it can reach. Which people a column
 //!    can reach is decided exactly, not guessed: every posed mesh lies inside its person's reach sphere, a
-//!    ray can only meet that sphere if its horizontal projection passes within the radius of the sphere's
-//!    centre, and the column's rays span a known azimuth range ([`Wedge`]).
+//!    ray can only meet that sphere if its projection on the plane across the spin axis passes within the
+//!    radius of the sphere's centre, and the column's rays span a known azimuth range ([`Wedge`]).
 //! 2. *pose*: everyone some column of a window can reach, once per window; people outside every column of a
-//!    window are never posed.
-//! 3. *cast*: every column's rays ([`Beams`]) against the static world and the people it can reach, and
-//!    each hit through the range model ([`measure`]).
-//! 4. *assemble*: the ring-major organised cloud and its counts.
+//!    window are never posed. Here only the poses kept from the sweep before are found; the others are
+//!    built during the cast by the task that first needs them ([`SweepPoses`]), so that the pose is in that
+//!    core's cache and the other core casts meanwhile.
+//! 3. *cast*: every column's rays ([`Beams`]) against the static world and the people it can reach, in
+//!    blocks of neighbouring columns ([`BLOCK_COLUMNS`]), and each hit through the range model
+//!    ([`measure`]), straight into the ring-major organised cloud.
+//! 4. *assemble*: the sweep from its cloud, and its counts.
 //!
 //! A [`LidarCaster`] keeps what stays true between sweeps, so the work is exactly what full casting gives:
 //! a person whose state has not changed (standing still) keeps their posed mesh, and a static sensor, whose
 //! rays repeat bit for bit every sweep, keeps each ray's hit on the static world.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 
 use glam::{Affine3A, DVec2, Vec3};
 use rayon::prelude::*;
@@ -33,7 +36,7 @@ use bodyscan_sim::time::{SimDuration, SimTime};
 use bodyscan_sim::world::{CastScene, Hit, Motion, PersonState, PosedPerson, World};
 
 use crate::mount::SensorTrack;
-use crate::pose_windows::{PoseRequest, PoseWindows, WindowCut};
+use crate::pose_windows::{build, PoseRequest, PoseWindows, Prepared, WindowCut};
 use crate::profile::Laser;
 use crate::range::{RangeDraw, RangeMeasurement};
 use crate::rotating::RotatingLidar;
@@ -113,9 +116,10 @@ pub struct SweepStats {
 pub struct SweepTimings {
     /// Deciding which columns can reach whom.
     pub plan_s: f64,
-    /// Posing people and refitting their BVHs.
+    /// Finding the poses kept from the sweep before.
     pub pose_s: f64,
-    /// Casting the rays (and, on a static sensor's first sweep, recording its rays and background hits).
+    /// Posing the other people (skin and BVH refit, by the casting tasks) and casting the rays (and, on a
+    /// static sensor's first sweep, recording its rays and background hits).
     pub cast_s: f64,
     /// Assembling the organised cloud and its counts.
     pub assemble_s: f64,
@@ -152,7 +156,8 @@ pub struct Sweep {
     pub timings: SweepTimings,
 }
 
-/// The head directions from which a column's rays can reach a person's circle on the floor plan: those
+/// The head directions from which a column's rays can reach a circle around a person on the sensor's x-y
+/// plane (the plane across the spin axis; the floor plan for an upright sensor): those
 /// within `asin(radius / distance) + spread` of the direction to its centre, every one when the sensor is
 /// inside it. Kept as that direction and the half-width's cosine (f64, so that rounding stays far inside the
 /// spread's margin) so that a column tests a person with a dot product, not an arctangent and an arcsine.
@@ -250,6 +255,9 @@ struct SweepPlan {
     keep_static: bool,
     /// People cast with the static world (standing still before a static sensor that keeps work).
     standing: Vec<bool>,
+    /// Whether the spin axis is the world's vertical in every column (the plane the rays fan across is
+    /// level).
+    upright: bool,
     /// The columns in view, in order.
     columns: Vec<ColumnPlan>,
 }
@@ -261,19 +269,97 @@ impl SweepPlan {
     }
 }
 
-/// The people of one sweep as posed, and which of them each column tests.
-struct SweepPoses {
-    /// One pose per (window, person) some column reaches.
-    posed: Vec<Arc<PosedPerson>>,
-    /// Per column, indices into `posed` of the people it can reach.
+/// The people of one sweep, one pose per (window, person) some column reaches ("slots"), and which of
+/// them each column tests. A pose not kept from the sweep before is built on first use
+/// ([`SweepPoses::posed`]).
+struct SweepPoses<'p> {
+    slots: Vec<SlotPose<'p>>,
+    /// Per column, the slots of the people it can reach.
     column_slots: Vec<Vec<usize>>,
-    /// Per pose, the circle (world centre, radius m) around its box's floor plan, inflated by the beam
-    /// radius.
-    footprints: Vec<(Vec3, f32)>,
-    /// A static sensor's wedge of each footprint.
-    static_footprint_wedges: Option<Vec<Wedge>>,
-    /// Poses built (not kept).
-    built: u64,
+    plan: &'p SweepPlan,
+    /// A static sensor's `sensor_from_world`.
+    sensor_from_world: Option<Affine3A>,
+}
+
+/// One slot of [`SweepPoses`]: what to pose, a spare pose's buffers to build it in, and the pose.
+struct SlotPose<'p> {
+    request: PoseRequest<'p>,
+    spare: Mutex<Option<PosedPerson>>,
+    posed: OnceLock<SlotPosed>,
+}
+
+/// A slot's pose, and its footprint: the circle (world centre, radius m) around its box's shadow on the
+/// plane across the spin axis (see [`SlotPosed::of`]), inflated by the beam radius. Posed meshes are
+/// much smaller than reach spheres, and a column tests only the people whose footprint its rays can
+/// reach.
+struct SlotPosed {
+    pose: Arc<PosedPerson>,
+    footprint: (Vec3, f32),
+    /// A static sensor's wedge of the footprint.
+    static_wedge: Option<Wedge>,
+}
+
+impl SlotPosed {
+    fn of(
+        pose: Arc<PosedPerson>,
+        plan: &SweepPlan,
+        sensor_from_world: Option<&Affine3A>,
+    ) -> SlotPosed {
+        let b = pose.bounds();
+        // The circle must hold the box's shadow on the plane across the spin axis: for an upright
+        // sensor that is the box's floor plan; for any other, the circle of the box's sphere.
+        let half = (b.max - b.min) * 0.5;
+        let radius = if plan.upright {
+            half.truncate().length()
+        } else {
+            half.length()
+        };
+        let footprint = (b.center(), radius + plan.beam_radius);
+        SlotPosed {
+            pose,
+            footprint,
+            static_wedge: sensor_from_world
+                .map(|s| Wedge::new(s, footprint.0, footprint.1, plan.spread)),
+        }
+    }
+
+    /// Whether a column (sensor pose `sensor_from_world`, head direction `head`) can reach the footprint.
+    fn reached_by(&self, sensor_from_world: &Affine3A, head: DVec2, spread: Spread) -> bool {
+        match &self.static_wedge {
+            Some(w) => w.contains(head),
+            None => Wedge::new(
+                sensor_from_world,
+                self.footprint.0,
+                self.footprint.1,
+                spread,
+            )
+            .contains(head),
+        }
+    }
+}
+
+impl SweepPoses<'_> {
+    /// Slot `slot`'s pose, built now if no task has built it yet (a task that asks meanwhile waits for
+    /// it; building uses no other task, so none waits on itself).
+    fn posed(&self, slot: usize, world: &World) -> &SlotPosed {
+        let s = &self.slots[slot];
+        s.posed.get_or_init(|| {
+            let spare = s.spare.lock().unwrap_or_else(|e| e.into_inner()).take();
+            let pose = Arc::new(build(world, &s.request, spare));
+            SlotPosed::of(pose, self.plan, self.sensor_from_world.as_ref())
+        })
+    }
+
+    /// Every slot's pose in slot order (building any no column asked for).
+    fn into_posed(self, world: &World) -> Vec<Arc<PosedPerson>> {
+        (0..self.slots.len()).for_each(|slot| {
+            self.posed(slot, world);
+        });
+        self.slots
+            .into_iter()
+            .filter_map(|s| s.posed.into_inner().map(|p| p.pose))
+            .collect()
+    }
 }
 
 /// One ray's outcome, in firing order within its column.
@@ -322,8 +408,70 @@ struct StaticRays {
     /// Each ray's hit on the static world.
     background: Vec<Option<Hit>>,
     /// Each ray's outcome from the static world alone, when there is no noise (it is then the same every
-    /// sweep).
-    outcomes: Option<Vec<RayOutcome>>,
+    /// sweep): the organised cloud of the static world.
+    outcomes: Option<Cloud>,
+}
+
+/// A sweep's organised cloud as it is cast: each ray's point and exact hit distance, ring-major
+/// (`[ring * columns + column]`, as [`Sweep::points`]).
+#[derive(Clone)]
+struct Cloud {
+    points: Vec<SweepPoint>,
+    hit_distance_m: Vec<f32>,
+}
+
+impl Cloud {
+    /// Every ray a miss.
+    fn missed(rays: usize) -> Cloud {
+        Cloud {
+            points: vec![RayOutcome::MISS.point; rays],
+            hit_distance_m: vec![f32::INFINITY; rays],
+        }
+    }
+
+    /// The cloud cut into one [`BlockRows`] per block of columns (`blocks`: consecutive, covering all
+    /// `columns`).
+    fn blocks<'c>(
+        &'c mut self,
+        columns: usize,
+        blocks: &[std::ops::Range<usize>],
+    ) -> Vec<BlockRows<'c>> {
+        let mut points: Vec<&mut [SweepPoint]> = self.points.chunks_mut(columns).collect();
+        let mut distances: Vec<&mut [f32]> = self.hit_distance_m.chunks_mut(columns).collect();
+        blocks
+            .iter()
+            .map(|block| BlockRows {
+                points: cut_rows(&mut points, block.len()),
+                distances: cut_rows(&mut distances, block.len()),
+            })
+            .collect()
+    }
+}
+
+/// The first `width` items of each row in `rows`, which keep the rest.
+fn cut_rows<'c, T>(rows: &mut [&'c mut [T]], width: usize) -> Vec<&'c mut [T]> {
+    rows.iter_mut()
+        .map(|row| {
+            let (head, tail) = std::mem::take(row).split_at_mut(width);
+            *row = tail;
+            head
+        })
+        .collect()
+}
+
+/// One block of columns' part of a [`Cloud`]: per ring, the block's stretch of that row.
+struct BlockRows<'c> {
+    points: Vec<&'c mut [SweepPoint]>,
+    distances: Vec<&'c mut [f32]>,
+}
+
+impl BlockRows<'_> {
+    /// Writes the `k`-th column of the block at `ring`.
+    #[inline]
+    fn set(&mut self, ring: u16, k: usize, outcome: &RayOutcome) {
+        self.points[ring as usize][k] = outcome.point;
+        self.distances[ring as usize][k] = outcome.hit_distance_m;
+    }
 }
 
 /// Counters one column contributes.
@@ -451,8 +599,6 @@ pub struct LidarCaster<'w> {
     static_rays: Option<StaticRays>,
     /// People's poses, kept while their state stays the same.
     poses: PoseWindows,
-    /// Per-ray results of the sweep being cast (kept to save reallocating megabytes every sweep).
-    outcomes: Vec<RayOutcome>,
 }
 
 impl<'w> LidarCaster<'w> {
@@ -472,7 +618,6 @@ impl<'w> LidarCaster<'w> {
             poses: PoseWindows::new(world.people.len(), settings.keep_work),
             settings,
             static_rays: None,
-            outcomes: Vec::new(),
         }
     }
 
@@ -483,13 +628,15 @@ impl<'w> LidarCaster<'w> {
         let plan_s = clock.lap();
         let poses = self.pose(&plan);
         let pose_s = clock.lap();
-        let (counts, background_poses) = self.cast(&plan, &poses);
+        let (cloud, counts, background_poses) = self.cast(&plan, &poses);
+        let posed = poses.into_posed(self.world);
+        let built = self.poses.adopt(&posed);
         let cast_s = clock.lap();
-        let mut result = self.assemble(&plan);
+        let mut result = self.assemble(&plan, cloud);
         result.stats.rays_near_people = counts.near_people;
         result.stats.max_pose_error_nanos = counts.max_pose_error;
-        result.stats.poses_built = poses.built + background_poses;
-        for pose in poses.posed {
+        result.stats.poses_built = built + background_poses;
+        for pose in posed {
             self.poses.recycle(pose);
         }
         result.timings = SweepTimings {
@@ -597,6 +744,9 @@ impl<'w> LidarCaster<'w> {
                 }
             })
             .collect();
+        let upright = columns
+            .iter()
+            .all(|c| c.world_from_sensor.matrix3.z_axis == glam::Vec3A::Z);
         SweepPlan {
             sweep,
             t_start,
@@ -608,22 +758,25 @@ impl<'w> LidarCaster<'w> {
             static_pose,
             keep_static,
             standing,
+            upright,
             columns,
         }
     }
 
-    /// Phase 2: everyone some column can reach, posed once per window (kept while their state is
-    /// unchanged), and the posed footprint each column tests.
-    fn pose(&mut self, plan: &SweepPlan) -> SweepPoses {
-        // One slot per (window, person), numbered in the order the columns first reach them.
-        let mut slots: BTreeMap<(usize, usize), usize> = BTreeMap::new();
+    /// Phase 2: everyone some column can reach, one pose per window: kept while their state is unchanged,
+    /// otherwise built by the casting task that first needs it (phase 3), which then finds the fresh
+    /// mesh and tree in its own core's cache, while the other core goes on casting.
+    fn pose<'p>(&mut self, plan: &'p SweepPlan) -> SweepPoses<'p> {
+        // One slot per (window, person) some column reaches, numbered in the order the columns first
+        // reach them.
+        let mut index: BTreeMap<(usize, usize), usize> = BTreeMap::new();
         for column in &plan.columns {
             for &p in &column.reachable {
-                let next = slots.len();
-                slots.entry((column.window, p)).or_insert(next);
+                let next = index.len();
+                index.entry((column.window, p)).or_insert(next);
             }
         }
-        let mut jobs: Vec<((usize, usize), usize)> = slots.iter().map(|(&k, &v)| (k, v)).collect();
+        let mut jobs: Vec<((usize, usize), usize)> = index.iter().map(|(&k, &v)| (k, v)).collect();
         jobs.sort_by_key(|&(_, slot)| slot);
         let requests: Vec<PoseRequest> = jobs
             .iter()
@@ -633,24 +786,32 @@ impl<'w> LidarCaster<'w> {
                 state: &plan.states[w][p],
             })
             .collect();
-        let (posed, built) = self.poses.pose(self.world, &requests);
-
-        // Posed meshes are much smaller than reach spheres: a column tests only the people whose posed
-        // footprint (the circle around their box's floor plan) its rays can reach.
-        let footprints: Vec<(Vec3, f32)> = posed
-            .iter()
-            .map(|pp| {
-                let b = pp.bounds();
-                let half = (b.max - b.min).truncate() * 0.5;
-                (b.center(), half.length() + plan.beam_radius)
+        let prepared = self.poses.prepare(&requests);
+        let sensor_from_world = plan
+            .static_pose
+            .map(|(_, sensor_from_world)| sensor_from_world);
+        let slots = requests
+            .into_iter()
+            .zip(prepared)
+            .map(|(request, prepared)| {
+                let slot = SlotPose {
+                    request,
+                    spare: Mutex::new(None),
+                    posed: OnceLock::new(),
+                };
+                match prepared {
+                    Prepared::Kept(pose) => {
+                        let posed = SlotPosed::of(pose, plan, sensor_from_world.as_ref());
+                        // A fresh cell takes its first value.
+                        let _ = slot.posed.set(posed);
+                    }
+                    Prepared::New(spare) => {
+                        *slot.spare.lock().unwrap_or_else(|e| e.into_inner()) = spare;
+                    }
+                }
+                slot
             })
             .collect();
-        let static_footprint_wedges = plan.static_pose.map(|(_, sensor_from_world)| {
-            footprints
-                .iter()
-                .map(|&(c, r)| Wedge::new(&sensor_from_world, c, r, plan.spread))
-                .collect()
-        });
         let column_slots = plan
             .columns
             .iter()
@@ -658,16 +819,15 @@ impl<'w> LidarCaster<'w> {
                 column
                     .reachable
                     .iter()
-                    .map(|&p| slots[&(column.window, p)])
+                    .map(|&p| index[&(column.window, p)])
                     .collect()
             })
             .collect();
         SweepPoses {
-            posed,
+            slots,
             column_slots,
-            footprints,
-            static_footprint_wedges,
-            built,
+            plan,
+            sensor_from_world,
         }
     }
 
@@ -695,20 +855,20 @@ impl<'w> LidarCaster<'w> {
         let scene = CastScene::new(&world.statics, &still);
         let background: Vec<Option<Hit>> = rays.par_iter().map(|r| scene.cast(r)).collect();
         let outcomes = (!range.noisy()).then(|| {
-            plan.columns
-                .par_iter()
-                .enumerate()
-                .flat_map_iter(|(c, column)| {
-                    let (rays, background) = (&rays, &background);
-                    lasers.iter().enumerate().map(move |(i, laser)| {
-                        let mut out = RayOutcome::unhit(plan.t_start, column, laser);
-                        if let Some(hit) = &background[c * rings + i] {
-                            measure(range, &mut out, hit, None, &rays[c * rings + i], column);
-                        }
-                        out
-                    })
-                })
-                .collect()
+            let columns = plan.columns.len();
+            let mut cloud = Cloud::missed(rings * columns);
+            for (c, column) in plan.columns.iter().enumerate() {
+                for (i, laser) in lasers.iter().enumerate() {
+                    let mut out = RayOutcome::unhit(plan.t_start, column, laser);
+                    if let Some(hit) = &background[c * rings + i] {
+                        measure(range, &mut out, hit, None, &rays[c * rings + i], column);
+                    }
+                    let at = laser.ring as usize * columns + c;
+                    cloud.points[at] = out.point;
+                    cloud.hit_distance_m[at] = out.hit_distance_m;
+                }
+            }
+            cloud
         });
         self.static_rays = Some(StaticRays {
             rays,
@@ -718,18 +878,16 @@ impl<'w> LidarCaster<'w> {
         still.len() as u64
     }
 
-    /// Phase 3: every column's rays, into `self.outcomes` (column-major, firing order). Returns the
+    /// Phase 3: every column's rays, straight into the sweep's organised cloud. Returns the cloud, the
     /// counters and the poses built for a static sensor's background.
-    fn cast(&mut self, plan: &SweepPlan, poses: &SweepPoses) -> (ColumnCounts, u64) {
+    fn cast(&mut self, plan: &SweepPlan, poses: &SweepPoses) -> (Cloud, ColumnCounts, u64) {
         let background_poses = if plan.keep_static && self.static_rays.is_none() {
             self.record_static_rays(plan)
         } else {
             0
         };
         let rings = self.lidar.rings();
-        self.outcomes.clear();
-        self.outcomes
-            .resize(rings * plan.columns.len(), RayOutcome::MISS);
+        let columns = plan.columns.len();
         let caster = ColumnCaster {
             lidar: self.lidar,
             world: self.world,
@@ -740,48 +898,48 @@ impl<'w> LidarCaster<'w> {
             poses,
             static_rays: self.static_rays.as_ref().filter(|_| plan.keep_static),
         };
-        let counts = self
-            .outcomes
-            .par_chunks_mut(rings)
-            .zip(plan.columns.par_iter().zip(&poses.column_slots))
-            .enumerate()
-            .map_init(
-                ColumnScratch::default,
-                |scratch, (c, (out, (column, slots)))| {
-                    caster.cast_column(c, column, slots, out, scratch)
-                },
-            )
+        // Blocks of at most `BLOCK_COLUMNS` neighbouring columns in one pose window.
+        let mut blocks: Vec<std::ops::Range<usize>> = Vec::new();
+        let mut start = 0;
+        while start < columns {
+            let window = plan.columns[start].window;
+            let end = (start..columns)
+                .take(BLOCK_COLUMNS)
+                .take_while(|&c| plan.columns[c].window == window)
+                .last()
+                .map_or(start + 1, |c| c + 1);
+            blocks.push(start..end);
+            start = end;
+        }
+        let mut cloud = Cloud::missed(rings * columns);
+        let counts = blocks
+            .iter()
+            .cloned()
+            .zip(cloud.blocks(columns, &blocks))
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .map_init(BlockScratch::default, |scratch, (block, mut rows)| {
+                caster.cast_block(block, &mut rows, scratch)
+            })
             .reduce(ColumnCounts::default, ColumnCounts::merge);
-        (counts, background_poses)
+        (cloud, counts, background_poses)
     }
 
-    /// Phase 4: the ring-major organised cloud from `self.outcomes`, and its counts (the stats of the
+    /// Phase 4: the sweep from its organised `cloud`, and its counts (the stats of the
     /// other phases and the timings are the caller's).
-    fn assemble(&self, plan: &SweepPlan) -> Sweep {
+    fn assemble(&self, plan: &SweepPlan, cloud: Cloud) -> Sweep {
         let (lidar, world) = (self.lidar, self.world);
         let lasers = lidar.lasers();
         let rings = lidar.rings();
         let columns = plan.columns.len();
-        // Ring-major assembly, one ring per task; counts summed in a fixed order, whatever the thread count.
         let mut laser_of_ring = vec![0usize; rings];
         for (i, l) in lasers.iter().enumerate() {
             laser_of_ring[l.ring as usize] = i;
         }
-        let outcomes = &self.outcomes;
-        let mut points = vec![RayOutcome::MISS.point; rings * columns];
-        let mut hit_distance_m = vec![f32::INFINITY; rings * columns];
-        points
-            .par_chunks_mut(columns)
-            .zip(hit_distance_m.par_chunks_mut(columns))
-            .enumerate()
-            .for_each(|(ring, (row, distances))| {
-                let i = laser_of_ring[ring];
-                for (c, (p, d)) in row.iter_mut().zip(distances.iter_mut()).enumerate() {
-                    let o = &outcomes[c * rings + i];
-                    *p = o.point;
-                    *d = o.hit_distance_m;
-                }
-            });
+        let Cloud {
+            points,
+            hit_distance_m,
+        } = cloud;
         let rays = if self.settings.keep_rays {
             laser_of_ring
                 .iter()
@@ -826,15 +984,23 @@ impl<'w> LidarCaster<'w> {
     }
 }
 
-/// A column's rays and hits by ring, reused from column to column by each casting task.
+/// Columns cast together: a block's rays are ordered ring by ring, so that a packet holds one laser's
+/// rays from neighbouring columns (a sixth of a degree apart on an HDL-32E), which meet nearly the same
+/// nodes and triangles, rather than one column's lasers (degrees apart), which part after a few nodes.
+const BLOCK_COLUMNS: usize = 8;
+
+/// A block's rays and hits, ring-major (`rays[ring * width + k]` for the block's `k`-th column of
+/// `width`), and its people, reused from block to block by each casting task.
 #[derive(Default)]
-struct ColumnScratch {
+struct BlockScratch {
     rays: Vec<Ray>,
     backgrounds: Vec<Option<Hit>>,
     hits: Vec<Option<Hit>>,
+    /// Slots of the poses some column of the block can reach, in the people's order.
+    people: Vec<usize>,
 }
 
-/// What casting a column reads: the sensor, the sweep's plan and poses, and a static sensor's kept rays.
+/// What casting a block reads: the sensor, the sweep's plan and poses, and a static sensor's kept rays.
 struct ColumnCaster<'a> {
     lidar: &'a RotatingLidar,
     world: &'a World,
@@ -842,44 +1008,119 @@ struct ColumnCaster<'a> {
     range: &'a RangeMeasurement,
     beams: &'a Beams,
     plan: &'a SweepPlan,
-    poses: &'a SweepPoses,
+    poses: &'a SweepPoses<'a>,
     static_rays: Option<&'a StaticRays>,
 }
 
 impl ColumnCaster<'_> {
-    /// Casts column `c` of the plan (whose people are `slots` of the poses) into `out`, one outcome per
-    /// laser in firing order.
-    fn cast_column(
+    /// Casts the plan's columns `columns` (neighbours in one pose window) into `out`, each column's
+    /// outcomes one per laser in firing order.
+    ///
+    /// Every ray meets the people that any column of the block can reach, in the people's order. Those
+    /// its own column cannot reach it cannot meet (a column's reach is decided exactly, see the module
+    /// doc), so each ray's hit is the one its column alone would give, bit for bit.
+    fn cast_block(
         &self,
-        c: usize,
-        column: &ColumnPlan,
-        slots: &[usize],
-        out: &mut [RayOutcome],
-        scratch: &mut ColumnScratch,
+        columns: std::ops::Range<usize>,
+        out: &mut BlockRows,
+        scratch: &mut BlockScratch,
     ) -> ColumnCounts {
-        let (lidar, plan, poses, range) = (self.lidar, self.plan, self.poses, self.range);
+        let (lidar, plan, poses) = (self.lidar, self.plan, self.poses);
         let lasers = lidar.lasers();
         let rings = lasers.len();
-        let pose_t = plan.windows.pose_time(column.window);
-        let head = heading(plan.head(lidar, column));
+        let width = columns.len();
+        let BlockScratch {
+            rays,
+            backgrounds,
+            hits,
+            people,
+        } = scratch;
+        people.clear();
+        for c in columns.clone() {
+            let column = &plan.columns[c];
+            let head = heading(plan.head(lidar, column));
+            people.extend(poses.column_slots[c].iter().copied().filter(|&slot| {
+                poses.posed(slot, self.world).reached_by(
+                    &column.sensor_from_world,
+                    head,
+                    plan.spread,
+                )
+            }));
+        }
+        // A window poses each person once, so ordering the slots by person orders the people.
+        people.sort_unstable_by_key(|&slot| poses.slots[slot].request.person);
+        people.dedup();
         let scene = CastScene::new(
             &self.world.statics,
-            slots
+            people
                 .iter()
-                .filter(|&&slot| match &poses.static_footprint_wedges {
-                    Some(w) => w[slot].contains(head),
-                    None => {
-                        let (c, r) = poses.footprints[slot];
-                        Wedge::new(&column.sensor_from_world, c, r, plan.spread).contains(head)
-                    }
-                })
-                .map(|&slot| &*poses.posed[slot]),
+                .map(|&slot| &*poses.posed(slot, self.world).pose),
         );
+        // Static and noiseless: the background outcome is known; only people can change it.
+        let known = self.static_rays.and_then(|s| s.outcomes.as_ref());
+        if let Some(cached) = known {
+            let all = plan.columns.len();
+            for (ring, (points, distances)) in
+                out.points.iter_mut().zip(&mut out.distances).enumerate()
+            {
+                let row = ring * all + columns.start..ring * all + columns.end;
+                points.copy_from_slice(&cached.points[row.clone()]);
+                distances.copy_from_slice(&cached.hit_distance_m[row]);
+            }
+        }
+        if known.is_none() || scene.has_people() {
+            rays.resize(rings * width, Ray::new(Vec3::ZERO, Vec3::X, 0.0));
+            backgrounds.resize(rings * width, None);
+            for (k, c) in columns.clone().enumerate() {
+                for (i, laser) in lasers.iter().enumerate() {
+                    let at = laser.ring as usize * width + k;
+                    match self.static_rays {
+                        Some(s) => {
+                            rays[at] = s.rays[c * rings + i];
+                            backgrounds[at] = s.background[c * rings + i];
+                        }
+                        None => rays[at] = self.beams.ray(c, &plan.columns[c], i),
+                    }
+                }
+            }
+            if self.static_rays.is_none() {
+                scene.cast_background_each(rays, backgrounds);
+            }
+            hits.clone_from(backgrounds);
+            scene.cast_people_each(rays, hits);
+        }
+        let cast = BlockCast {
+            width,
+            rays,
+            backgrounds,
+            hits,
+            people_cast: scene.has_people(),
+        };
+        columns
+            .enumerate()
+            .map(|(k, c)| self.measure_column(c, k, &cast, known.is_some(), out))
+            .fold(ColumnCounts::default(), ColumnCounts::merge)
+    }
+
+    /// Column `c` (the `k`-th of its block) into `out`, one outcome per laser, from the block's hits
+    /// (`known`: `out` already holds the column's kept background outcomes).
+    fn measure_column(
+        &self,
+        c: usize,
+        k: usize,
+        cast: &BlockCast,
+        known: bool,
+        out: &mut BlockRows,
+    ) -> ColumnCounts {
+        let (lidar, plan, range) = (self.lidar, self.plan, self.range);
+        let column = &plan.columns[c];
+        let lasers = lidar.lasers();
+        let pose_t = plan.windows.pose_time(column.window);
         let mut counts = ColumnCounts {
             near_people: if column.reachable.is_empty() {
                 0
             } else {
-                rings as u64
+                lasers.len() as u64
             },
             max_pose_error: SimDuration::ZERO,
         };
@@ -887,52 +1128,20 @@ impl ColumnCaster<'_> {
             let t_fire = column.t_nanos + laser.firing_offset_nanos;
             counts.max_pose_error = counts.max_pose_error.max(t_fire.abs_diff(pose_t));
         };
-        let kept = c * rings..(c + 1) * rings;
-        // Static and noiseless: the background outcome is known; only people can change it.
-        let known = self.static_rays.and_then(|s| s.outcomes.as_ref());
-        if let Some(cached) = known {
-            out.copy_from_slice(&cached[kept.clone()]);
-            if !scene.has_people() {
+        let at = |laser: &Laser| laser.ring as usize * cast.width + k;
+        if known {
+            if !cast.people_cast {
                 return counts;
             }
-        }
-        // The column's rays and background hits by ring, that is in elevation order, so that neighbouring
-        // rays make the casts' packets; firing order is kept for everything that follows.
-        let ColumnScratch {
-            rays,
-            backgrounds,
-            hits,
-        } = scratch;
-        rays.resize(rings, Ray::new(Vec3::ZERO, Vec3::X, 0.0));
-        backgrounds.resize(rings, None);
-        match self.static_rays {
-            Some(s) => {
-                for (laser, (ray, back)) in lasers
-                    .iter()
-                    .zip(s.rays[kept.clone()].iter().zip(&s.background[kept.clone()]))
-                {
-                    rays[laser.ring as usize] = *ray;
-                    backgrounds[laser.ring as usize] = *back;
-                }
-            }
-            None => {
-                for (i, laser) in lasers.iter().enumerate() {
-                    rays[laser.ring as usize] = self.beams.ray(c, column, i);
-                }
-                scene.cast_background_each(rays, backgrounds);
-            }
-        }
-        hits.clone_from(backgrounds);
-        scene.cast_people_each(rays, hits);
-        if known.is_some() {
-            for (laser, out) in lasers.iter().zip(out.iter_mut()) {
-                let ring = laser.ring as usize;
-                match &hits[ring] {
-                    Some(hit) if is_new_person_hit(hit, &backgrounds[ring]) => {
-                        *out = RayOutcome::unhit(plan.t_start, column, laser);
-                        if measure(range, out, hit, None, &rays[ring], column) {
+            for laser in lasers {
+                let i = at(laser);
+                match &cast.hits[i] {
+                    Some(hit) if is_new_person_hit(hit, &cast.backgrounds[i]) => {
+                        let mut outcome = RayOutcome::unhit(plan.t_start, column, laser);
+                        if measure(range, &mut outcome, hit, None, &cast.rays[i], column) {
                             note_pose_error(laser);
                         }
+                        out.set(laser.ring, k, &outcome);
                     }
                     _ => {}
                 }
@@ -946,21 +1155,31 @@ impl ColumnCaster<'_> {
             plan.sweep,
             column.column as u64,
         );
-        for (laser, out) in lasers.iter().zip(out.iter_mut()) {
-            *out = RayOutcome::unhit(plan.t_start, column, laser);
-            let ring = laser.ring as usize;
-            let Some(hit) = &hits[ring] else {
-                continue;
-            };
-            let draw = rng.as_mut().map(|rng| range.draw(rng));
-            if measure(range, out, hit, draw, &rays[ring], column)
-                && is_new_person_hit(hit, &backgrounds[ring])
-            {
-                note_pose_error(laser);
+        for laser in lasers {
+            let mut outcome = RayOutcome::unhit(plan.t_start, column, laser);
+            let i = at(laser);
+            if let Some(hit) = &cast.hits[i] {
+                let draw = rng.as_mut().map(|rng| range.draw(rng));
+                if measure(range, &mut outcome, hit, draw, &cast.rays[i], column)
+                    && is_new_person_hit(hit, &cast.backgrounds[i])
+                {
+                    note_pose_error(laser);
+                }
             }
+            out.set(laser.ring, k, &outcome);
         }
         counts
     }
+}
+
+/// A block's rays and hits as [`ColumnCaster::cast_block`] cast them (see [`BlockScratch`]).
+struct BlockCast<'s> {
+    width: usize,
+    rays: &'s [Ray],
+    backgrounds: &'s [Option<Hit>],
+    hits: &'s [Option<Hit>],
+    /// Whether any person was cast on the block's rays.
+    people_cast: bool,
 }
 
 /// Whether `hit` is on a person cast in this window, not the ray's kept background (which may hold people

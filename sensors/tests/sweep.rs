@@ -534,3 +534,52 @@ fn a_planar_scanner_reports_its_steps_and_sees_a_wall_where_it_stands() {
     }
     assert!(sweep.points[540].position.y.abs() < 1e-4);
 }
+
+#[test]
+fn a_tilted_sensor_finds_every_hit_that_casting_each_ray_finds() {
+    // seed 000's set-up: an RS-16 turned on its side (spin axis level), a person standing 3 m away. Which
+    // people a column tests is decided from circles on the plane across the spin axis; for a tilted
+    // sensor that plane is upright, so the circles must hold the person's height, not their floor plan.
+    let world = floor_world(vec![person(
+        1,
+        Sex::Male,
+        Motion::Standing {
+            position: Vec2::new(3.0, -0.7),
+            yaw_rad: 2.9,
+        },
+    )]);
+    let track = SensorTrack {
+        platform: PlatformMotion::Static {
+            world_from_platform: Affine3A::IDENTITY,
+        },
+        mount: Mount::from_position_rpy_deg(Vec3::new(0.0, 0.0, 1.2), Vec3::new(90.0, 0.0, 0.0)),
+    };
+    let l = lidar("robosense_rs16", 10.0, false);
+    // Nothing kept: a person standing still before a static sensor would otherwise be cast with the
+    // static world, by every ray.
+    let keep = ScanSettings {
+        keep_rays: true,
+        keep_work: false,
+        ..settings()
+    };
+    let posed: Vec<_> = world
+        .people
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            bodyscan_sim::world::PosedPerson::new(i, p, bodyscan_sim::time::SimTime::START)
+        })
+        .collect();
+    let scene = bodyscan_sim::world::CastScene::new(&world.statics, &posed);
+    for k in 0..3 {
+        let sweep = scan_sweep(&l, &track, &world, k, &keep);
+        assert!(
+            sweep.points_per_person[0] > 100,
+            "sweep {k} sees the person"
+        );
+        for (ray, t) in sweep.rays.iter().zip(&sweep.hit_distance_m) {
+            let alone = scene.cast(ray).map_or(f32::INFINITY, |h| h.t);
+            assert_eq!(alone.to_bits(), t.to_bits(), "sweep {k}: {ray:?}");
+        }
+    }
+}
