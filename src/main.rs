@@ -442,6 +442,7 @@ impl From<SexArg> for bodyscan_human::Sex {
 }
 
 fn main() -> ExitCode {
+    keep_freed_memory();
     tracing_subscriber::fmt()
         .with_env_filter(tracing_subscriber::EnvFilter::from_default_env())
         .with_writer(std::io::stderr)
@@ -452,6 +453,22 @@ fn main() -> ExitCode {
             eprintln!("error: {}", error_text(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// glibc hands freed memory back to the system: a block above its mmap threshold at once, the top of a
+/// heap once more than twice that is free. The next allocation then faults it in again page by page. A
+/// run frees and allocates alike sizes over and over (each LiDAR sweep's cloud, its casting tasks'
+/// buffers, a training step's 100 MB tensors), so from the start every freed block stays in the heap:
+/// `bench --scenario scenes/bench_hall_moving.toml` had made 150 page faults a sweep, and a training
+/// step had taken twice as long.
+fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator parameters; it is called before any other thread starts.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
+        libc::mallopt(libc::M_TOP_PAD, 256 << 20);
     }
 }
 

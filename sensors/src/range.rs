@@ -93,7 +93,7 @@ impl RangeMeasurement {
     #[inline]
     pub fn quantise(&self, range_m: f32) -> f32 {
         if self.resolution_m > 0.0 {
-            (range_m / self.resolution_m).round() * self.resolution_m
+            round_half_away(range_m / self.resolution_m) * self.resolution_m
         } else {
             range_m
         }
@@ -124,6 +124,25 @@ impl RangeMeasurement {
     }
 }
 
+/// `x.round()` (halves away from zero), bit for bit, inline: on an x86-64 CPU without SSE4.1 (the
+/// target's baseline) `f32::round` is a library call, and it had been a twentieth of a LiDAR ray's cost.
+#[inline(always)]
+fn round_half_away(x: f32) -> f32 {
+    // From 2^23 on every f32 is an integer; NaN and the infinities are their own rounding.
+    if x.is_nan() || x.abs() >= 8_388_608.0 {
+        return x;
+    }
+    // Truncation toward zero, exact below 2^23; so is the fraction `x - truncated` and the step.
+    let truncated = (x as i32) as f32;
+    let rounded = if (x - truncated).abs() >= 0.5 {
+        truncated + 1.0f32.copysign(x)
+    } else {
+        truncated
+    };
+    // -0.3 rounds to -0.0, as `f32::round` has it.
+    rounded.copysign(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -146,6 +165,38 @@ mod tests {
         assert!((m.quantise(1.0011) - 1.0).abs() < 1e-6);
         assert!((m.quantise(1.0021) - 1.004).abs() < 1e-6);
         assert_eq!(model(0.0, false).quantise(1.234_567), 1.234_567);
+    }
+
+    #[test]
+    fn rounding_is_f32_round_bit_for_bit() {
+        let mut values = vec![
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            2.5,
+            -2.5,
+            0.499_999_97,
+            -0.499_999_97,
+            8_388_607.5,
+            8_388_608.0,
+            -8_388_609.0,
+            f32::MAX,
+            f32::MIN_POSITIVE,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        // Every 4099th bit pattern, both signs, NaNs included.
+        values.extend((0..u32::MAX / 4099).map(|k| f32::from_bits(k.wrapping_mul(4099))));
+        for x in values {
+            let (ours, std) = (round_half_away(x), x.round());
+            assert!(
+                ours.to_bits() == std.to_bits() || (ours.is_nan() && std.is_nan()),
+                "{x:e} ({:#x}): {ours:e}, not {std:e}",
+                x.to_bits()
+            );
+        }
     }
 
     #[test]

@@ -159,14 +159,16 @@ pub struct Sweep {
 /// The head directions from which a column's rays can reach a circle around a person on the sensor's x-y
 /// plane (the plane across the spin axis; the floor plan for an upright sensor): those
 /// within `asin(radius / distance) + spread` of the direction to its centre, every one when the sensor is
-/// inside it. Kept as that direction and the half-width's cosine (f64, so that rounding stays far inside the
-/// spread's margin) so that a column tests a person with a dot product, not an arctangent and an arcsine.
+/// inside it. Kept as the direction to the centre scaled by its distance `d`, and `d` times the
+/// half-width's cosine (f64, so that rounding stays far inside the spread's margin), so that a column
+/// tests a person with a dot product, not an arctangent and an arcsine; and so that building one takes one
+/// square root and no division (a moving sensor builds one per column and person).
 #[derive(Clone, Copy)]
 struct Wedge {
-    /// Unit direction to the circle's centre, sensor frame (x, y).
+    /// Direction to the circle's centre times its distance `d`, sensor frame (x, y), metres.
     towards: DVec2,
-    /// A head direction `h` is within when `h · towards ≥ cos_half_width`.
-    cos_half_width: f64,
+    /// A head direction `h` is within when `h · towards ≥ d_cos_half_width`.
+    d_cos_half_width: f64,
 }
 
 impl Wedge {
@@ -177,27 +179,25 @@ impl Wedge {
             .transform_point3(centre)
             .truncate()
             .as_dvec2();
-        let (d, radius) = (p.length(), f64::from(radius));
+        let (d2, radius) = (p.length_squared(), f64::from(radius));
         // Past a quarter turn of spread the half-width could pass π, where its cosine stops falling.
-        if d <= radius || spread.rad >= std::f32::consts::FRAC_PI_2 {
+        if d2 <= radius * radius || spread.rad >= std::f32::consts::FRAC_PI_2 {
             return Wedge {
                 towards: DVec2::X,
-                cos_half_width: f64::NEG_INFINITY,
+                d_cos_half_width: f64::NEG_INFINITY,
             };
         }
-        let sin = radius / d;
-        let cos = (1.0 - sin * sin).sqrt();
+        // d · cos(asin(radius / d) + spread), with d · cos(asin(radius / d)) = √(d² − radius²).
         Wedge {
-            towards: p / d,
-            // cos(asin(radius / d) + spread)
-            cos_half_width: cos * spread.cos - sin * spread.sin,
+            towards: p,
+            d_cos_half_width: (d2 - radius * radius).sqrt() * spread.cos - radius * spread.sin,
         }
     }
 
     /// Whether a column whose head direction is `heading` (unit, sensor frame x, y) can reach the circle.
     #[inline]
     fn contains(&self, heading: DVec2) -> bool {
-        self.towards.dot(heading) >= self.cos_half_width
+        self.towards.dot(heading) >= self.d_cos_half_width
     }
 }
 
@@ -1086,14 +1086,21 @@ impl ColumnCaster<'_> {
             if self.static_rays.is_none() {
                 scene.cast_background_each(rays, backgrounds);
             }
-            hits.clone_from(backgrounds);
-            scene.cast_people_each(rays, hits);
+            if scene.has_people() {
+                hits.clone_from(backgrounds);
+                scene.cast_people_each(rays, hits);
+            }
         }
         let cast = BlockCast {
             width,
             rays,
             backgrounds,
-            hits,
+            // Without people the hits are the background's.
+            hits: if scene.has_people() {
+                hits
+            } else {
+                backgrounds
+            },
             people_cast: scene.has_people(),
         };
         columns

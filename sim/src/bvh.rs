@@ -53,6 +53,9 @@ pub struct MeshBvh {
     triangles: Vec<Triangle>,
     /// `mesh_index[i]` = index in the original mesh of `triangles[i]`.
     mesh_index: Vec<u32>,
+    /// `normals[i]`: the unit normal of `triangles[i]` (the mesh does not move, so each hit need not
+    /// compute it anew).
+    normals: Vec<Vec3>,
     bounds: Aabb,
 }
 
@@ -66,6 +69,7 @@ impl MeshBvh {
                 bvh: CwBvh::default(),
                 triangles: tris,
                 mesh_index: Vec::new(),
+                normals: Vec::new(),
                 bounds,
             };
         }
@@ -74,16 +78,21 @@ impl MeshBvh {
             BuildQuality::High => BvhBuildParams::medium_build(),
         };
         let bvh = build_cwbvh_from_tris(&tris, params, &mut Duration::default());
-        let ordered = bvh
+        let ordered: Vec<Triangle> = bvh
             .primitive_indices
             .iter()
             .map(|&i| tris[i as usize])
+            .collect();
+        let normals = ordered
+            .iter()
+            .map(|t| Vec3::from(t.compute_normal()))
             .collect();
         let mesh_index = bvh.primitive_indices.clone();
         MeshBvh {
             bvh,
             triangles: ordered,
             mesh_index,
+            normals,
             bounds,
         }
     }
@@ -115,7 +124,7 @@ impl MeshBvh {
         Some(MeshHit {
             t,
             triangle: self.mesh_index[id],
-            normal: Vec3::from(self.triangles[id].compute_normal()),
+            normal: self.normals[id],
         })
     }
 
@@ -137,7 +146,7 @@ impl MeshBvh {
                     MeshHit {
                         t,
                         triangle: self.mesh_index[id],
-                        normal: Vec3::from(self.triangles[id].compute_normal()),
+                        normal: self.normals[id],
                     },
                 )
             },

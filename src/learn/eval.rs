@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use bodyscan_estimators::seed001::{angle_error_rad, Seed001Cnn, Seed001Target};
 
-use super::{input_spec, keep_freed_memory, load_dataset, target_value, LoadedDataset};
+use super::{input_spec, load_dataset, target_value, LoadedDataset};
 use crate::plot::{bar_chart, confusion_matrix, line_chart, Bar, Line, PALETTE};
 
 /// What `bodyscan eval` was asked.
@@ -145,7 +145,6 @@ pub fn eval(request: &EvalRequest) -> anyhow::Result<Evaluation> {
         bail!("nothing to evaluate: give --angle-model and/or --gender-model");
     }
     crate::plot::check_font()?;
-    keep_freed_memory();
     if request.input.is_file() {
         return super::recording_eval::eval_recording(request).map(Evaluation::Recording);
     }

@@ -123,19 +123,6 @@ pub fn examples(
     examples
 }
 
-/// glibc returns every freed block above its mmap threshold (at most 32 MiB) to the system at once, and
-/// a training step allocates and frees tensors of 100 MB: each would then be faulted in afresh, which
-/// doubled the time of a step. Keeping freed memory in the heap avoids that.
-pub fn keep_freed_memory() {
-    #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only changes allocator parameters; it is called before any training thread starts.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_MAX, 0);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX);
-        libc::mallopt(libc::M_TOP_PAD, 256 << 20);
-    }
-}
-
 /// What `bodyscan train` was asked.
 pub struct TrainRequest {
     /// Which network.
@@ -172,7 +159,6 @@ struct TrainingRecord<'a> {
 pub fn train(request: &TrainRequest) -> anyhow::Result<()> {
     // The curves need a font: find out before the training, not after.
     crate::plot::check_font()?;
-    keep_freed_memory();
     let started = Instant::now();
     if let Some(parent) = request
         .output
