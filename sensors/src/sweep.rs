@@ -232,6 +232,8 @@ struct ColumnPlan {
     sensor_from_world: Affine3A,
     /// Pose window of the column's start.
     window: usize,
+    /// Unit direction of the head at the column's start, sensor frame (x, y).
+    heading: DVec2,
     /// Indices into `World::people`.
     reachable: Vec<usize>,
 }
@@ -421,6 +423,13 @@ struct Cloud {
 }
 
 impl Cloud {
+    /// Writes ray `at`'s outcome (`ring * columns + column`).
+    #[inline]
+    fn set(&mut self, at: usize, outcome: &RayOutcome) {
+        self.points[at] = outcome.point;
+        self.hit_distance_m[at] = outcome.hit_distance_m;
+    }
+
     /// Every ray a miss.
     fn missed(rays: usize) -> Cloud {
         Cloud {
@@ -740,6 +749,7 @@ impl<'w> LidarCaster<'w> {
                     world_from_sensor,
                     sensor_from_world,
                     window,
+                    heading: head,
                     reachable,
                 }
             })
@@ -863,9 +873,7 @@ impl<'w> LidarCaster<'w> {
                     if let Some(hit) = &background[c * rings + i] {
                         measure(range, &mut out, hit, None, &rays[c * rings + i], column);
                     }
-                    let at = laser.ring as usize * columns + c;
-                    cloud.points[at] = out.point;
-                    cloud.hit_distance_m[at] = out.hit_distance_m;
+                    cloud.set(laser.ring as usize * columns + c, &out);
                 }
             }
             cloud
@@ -1038,11 +1046,10 @@ impl ColumnCaster<'_> {
         people.clear();
         for c in columns.clone() {
             let column = &plan.columns[c];
-            let head = heading(plan.head(lidar, column));
             people.extend(poses.column_slots[c].iter().copied().filter(|&slot| {
                 poses.posed(slot, self.world).reached_by(
                     &column.sensor_from_world,
-                    head,
+                    column.heading,
                     plan.spread,
                 )
             }));
