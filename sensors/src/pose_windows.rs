@@ -181,7 +181,13 @@ impl PoseWindows {
             .zip(prepared)
             .map(|(r, prepared)| match prepared {
                 Prepared::Kept(kept) => kept,
-                Prepared::New(spare) => Arc::new(build(world, r, spare)),
+                Prepared::New(spare) => {
+                    // Refitted here, in parallel, rather than by whichever of a capture's tasks first
+                    // walks the person while the others wait.
+                    let posed = build(world, r, spare);
+                    posed.refit();
+                    Arc::new(posed)
+                }
             })
             .collect();
         let built = self.adopt(&posed);
@@ -245,9 +251,10 @@ pub enum Prepared {
     New(Option<PosedPerson>),
 }
 
-/// Poses `request`'s person (skin and refitted BVH), in the buffers of `spare` if given.
+/// Poses `request`'s person, in the buffers of `spare` if given: the skin, whose BVH is refitted by the
+/// first ray that walks it ([`PosedPerson::refit`] does it at once).
 pub fn build(world: &World, request: &PoseRequest, spare: Option<PosedPerson>) -> PosedPerson {
-    PosedPerson::from_state_reusing(
+    PosedPerson::skinned_reusing(
         request.person,
         &world.people[request.person],
         request.t_nanos,

@@ -216,6 +216,99 @@ impl Spread {
     }
 }
 
+/// For each pose window of a moving sensor, the people (indices into `reach[window]`, each a reach circle's
+/// world centre and radius, m) that some of the window's `columns` may reach: every one its columns'
+/// [`Wedge`]s hold, and a few more. One test per window and person, so that a column builds wedges only
+/// for these, not for everyone (that had been most of a moving sensor's plan).
+///
+/// For an upright sensor the test is in the floor plan, from the centre `o` of the box round the window's
+/// sensor origins, `δ` from each of them (plus 1 mm). A column at `o_c` holds a circle (centre `c`,
+/// radius `r`) in its wedge when a direction within `spread` of its head's meets the circle ahead of
+/// `o_c`. The parallel ray from `o` passes within `r + δ` of `c`, and ahead of `o` where `|c − o| > r + 2δ`
+/// (it runs at least `√(|c − o_c|² − r²) > δ` ahead of `o_c`); so the head lies within
+/// `asin((r + δ) / |c − o|) + spread` of the direction from `o` to `c`. A person is kept when that many
+/// radians (plus 1 mrad) from the arc the window's world head directions span, or nearer than `r + 2δ`.
+/// The margins dwarf the wedges' rounding (their spread carries its own). A tilted sensor's windows, or
+/// an arc of half a turn or more, keep everyone.
+fn window_candidates(
+    columns: &[ColumnPlan],
+    reach: &[Vec<(Vec3, f32)>],
+    spread: Spread,
+    upright: bool,
+) -> Vec<Vec<usize>> {
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
+    const MARGIN_M: f64 = 1e-3;
+    const MARGIN_RAD: f64 = 1e-3;
+    let wrap = |a: f64| a - TAU * ((a + PI) / TAU).floor();
+    /// A window's world head directions (rad, from its first column's, unwrapped) and sensor origins.
+    #[derive(Clone, Copy)]
+    struct HeadArc {
+        first: f64,
+        lo: f64,
+        hi: f64,
+        min: DVec2,
+        max: DVec2,
+    }
+    let mut arcs: Vec<Option<HeadArc>> = vec![None; reach.len()];
+    for column in columns {
+        let pose = &column.world_from_sensor;
+        let head = pose.transform_vector3(Vec3::new(
+            column.heading.x as f32,
+            column.heading.y as f32,
+            0.0,
+        ));
+        let angle = f64::from(head.y).atan2(f64::from(head.x));
+        let origin = DVec2::new(f64::from(pose.translation.x), f64::from(pose.translation.y));
+        let arc = &mut arcs[column.window];
+        match arc {
+            None => {
+                *arc = Some(HeadArc {
+                    first: angle,
+                    lo: 0.0,
+                    hi: 0.0,
+                    min: origin,
+                    max: origin,
+                })
+            }
+            Some(a) => {
+                let turn = wrap(angle - a.first);
+                a.lo = a.lo.min(turn);
+                a.hi = a.hi.max(turn);
+                a.min = a.min.min(origin);
+                a.max = a.max.max(origin);
+            }
+        }
+    }
+    let spread_rad = f64::from(spread.rad);
+    arcs.iter()
+        .zip(reach)
+        .map(|(arc, people)| {
+            let Some(a) = arc else {
+                return Vec::new();
+            };
+            let half_span = 0.5 * (a.hi - a.lo);
+            if !upright || spread_rad >= FRAC_PI_2 || half_span >= FRAC_PI_2 {
+                return (0..people.len()).collect();
+            }
+            let middle = a.first + 0.5 * (a.lo + a.hi);
+            let o = 0.5 * (a.min + a.max);
+            let delta = 0.5 * (a.max - a.min).length() + MARGIN_M;
+            (people.iter().enumerate())
+                .filter(|(_, &(centre, radius))| {
+                    let to = DVec2::new(f64::from(centre.x), f64::from(centre.y)) - o;
+                    let (d, r) = (to.length(), f64::from(radius) + delta);
+                    if d <= r + delta {
+                        return true;
+                    }
+                    let within = (r / d).asin() + spread_rad + MARGIN_RAD + half_span;
+                    within >= PI || wrap(to.y.atan2(to.x) - middle).abs() <= within
+                })
+                .map(|(i, _)| i)
+                .collect()
+        })
+        .collect()
+}
+
 /// The unit direction of head angle `head` (rad), sensor frame (x, y).
 fn heading(head: f32) -> DVec2 {
     let (sin, cos) = f64::from(head).sin_cos();
@@ -430,12 +523,32 @@ impl Cloud {
         self.hit_distance_m[at] = outcome.hit_distance_m;
     }
 
-    /// Every ray a miss.
+    /// Every ray a miss, filled by all cores (a sweep's cloud is two and a half megabytes).
     fn missed(rays: usize) -> Cloud {
-        Cloud {
-            points: vec![RayOutcome::MISS.point; rays],
-            hit_distance_m: vec![f32::INFINITY; rays],
-        }
+        let mut cloud = Cloud {
+            points: Vec::with_capacity(rays),
+            hit_distance_m: Vec::with_capacity(rays),
+        };
+        cloud
+            .points
+            .par_extend(rayon::iter::repeat_n(RayOutcome::MISS.point, rays));
+        cloud
+            .hit_distance_m
+            .par_extend(rayon::iter::repeat_n(f32::INFINITY, rays));
+        cloud
+    }
+
+    /// A copy, made by all cores.
+    fn par_clone(&self) -> Cloud {
+        let mut cloud = Cloud {
+            points: Vec::with_capacity(self.points.len()),
+            hit_distance_m: Vec::with_capacity(self.points.len()),
+        };
+        cloud.points.par_extend(self.points.par_iter().copied());
+        cloud
+            .hit_distance_m
+            .par_extend(self.hit_distance_m.par_iter().copied());
+        cloud
     }
 
     /// The cloud cut into one [`BlockRows`] per block of columns (`blocks`: consecutive, covering all
@@ -501,12 +614,15 @@ impl ColumnCounts {
 
 /// Every laser's beam in every column in view, sensor frame. A column's lasers fire at the same offsets from
 /// their sweep's start in every sweep, so the beams (each from the head angle at its laser's own firing
-/// instant) are the same sweep after sweep: computed once per caster instead of a sine and cosine per ray.
+/// instant) are the same sweep after sweep: computed once per caster instead of a sine and cosine per ray;
+/// and so is each column's head direction, which the plan tests people's reach with.
 struct Beams {
     rings: usize,
     max_range_m: f32,
     /// `(origin, unit direction)`, column-major (columns in view, in order), lasers in firing order.
     beams: Vec<(Vec3, Vec3)>,
+    /// Each column's head direction at its start ([`heading`]), columns in view in order.
+    headings: Vec<DVec2>,
 }
 
 impl Beams {
@@ -525,10 +641,16 @@ impl Beams {
                 })
             })
             .collect();
+        let headings = lidar
+            .columns_in_view()
+            .iter()
+            .map(|&c| heading(lidar.head_angle_in_sweep(lidar.column_offset(c))))
+            .collect();
         Beams {
             rings: lasers.len(),
             max_range_m: lidar.profile().max_range_m,
             beams,
+            headings,
         }
     }
 
@@ -712,51 +834,51 @@ impl<'w> LidarCaster<'w> {
             .map(|p| keep_static && matches!(p.motion, Motion::Standing { .. }))
             .collect();
         // Only the columns the sensor reports (all, or a planar scanner's field of view) are cast.
-        let columns: Vec<ColumnPlan> = lidar
+        let mut columns: Vec<ColumnPlan> = lidar
             .columns_in_view()
             .par_iter()
-            .map(|&c| {
+            .zip(&self.beams.headings)
+            .map(|(&c, &head)| {
                 let t = lidar.column_start(sweep, c);
-                let window = windows.window_of(t);
-                let head = heading(lidar.head_angle_in_sweep(t - t_start));
-                let (world_from_sensor, sensor_from_world, reachable) =
-                    match (&static_wedges, static_pose) {
-                        (Some(wedges), Some((pose, inverse))) => (
-                            pose,
-                            inverse,
-                            (0..world.people.len())
-                                .filter(|&i| !standing[i] && wedges[window][i].contains(head))
-                                .collect(),
-                        ),
-                        _ => {
-                            let world_from_sensor = track.world_from_sensor(t);
-                            let sensor_from_world = world_from_sensor.inverse();
-                            let reachable = reach[window]
-                                .iter()
-                                .enumerate()
-                                .filter(|(_, &(centre, radius))| {
-                                    Wedge::new(&sensor_from_world, centre, radius, spread)
-                                        .contains(head)
-                                })
-                                .map(|(i, _)| i)
-                                .collect();
-                            (world_from_sensor, sensor_from_world, reachable)
-                        }
-                    };
+                let (world_from_sensor, sensor_from_world) = static_pose.unwrap_or_else(|| {
+                    let pose = track.world_from_sensor(t);
+                    (pose, pose.inverse())
+                });
                 ColumnPlan {
                     column: c,
                     t_nanos: t,
                     world_from_sensor,
                     sensor_from_world,
-                    window,
+                    window: windows.window_of(t),
                     heading: head,
-                    reachable,
+                    reachable: Vec::new(),
                 }
             })
             .collect();
         let upright = columns
             .iter()
             .all(|c| c.world_from_sensor.matrix3.z_axis == glam::Vec3A::Z);
+        match &static_wedges {
+            Some(wedges) => columns.par_iter_mut().for_each(|column| {
+                let wedges = &wedges[column.window];
+                column.reachable = (0..world.people.len())
+                    .filter(|&i| !standing[i] && wedges[i].contains(column.heading))
+                    .collect();
+            }),
+            None => {
+                let candidates = window_candidates(&columns, &reach, spread, upright);
+                columns.par_iter_mut().for_each(|column| {
+                    let reach = &reach[column.window];
+                    column.reachable = (candidates[column.window].iter().copied())
+                        .filter(|&i| {
+                            let (centre, radius) = reach[i];
+                            Wedge::new(&column.sensor_from_world, centre, radius, spread)
+                                .contains(column.heading)
+                        })
+                        .collect();
+                });
+            }
+        }
         SweepPlan {
             sweep,
             t_start,
@@ -919,7 +1041,12 @@ impl<'w> LidarCaster<'w> {
             blocks.push(start..end);
             start = end;
         }
-        let mut cloud = Cloud::missed(rings * columns);
+        // A static noiseless sensor's rays start from their kept outcomes on the static world, which only
+        // people change; every other ray's outcome is written by its block.
+        let mut cloud = match caster.static_rays.and_then(|s| s.outcomes.as_ref()) {
+            Some(kept) => kept.par_clone(),
+            None => Cloud::missed(rings * columns),
+        };
         let counts = blocks
             .iter()
             .cloned()
@@ -1063,18 +1190,9 @@ impl ColumnCaster<'_> {
                 .iter()
                 .map(|&slot| &*poses.posed(slot, self.world).pose),
         );
-        // Static and noiseless: the background outcome is known; only people can change it.
+        // Static and noiseless: `out` holds the background outcomes (see `cast`); only people can change
+        // them.
         let known = self.static_rays.and_then(|s| s.outcomes.as_ref());
-        if let Some(cached) = known {
-            let all = plan.columns.len();
-            for (ring, (points, distances)) in
-                out.points.iter_mut().zip(&mut out.distances).enumerate()
-            {
-                let row = ring * all + columns.start..ring * all + columns.end;
-                points.copy_from_slice(&cached.points[row.clone()]);
-                distances.copy_from_slice(&cached.hit_distance_m[row]);
-            }
-        }
         if known.is_none() || scene.has_people() {
             rays.resize(rings * width, Ray::new(Vec3::ZERO, Vec3::X, 0.0));
             backgrounds.resize(rings * width, None);
@@ -1268,6 +1386,89 @@ mod tests {
         assert!(
             inside > 2_000 && outside > 50_000,
             "{inside} in, {outside} out"
+        );
+    }
+
+    /// The per-window candidates hold every person a column's wedge holds, for a platform that drives,
+    /// turns and passes people close by, while leaving out most of the others (or the test could not fail).
+    #[test]
+    fn a_window_keeps_everyone_its_columns_can_reach() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(15);
+        let spread = Spread::new(0.004);
+        let (windows, per_window) = (40, 60);
+        let (mut reached, mut kept, mut everyone) = (0, 0, 0);
+        for trial in 0..20 {
+            // 20 Hz spin, 5 ms windows; up to 3 m/s and 2 rad/s of turn.
+            let speed = rng.random_range(0.0..3.0);
+            let turn = rng.random_range(-2.0..2.0);
+            let reach: Vec<Vec<(Vec3, f32)>> = (0..windows)
+                .map(|_| {
+                    (0..30)
+                        .map(|_| {
+                            let centre = Vec3::new(
+                                rng.random_range(-8.0..8.0),
+                                rng.random_range(-8.0..8.0),
+                                rng.random_range(0.0..2.0),
+                            );
+                            (centre, rng.random_range(0.1..1.2))
+                        })
+                        .collect()
+                })
+                .collect();
+            let columns: Vec<ColumnPlan> = (0..windows * per_window)
+                .map(|k| {
+                    let t = k as f64 * 5e-3 / per_window as f64;
+                    let yaw = (turn * t + trial as f64) as f32;
+                    let world_from_sensor = Affine3A::from_rotation_translation(
+                        glam::Quat::from_rotation_z(yaw),
+                        Vec3::new((speed * t) as f32 - 1.0, 0.3, 1.2),
+                    );
+                    let head = (std::f64::consts::TAU * 20.0 * t) as f32;
+                    ColumnPlan {
+                        column: k,
+                        t_nanos: SimTime::from_nanos((t * 1e9) as u64),
+                        world_from_sensor,
+                        sensor_from_world: world_from_sensor.inverse(),
+                        window: k / per_window,
+                        heading: heading(wrap_angle(head)),
+                        reachable: Vec::new(),
+                    }
+                })
+                .collect();
+            let candidates = window_candidates(&columns, &reach, spread, true);
+            for (w, people) in reach.iter().enumerate() {
+                everyone += people.len();
+                kept += candidates[w].len();
+                for column in columns.iter().filter(|c| c.window == w) {
+                    for (i, &(centre, radius)) in people.iter().enumerate() {
+                        let wedge = Wedge::new(&column.sensor_from_world, centre, radius, spread);
+                        if wedge.contains(column.heading) {
+                            reached += 1;
+                            assert!(
+                                candidates[w].contains(&i),
+                                "trial {trial}, window {w}: person {i} at {centre} (r {radius} m) left out"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        assert!(reached > 10_000, "{reached} column-person pairs reached");
+        assert!(kept * 2 < everyone, "{kept} of {everyone} kept");
+        // A tilted sensor's windows keep everyone.
+        let tilted = [ColumnPlan {
+            column: 0,
+            t_nanos: SimTime::START,
+            world_from_sensor: Affine3A::from_rotation_x(1.0),
+            sensor_from_world: Affine3A::from_rotation_x(-1.0),
+            window: 0,
+            heading: heading(0.0),
+            reachable: Vec::new(),
+        }];
+        let reach = vec![vec![(Vec3::new(-5.0, 0.0, 1.0), 0.5); 3]];
+        assert_eq!(
+            window_candidates(&tilted, &reach, spread, false),
+            vec![vec![0, 1, 2]]
         );
     }
 }

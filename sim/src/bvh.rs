@@ -10,13 +10,13 @@
 //! in memory) plus the map back to the caller's triangle indices; the caller keeps per-triangle attributes
 //! (material, body part) in its own order.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 use glam::{Vec3, Vec3A, Vec4};
 use obvhs::{
     aabb::Aabb as ObAabb,
-    cwbvh::{builder::build_cwbvh_from_tris, CwBvh},
+    cwbvh::{builder::build_cwbvh_from_tris, node::CwBvhNode, CwBvh},
     ray::RayHit,
     triangle::Triangle,
     BvhBuildParams,
@@ -395,7 +395,7 @@ impl RefitBvh {
         spare: Option<PosedBvh>,
         shape: impl FnOnce(&mut Vec<Vec3A>),
     ) -> PosedBvh {
-        let mut posed = self.shape_with(spare, shape);
+        let posed = self.shape_with(spare, shape);
         posed.refit();
         posed
     }
@@ -407,9 +407,15 @@ impl RefitBvh {
         spare: Option<PosedBvh>,
         shape: impl FnOnce(&mut Vec<Vec3A>),
     ) -> PosedBvh {
-        let (mut vertices, nodes, exact) = match spare {
-            Some(s) => (s.vertices, s.bvh.nodes, s.exact),
-            None => (Vec::new(), Vec::new(), Vec::new()),
+        let (mut vertices, buffers) = match spare {
+            Some(s) => {
+                let mut buffers = s.spare.into_inner().unwrap_or_else(|e| e.into_inner());
+                if let Some(tree) = s.tree.into_inner() {
+                    buffers.nodes = tree.nodes;
+                }
+                (s.vertices, buffers)
+            }
+            None => (Vec::new(), FitBuffers::default()),
         };
         vertices.clear();
         shape(&mut vertices);
@@ -436,18 +442,11 @@ impl RefitBvh {
             max: hi.into(),
         };
         PosedBvh {
-            bvh: CwBvh {
-                nodes,
-                primitive_indices: Vec::new(),
-                total_aabb: ObAabb::empty(),
-                exact_node_aabbs: None,
-                uses_spatial_splits: false,
-            },
+            tree: OnceLock::new(),
+            spare: Mutex::new(buffers),
             vertices,
-            exact,
             template: Arc::clone(self),
             bounds,
-            fitted: false,
         }
     }
 }
@@ -628,79 +627,111 @@ fn grid_steps(v: [Vec4; 2], up: bool) -> [u8; 8] {
     })
 }
 
-/// A [`RefitBvh`] fitted to one shape of its mesh.
-#[derive(Clone)]
+/// Refits `template`'s tree to the shape `vertices`, children first, into `nodes` and `exact` (buffers,
+/// overwritten): each node's exact box and the 8-bit quantised boxes of its children, the way obvhs
+/// quantises them when it builds. Returns the root's box.
+fn refit_boxes(
+    template: &RefitBvh,
+    vertices: &[Vec3A],
+    nodes: &mut Vec<CwBvhNode>,
+    exact: &mut Vec<ObAabb>,
+) -> ObAabb {
+    let triangle_box = |t: &[u32; 3]| {
+        let (a, b, c) = corners(vertices, t);
+        ObAabb::new(a.min(b).min(c), a.max(b).max(c))
+    };
+    nodes.clear();
+    nodes.extend_from_slice(&template.bvh.nodes);
+    exact.clear();
+    exact.resize(nodes.len(), ObAabb::empty());
+    // Children always come after their parent, so one backward pass sees every child before its parent.
+    for n in (0..nodes.len()).rev() {
+        let node = nodes[n];
+        // The corner indices come from the template, which may have left the cache since another
+        // person was posed; fetched ahead, they wait for the node instead of the other way round.
+        if let Some(ahead) = n.checked_sub(PREFETCH_NODES_AHEAD) {
+            let first = (nodes[ahead].primitive_base_idx as usize).min(template.ordered.len());
+            let last = (first + PREFETCH_TRIANGLES).min(template.ordered.len());
+            prefetch_lines(&template.ordered[first..last]);
+        }
+        let mut children = [ObAabb::empty(); 8];
+        let mut aabb = ObAabb::empty();
+        for (slot, child) in children.iter_mut().enumerate() {
+            let meta = node.child_meta[slot];
+            if meta == 0 {
+                continue;
+            }
+            *child = if node.imask & (1 << slot) != 0 {
+                let below = (node.imask & ((1u8 << slot) - 1)).count_ones();
+                exact[(node.child_base_idx + below) as usize]
+            } else {
+                let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
+                let count = (meta >> 5).count_ones() as usize;
+                template.ordered[first..first + count]
+                    .iter()
+                    .fold(ObAabb::empty(), |b, t| b.union(&triangle_box(t)))
+            };
+            aabb = aabb.union(child);
+        }
+        exact[n] = aabb;
+        quantise_children(&mut nodes[n], &aabb, &children);
+    }
+    exact.first().copied().unwrap_or_else(ObAabb::empty)
+}
+
+/// One shape of a [`RefitBvh`]'s mesh, and its tree: the template's, refitted to the shape by the first
+/// walk (or [`PosedBvh::refit`]). A LiDAR sweep poses everyone its columns can reach, and some of them no
+/// ray comes near (in the benchmark hall one pose in seven to eleven): those cost a skin, no refit. The
+/// hits are the same whoever refits, and when.
 pub struct PosedBvh {
-    bvh: CwBvh,
+    /// The tree with its boxes fitted to this shape, once it is.
+    tree: OnceLock<CwBvh>,
+    /// Buffers of an earlier shape's fit, for this shape's.
+    spare: Mutex<FitBuffers>,
     /// The shape's vertices; triangles are read through the template's index lists, which keeps a posed
     /// mesh small (a tenth of a copied triangle list) and its rays' memory traffic low.
     vertices: Vec<Vec3A>,
-    /// Exact box of each node (kept only as a buffer for the next refit).
-    exact: Vec<ObAabb>,
     template: Arc<RefitBvh>,
     bounds: Aabb,
-    /// Whether the tree's boxes are this shape's ([`PosedBvh::refit`]); only then can rays walk it.
-    fitted: bool,
+}
+
+/// What a refit writes: the tree's nodes and each node's exact box (kept only as a buffer).
+#[derive(Default)]
+struct FitBuffers {
+    nodes: Vec<CwBvhNode>,
+    exact: Vec<ObAabb>,
 }
 
 impl PosedBvh {
-    /// Refits the tree's boxes to this shape (nothing when they already are), children first: each node's
-    /// exact box and the 8-bit quantised boxes of its children, the way obvhs quantises them when it
-    /// builds.
-    pub fn refit(&mut self) {
-        if self.fitted {
-            return;
-        }
-        let template = &*self.template;
-        let vertices = &self.vertices;
-        let triangle_box = |t: &[u32; 3]| {
-            let (a, b, c) = corners(vertices, t);
-            ObAabb::new(a.min(b).min(c), a.max(b).max(c))
-        };
-        let (nodes, exact) = (&mut self.bvh.nodes, &mut self.exact);
-        nodes.clear();
-        nodes.extend_from_slice(&template.bvh.nodes);
-        exact.clear();
-        exact.resize(nodes.len(), ObAabb::empty());
-        // Children always come after their parent, so one backward pass sees every child before its parent.
-        for n in (0..nodes.len()).rev() {
-            let node = nodes[n];
-            // The corner indices come from the template, which may have left the cache since another
-            // person was posed; fetched ahead, they wait for the node instead of the other way round.
-            if let Some(ahead) = n.checked_sub(PREFETCH_NODES_AHEAD) {
-                let first = (nodes[ahead].primitive_base_idx as usize).min(template.ordered.len());
-                let last = (first + PREFETCH_TRIANGLES).min(template.ordered.len());
-                prefetch_lines(&template.ordered[first..last]);
-            }
-            let mut children = [ObAabb::empty(); 8];
-            let mut aabb = ObAabb::empty();
-            for (slot, child) in children.iter_mut().enumerate() {
-                let meta = node.child_meta[slot];
-                if meta == 0 {
-                    continue;
-                }
-                *child = if node.imask & (1 << slot) != 0 {
-                    let below = (node.imask & ((1u8 << slot) - 1)).count_ones();
-                    exact[(node.child_base_idx + below) as usize]
-                } else {
-                    let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
-                    let count = (meta >> 5).count_ones() as usize;
-                    template.ordered[first..first + count]
-                        .iter()
-                        .fold(ObAabb::empty(), |b, t| b.union(&triangle_box(t)))
-                };
-                aabb = aabb.union(child);
-            }
-            exact[n] = aabb;
-            quantise_children(&mut nodes[n], &aabb, &children);
-        }
-        self.bvh.total_aabb = exact.first().copied().unwrap_or_else(ObAabb::empty);
-        self.fitted = true;
+    /// Refits the tree's boxes to this shape now, if no walk has yet. Rays refit it when they first walk
+    /// it, but a caller who will cast from many tasks at once can spare them the wait.
+    pub fn refit(&self) {
+        self.tree();
     }
 
-    /// Whether rays can walk the tree ([`PosedBvh::refit`] has run for this shape).
+    /// The tree fitted to this shape, refitted now if it is not yet.
+    fn tree(&self) -> &CwBvh {
+        self.tree.get_or_init(|| {
+            let mut spare = self.spare.lock().unwrap_or_else(|e| e.into_inner());
+            let FitBuffers {
+                mut nodes,
+                mut exact,
+            } = std::mem::take(&mut *spare);
+            let total_aabb = refit_boxes(&self.template, &self.vertices, &mut nodes, &mut exact);
+            spare.exact = exact;
+            CwBvh {
+                nodes,
+                primitive_indices: Vec::new(),
+                total_aabb,
+                exact_node_aabbs: None,
+                uses_spatial_splits: false,
+            }
+        })
+    }
+
+    /// Whether the tree is fitted to this shape yet (by [`PosedBvh::refit`] or a walk).
     pub fn is_fitted(&self) -> bool {
-        self.fitted
+        self.tree.get().is_some()
     }
 
     /// [`PosedBvh::cast_each`] of the rays `rays[i]`, `i` from `which`, by projecting the shape's triangles
@@ -748,10 +779,6 @@ impl PosedBvh {
     /// The closest hit with `t` in `(0, ray.t_max]`, if any.
     #[inline]
     pub fn cast(&self, ray: &Ray) -> Option<MeshHit> {
-        assert!(
-            self.fitted,
-            "rays walk a posed tree only once it is refitted"
-        );
         if self.template.ordered.is_empty() {
             return None;
         }
@@ -761,7 +788,7 @@ impl PosedBvh {
         };
         let mut hit = RayHit::none();
         let found = self
-            .bvh
+            .tree()
             .ray_traverse(query(ray), &mut hit, |r, id| surface_hit(&triangle(id), r));
         if !found {
             return None;
@@ -776,10 +803,6 @@ impl PosedBvh {
 
     /// [`PosedBvh::cast`] of many rays at once, as [`MeshBvh::cast_each`].
     pub fn cast_each(&self, rays: &[Ray], mut found: impl FnMut(usize, MeshHit)) {
-        assert!(
-            self.fitted,
-            "rays walk a posed tree only once it is refitted"
-        );
         if self.template.ordered.is_empty() {
             return;
         }
@@ -787,7 +810,7 @@ impl PosedBvh {
             vertices: &self.vertices,
             ordered: &self.template.ordered,
         };
-        cast_packets(&self.bvh, rays, &primitives, |key, slot, t| {
+        cast_packets(self.tree(), rays, &primitives, |key, slot, t| {
             let id = slot as usize;
             found(
                 key,
@@ -1249,6 +1272,41 @@ mod tests {
     }
 
     #[test]
+    fn a_shape_is_refitted_by_its_first_walk_with_the_same_hits() {
+        let sphere = TriangleMesh::icosphere(1.0, 3);
+        let template = Arc::new(RefitBvh::build(&sphere.positions, &sphere.triangles));
+        let posed: Vec<Vec3> = (sphere.positions.iter())
+            .map(|p| Vec3::new(p.x * (1.0 + 0.3 * p.z), p.y, 1.0 + p.z * 0.8))
+            .collect();
+        let fitted = template.fit(&posed);
+        // In the buffers of a fit of another shape, as a sweep's spare poses are.
+        let spare = template.fit(&sphere.positions);
+        let shape = template.shape_with(Some(spare), |v| {
+            v.extend(posed.iter().map(|&p| Vec3A::from(p)))
+        });
+        assert!(!shape.is_fitted());
+        let rays: Vec<Ray> = (0..64)
+            .map(|k| {
+                let a = k as f32 * 0.1;
+                let origin = Vec3::new(4.0 * a.cos(), 4.0 * a.sin(), 1.0 + 0.02 * k as f32);
+                Ray::new(
+                    origin,
+                    (Vec3::new(0.0, 0.0, 1.0) - origin).normalize(),
+                    10.0,
+                )
+            })
+            .collect();
+        let mut walked = vec![None; rays.len()];
+        shape.cast_each(&rays, |i, h| walked[i] = Some((h.t.to_bits(), h.triangle)));
+        assert!(shape.is_fitted());
+        for (ray, walked) in rays.iter().zip(&walked) {
+            let expected = fitted.cast(ray).map(|h| (h.t.to_bits(), h.triangle));
+            assert!(expected.is_some(), "every ray is aimed at the body");
+            assert_eq!(*walked, expected);
+        }
+    }
+
+    #[test]
     fn a_refit_bounds_every_node_by_its_triangles() {
         let sphere = TriangleMesh::icosphere(1.0, 4);
         let template = Arc::new(RefitBvh::build(&sphere.positions, &sphere.triangles));
@@ -1285,8 +1343,9 @@ mod tests {
                 reference[n] = reference[n].union(&child);
             }
         }
-        assert_eq!(fit.exact.len(), reference.len());
-        for (n, (a, b)) in fit.exact.iter().zip(&reference).enumerate() {
+        let buffers = fit.spare.lock().expect("no fit panicked");
+        assert_eq!(buffers.exact.len(), reference.len());
+        for (n, (a, b)) in buffers.exact.iter().zip(&reference).enumerate() {
             assert!(
                 a.min == b.min && a.max == b.max,
                 "node {n}: {a:?} against {b:?}"

@@ -444,7 +444,7 @@ impl PosedPerson {
         state: PersonState,
         spare: Option<PosedPerson>,
     ) -> PosedPerson {
-        let mut posed = PosedPerson::skinned_reusing(index, person, t, state, spare);
+        let posed = PosedPerson::skinned_reusing(index, person, t, state, spare);
         posed.refit();
         posed
     }
@@ -478,12 +478,13 @@ impl PosedPerson {
         }
     }
 
-    /// Refits the BVH to the posed skin, if [`PosedPerson::skinned_reusing`] left it unfitted.
-    pub fn refit(&mut self) {
+    /// Refits the BVH to the posed skin now, if [`PosedPerson::skinned_reusing`] left it unfitted and no
+    /// cast has refitted it since (every cast but [`PosedPerson::cast_fan`] refits it first).
+    pub fn refit(&self) {
         self.bvh.refit();
     }
 
-    /// Whether the BVH is fitted to the posed skin (every cast but [`PosedPerson::cast_fan`] needs it).
+    /// Whether the BVH is fitted to the posed skin yet (every cast but [`PosedPerson::cast_fan`] fits it first).
     pub fn is_fitted(&self) -> bool {
         self.bvh.is_fitted()
     }
