@@ -479,17 +479,18 @@ impl RayOutcome {
         hit_distance_m: f32::INFINITY,
     };
 
-    /// Before any hit: a miss stamped with the ring and firing time of `laser` in `column`.
-    fn unhit(t_start: SimTime, column: &ColumnPlan, laser: &Laser) -> RayOutcome {
+    /// Before any hit: a miss stamped with its laser's ring and its firing time after the sweep's start
+    /// (s, [`Beams::fire_time_s`]).
+    fn unhit(time_s: f32, ring: u16) -> RayOutcome {
         RayOutcome {
             point: SweepPoint {
                 position: Vec3::NAN,
                 range_m: f32::NAN,
                 intensity: 0.0,
-                time_s: (column.t_nanos + laser.firing_offset_nanos - t_start).as_secs_f64() as f32,
+                time_s,
                 instance: 0,
                 part: 0,
-                ring: laser.ring,
+                ring,
             },
             hit_distance_m: f32::INFINITY,
         }
@@ -615,12 +616,14 @@ impl ColumnCounts {
 /// Every laser's beam in every column in view, sensor frame. A column's lasers fire at the same offsets from
 /// their sweep's start in every sweep, so the beams (each from the head angle at its laser's own firing
 /// instant) are the same sweep after sweep: computed once per caster instead of a sine and cosine per ray;
-/// and so is each column's head direction, which the plan tests people's reach with.
+/// and so are the firing times and each column's head direction, which the plan tests people's reach with.
 struct Beams {
     rings: usize,
     max_range_m: f32,
     /// `(origin, unit direction)`, column-major (columns in view, in order), lasers in firing order.
     beams: Vec<(Vec3, Vec3)>,
+    /// Each beam's firing time after its sweep's start, s, as [`SweepPoint::time_s`] holds it; as `beams`.
+    fire_times_s: Vec<f32>,
     /// Each column's head direction at its start ([`heading`]), columns in view in order.
     headings: Vec<DVec2>,
 }
@@ -628,21 +631,24 @@ struct Beams {
 impl Beams {
     fn new(lidar: &RotatingLidar) -> Beams {
         let lasers = lidar.lasers();
-        let beams = lidar
-            .columns_in_view()
-            .par_iter()
-            .flat_map_iter(|&c| {
+        // A column starts `column_offset` after its sweep in every sweep (whole nanoseconds), so the
+        // offset is the firing time less the sweep's start, exactly.
+        let in_view = lidar.columns_in_view();
+        let fire_offsets = || {
+            in_view.par_iter().flat_map_iter(|&c| {
                 let column_offset = lidar.column_offset(c);
-                lasers.iter().map(move |l| {
-                    lidar.beam(
-                        l,
-                        lidar.head_angle_in_sweep(column_offset + l.firing_offset_nanos),
-                    )
-                })
+                lasers
+                    .iter()
+                    .map(move |l| (l, column_offset + l.firing_offset_nanos))
             })
+        };
+        let beams = fire_offsets()
+            .map(|(l, offset)| lidar.beam(l, lidar.head_angle_in_sweep(offset)))
             .collect();
-        let headings = lidar
-            .columns_in_view()
+        let fire_times_s = fire_offsets()
+            .map(|(_, offset)| offset.as_secs_f64() as f32)
+            .collect();
+        let headings = in_view
             .iter()
             .map(|&c| heading(lidar.head_angle_in_sweep(lidar.column_offset(c))))
             .collect();
@@ -650,8 +656,16 @@ impl Beams {
             rings: lasers.len(),
             max_range_m: lidar.profile().max_range_m,
             beams,
+            fire_times_s,
             headings,
         }
+    }
+
+    /// The firing time of laser `laser` (index in firing order) in the column at `position` in the view,
+    /// s after its sweep's start.
+    #[inline]
+    fn fire_time_s(&self, position: usize, laser: usize) -> f32 {
+        self.fire_times_s[position * self.rings + laser]
     }
 
     /// The beam of laser `laser` (index in firing order) in `column`, the column at `position` in the view,
@@ -991,7 +1005,7 @@ impl<'w> LidarCaster<'w> {
             let mut cloud = Cloud::missed(rings * columns);
             for (c, column) in plan.columns.iter().enumerate() {
                 for (i, laser) in lasers.iter().enumerate() {
-                    let mut out = RayOutcome::unhit(plan.t_start, column, laser);
+                    let mut out = RayOutcome::unhit(beams.fire_time_s(c, i), laser.ring);
                     if let Some(hit) = &background[c * rings + i] {
                         measure(range, &mut out, hit, None, &rays[c * rings + i], column);
                     }
@@ -1265,11 +1279,12 @@ impl ColumnCaster<'_> {
             if !cast.people_cast {
                 return counts;
             }
-            for laser in lasers {
+            for (l, laser) in lasers.iter().enumerate() {
                 let i = at(laser);
                 match &cast.hits[i] {
                     Some(hit) if is_new_person_hit(hit, &cast.backgrounds[i]) => {
-                        let mut outcome = RayOutcome::unhit(plan.t_start, column, laser);
+                        let mut outcome =
+                            RayOutcome::unhit(self.beams.fire_time_s(c, l), laser.ring);
                         if measure(range, &mut outcome, hit, None, &cast.rays[i], column) {
                             note_pose_error(laser);
                         }
@@ -1287,8 +1302,8 @@ impl ColumnCaster<'_> {
             plan.sweep,
             column.column as u64,
         );
-        for laser in lasers {
-            let mut outcome = RayOutcome::unhit(plan.t_start, column, laser);
+        for (l, laser) in lasers.iter().enumerate() {
+            let mut outcome = RayOutcome::unhit(self.beams.fire_time_s(c, l), laser.ring);
             let i = at(laser);
             if let Some(hit) = &cast.hits[i] {
                 let draw = rng.as_mut().map(|rng| range.draw(rng));

@@ -89,6 +89,35 @@ fn columns_per_sweep_follow_the_rate() {
     }
 }
 
+/// Each point carries its own laser's firing time after the sweep's start, the same bits as the column's
+/// start plus the laser's firing offset less the sweep's start, in later sweeps too (whose starts are
+/// rounded to whole nanoseconds).
+#[test]
+fn every_point_is_stamped_with_its_own_firing_time() {
+    for name in RotatingLidarProfile::built_in_names() {
+        let rate = RotatingLidarProfile::built_in(name).unwrap().rates_hz[0];
+        let l = lidar(name, rate, false);
+        let in_view = l.columns_in_view();
+        for k in [0, 1, 7] {
+            let sweep = scan_sweep(&l, &static_track(), &floor_world(vec![]), k, &settings());
+            assert_eq!(sweep.points.len(), l.rings() * in_view.len(), "{name}");
+            for laser in l.lasers() {
+                for (position, &c) in in_view.iter().enumerate() {
+                    let fired = l.column_start(k, c) + laser.firing_offset_nanos - l.sweep_start(k);
+                    let p = &sweep.points[laser.ring as usize * in_view.len() + position];
+                    assert_eq!(
+                        p.time_s.to_bits(),
+                        (fired.as_secs_f64() as f32).to_bits(),
+                        "{name} sweep {k} column {c} ring {}",
+                        laser.ring
+                    );
+                    assert_eq!(p.ring, laser.ring);
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn floor_returns_match_the_closed_form_and_table_elevations() {
     // A sensor at height h sees a flat floor at r = h / sin(−elevation) for every downward laser.

@@ -3,6 +3,7 @@
 
 use std::fmt;
 use std::num::NonZeroU32;
+use std::ops::Range;
 use std::sync::Arc;
 
 use glam::{Affine3A, Vec2, Vec3, Vec3A};
@@ -673,23 +674,62 @@ impl CastScene<'_> {
         }
         // Each ray meets the people in the scene's order, as in `cast_people`: a person's packets take
         // each ray limited to its closest hit so far.
-        let (mut limited, mut index) = (Vec::new(), Vec::new());
-        for (person, bounds) in &self.people {
+        // A thread that waits inside a cast may be lent other work that casts too: it then takes fresh
+        // buffers rather than the ones in use.
+        PEOPLE_SCRATCH.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut scratch) => self.cast_people_into(rays, hits, reach, &mut scratch),
+            Err(_) => self.cast_people_into(rays, hits, reach, &mut PeopleScratch::default()),
+        });
+    }
+
+    /// [`CastScene::cast_people_each_within`] with its buffers.
+    fn cast_people_into(
+        &self,
+        rays: &[Ray],
+        hits: &mut [Option<Hit>],
+        reach: impl Fn(&Aabb) -> Range<usize>,
+        scratch: &mut PeopleScratch,
+    ) {
+        let PeopleScratch {
+            limited,
+            index,
+            inv_directions,
+            within,
+        } = scratch;
+        within.clear();
+        within.extend(self.people.iter().map(|(_, bounds)| reach(bounds)));
+        // Every person's box test needs each ray's reciprocal direction. Where more than one person may
+        // meet the rays it is taken once per ray, for the rays some person may meet, not per ray and
+        // person.
+        let hull = |a: Range<usize>, b: &Range<usize>| a.start.min(b.start)..a.end.max(b.end);
+        let mut meeting = within.iter().filter(|r| !r.is_empty());
+        let span = match (meeting.next(), meeting.next()) {
+            (Some(a), Some(b)) => Some(meeting.fold(hull(a.clone(), b), hull)),
+            _ => None,
+        };
+        inv_directions.clear();
+        if let Some(span) = &span {
+            inv_directions.extend(rays[span.clone()].iter().map(|r| r.direction.recip()));
+        }
+        for ((person, bounds), within) in self.people.iter().zip(within.iter()) {
             limited.clear();
             index.clear();
-            let within = reach(bounds);
             let first = within.start;
             for (i, (ray, best)) in rays[within.clone()]
                 .iter()
-                .zip(hits[within].iter())
+                .zip(hits[within.clone()].iter())
                 .enumerate()
             {
                 let i = first + i;
+                let inv_direction = match &span {
+                    Some(span) => inv_directions[i - span.start],
+                    None => ray.direction.recip(),
+                };
                 let limit = Ray {
                     t_max: best.as_ref().map_or(ray.t_max, |b| b.t),
                     ..*ray
                 };
-                if bounds.ray_entry(&limit, ray.direction.recip()).is_some() {
+                if bounds.ray_entry(&limit, inv_direction).is_some() {
                     limited.push(limit);
                     index.push(i);
                 }
@@ -697,12 +737,31 @@ impl CastScene<'_> {
             if limited.is_empty() {
                 continue;
             }
-            person.bvh.cast_each(&limited, |k, h| {
+            person.bvh.cast_each(limited, |k, h| {
                 let i = index[k];
                 hits[i] = Some(person.hit(&rays[i], &h));
             });
         }
     }
+}
+
+/// What casting people on a group of rays keeps between groups, instead of allocating it for each: a
+/// LiDAR sweep casts a few hundred groups (its blocks of columns), a camera frame one per pixel row.
+#[derive(Default)]
+struct PeopleScratch {
+    /// The rays that enter a person's box, each limited to its closest hit so far.
+    limited: Vec<Ray>,
+    /// Each limited ray's index in the group.
+    index: Vec<usize>,
+    /// Each ray's reciprocal direction, from the first ray some person may meet to the last.
+    inv_directions: Vec<Vec3>,
+    /// The rays each person may meet.
+    within: Vec<Range<usize>>,
+}
+
+thread_local! {
+    /// Each thread's [`PeopleScratch`] (casting runs on many threads at once).
+    static PEOPLE_SCRATCH: std::cell::RefCell<PeopleScratch> = std::cell::RefCell::default();
 }
 
 fn finish_hit(ray: &Ray, t: f32, normal: Vec3, instance: u32, part: u16, reflectance: f32) -> Hit {
