@@ -15,8 +15,6 @@ use crate::setup::{PhysicsCost, Setup};
 
 /// Sweeps timed for the rays/s figure.
 const TIMED_SWEEPS: u64 = 10;
-/// Repeats of the dumped sweep; the best is reported, as the peer script does for Embree.
-const DUMP_REPEATS: usize = 5;
 
 /// Prints what simulating `setup`'s crowd cost at set-up (`crowd.motion = "social_force"`): the physics'
 /// wall time per simulated second and the real-time factor (simulated seconds per wall-clock second).
@@ -52,8 +50,10 @@ pub fn bench_crowd(setup: &Setup) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs the benchmark on sensor 0 of `setup`; with `dump`, writes the peer-comparison files there.
-pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
+/// Runs the benchmark on sensor 0 of `setup`; with `dump`, writes the peer-comparison files there, the
+/// dumped sweep cast `repeats` times (its best time is reported, as the peer script does for Embree, and
+/// its median).
+pub fn bench(setup: &Setup, dump: Option<&Path>, repeats: usize) -> anyhow::Result<()> {
     let sensor = setup
         .sensors
         .first()
@@ -134,14 +134,16 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
         ..settings.clone()
     };
     let mut best = f64::INFINITY;
+    let mut walls = Vec::with_capacity(repeats);
     let mut sweep = None;
     let mut phases = bodyscan_sensors::SweepTimings::default();
-    for _ in 0..DUMP_REPEATS {
+    for _ in 0..repeats {
         let mut run = LidarCaster::new(&sensor.lidar, &sensor.track, &setup.world, frozen.clone());
         let _ = run.sweep(k - 1);
         let t0 = Instant::now();
         let s = run.sweep(k);
         let wall = t0.elapsed().as_secs_f64();
+        walls.push(wall);
         if wall < best {
             best = wall;
             phases = s.timings;
@@ -149,10 +151,13 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
         sweep = Some(std::hint::black_box(s));
     }
     let sweep = sweep.context("no repeat ran")?;
+    walls.sort_by(f64::total_cmp);
+    let median = walls[walls.len() / 2];
+    let repeats = walls.len();
     // For comparison: the same sweep with nothing kept from the sweep before (every person posed, the
     // static world cast for every ray).
     let mut scratch = f64::INFINITY;
-    for _ in 0..DUMP_REPEATS {
+    for _ in 0..repeats {
         let mut run = LidarCaster::new(
             &sensor.lidar,
             &sensor.track,
@@ -188,7 +193,7 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
         "the kept-work sweep and the from-scratch sweep disagree"
     );
     println!(
-        "dump sweep with nothing kept from the sweep before: best of {DUMP_REPEATS}: {:.4} s",
+        "dump sweep with nothing kept from the sweep before: best of {repeats}: {:.4} s",
         scratch
     );
     let sweep = Sweep {
@@ -225,13 +230,14 @@ pub fn bench(setup: &Setup, dump: Option<&Path>) -> anyhow::Result<()> {
     write_file(&dir.join("hits.bin"), &hit_bytes)?;
     write_file(&dir.join("time.txt"), format!("{best:.6}\n").as_bytes())?;
     println!(
-        "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays ({} near people), {} triangles, {} poses built, best of {DUMP_REPEATS}: {best:.4} s = {:.2} Mrays/s -> {}",
+        "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays ({} near people), {} triangles, {} poses built, best of {repeats}: {best:.4} s = {:.2} Mrays/s (median {:.4} s) -> {}",
         sweep.t_start.as_secs_f64(),
         sweep.rays.len(),
         sweep.stats.rays_near_people,
         world.triangle_count(),
         sweep.stats.poses_built,
         sweep.rays.len() as f64 / best / 1e6,
+        median,
         dir.display()
     );
     Ok(())

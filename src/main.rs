@@ -229,6 +229,10 @@ enum Command {
         /// Folder for world.glb, rays.bin, hits.bin, time.txt.
         #[arg(long)]
         dump: Option<PathBuf>,
+        /// With --dump: how many times the dumped sweep is cast; its best and median are printed, and
+        /// the best goes to time.txt (a few hundred make figures steady on a noisy machine).
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+        repeat: u32,
         /// Benchmark scenario (default scenes/bench_hall.toml; with --camera
         /// scenes/bench_camera.toml).
         #[arg(long)]
@@ -1230,6 +1234,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
         }
         Command::Bench {
             dump,
+            repeat,
             scenario,
             camera,
             crowd,
@@ -1266,7 +1271,7 @@ fn dispatch(command: Command) -> anyhow::Result<ExitCode> {
             } else if camera {
                 bench::bench_camera(&setup)?;
             } else {
-                bench::bench(&setup, dump.as_deref())?;
+                bench::bench(&setup, dump.as_deref(), repeat as usize)?;
             }
             Ok(ExitCode::SUCCESS)
         }
