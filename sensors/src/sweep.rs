@@ -634,20 +634,19 @@ impl Beams {
         // A column starts `column_offset` after its sweep in every sweep (whole nanoseconds), so the
         // offset is the firing time less the sweep's start, exactly.
         let in_view = lidar.columns_in_view();
-        let fire_offsets = || {
-            in_view.par_iter().flat_map_iter(|&c| {
+        let (beams, fire_times_s) = in_view
+            .par_iter()
+            .flat_map_iter(|&c| {
                 let column_offset = lidar.column_offset(c);
-                lasers
-                    .iter()
-                    .map(move |l| (l, column_offset + l.firing_offset_nanos))
+                lasers.iter().map(move |l| {
+                    let offset = column_offset + l.firing_offset_nanos;
+                    (
+                        lidar.beam(l, lidar.head_angle_in_sweep(offset)),
+                        offset.as_secs_f64() as f32,
+                    )
+                })
             })
-        };
-        let beams = fire_offsets()
-            .map(|(l, offset)| lidar.beam(l, lidar.head_angle_in_sweep(offset)))
-            .collect();
-        let fire_times_s = fire_offsets()
-            .map(|(_, offset)| offset.as_secs_f64() as f32)
-            .collect();
+            .unzip();
         let headings = in_view
             .iter()
             .map(|&c| heading(lidar.head_angle_in_sweep(lidar.column_offset(c))))
