@@ -9,6 +9,7 @@ use anyhow::Context as _;
 
 use bodyscan_sensors::{LidarCaster, ScanSettings, Sweep};
 use bodyscan_sim::time::SimTime;
+use bodyscan_sim::world::PosedPerson;
 
 use crate::bodies::BodyFactory;
 use crate::setup::{PhysicsCost, Setup};
@@ -87,17 +88,38 @@ pub fn bench(setup: &Setup, dump: Option<&Path>, repeats: usize) -> anyhow::Resu
     let mut posed = 0;
     for _ in 0..5 {
         for (i, p) in setup.world.people.iter().enumerate() {
-            std::hint::black_box(bodyscan_sim::world::PosedPerson::new(
-                i,
-                p,
-                SimTime::from_nanos(1_000_000_000),
-            ));
+            std::hint::black_box(PosedPerson::new(i, p, SimTime::from_nanos(1_000_000_000)));
             posed += 1;
         }
     }
     println!(
         "posing one person (skin + refit its BVH), one core: {:.3} ms",
         t0.elapsed().as_secs_f64() * 1e3 / posed as f64
+    );
+    // The same two steps apart, as a sweep runs them: each pose in the buffers of the person's pose
+    // before.
+    let (mut skin_s, mut refit_s) = (f64::INFINITY, f64::INFINITY);
+    let mut spares: Vec<Option<PosedPerson>> = setup.world.people.iter().map(|_| None).collect();
+    for round in 0..20 {
+        let (mut skin, mut refit) = (0.0, 0.0);
+        for ((i, p), spare) in setup.world.people.iter().enumerate().zip(&mut spares) {
+            let t = SimTime::from_nanos(1_000_000_000 + round * 1_000_000);
+            let t0 = Instant::now();
+            let pose = PosedPerson::skinned_reusing(i, p, t, p.state_at(t), spare.take());
+            let t1 = Instant::now();
+            pose.refit();
+            refit += t1.elapsed().as_secs_f64();
+            skin += (t1 - t0).as_secs_f64();
+            *spare = Some(std::hint::black_box(pose));
+        }
+        skin_s = skin_s.min(skin);
+        refit_s = refit_s.min(refit);
+    }
+    let people = setup.world.people.len().max(1) as f64;
+    println!(
+        "of which, in the buffers of the person's pose before, as in a sweep (best of 20 rounds): skin {:.3} ms, refit {:.3} ms",
+        skin_s * 1e3 / people,
+        refit_s * 1e3 / people
     );
 
     // Warm-up: page in the static BVH and the thread pool.

@@ -201,7 +201,13 @@ impl PoseWindows {
             .iter()
             .map(|r| match self.kept(r.person, r.state) {
                 Some(kept) => Prepared::Kept(Arc::clone(kept)),
-                None => Prepared::New(self.spares.pop()),
+                // The person's own spare if there is one: its tree then needs only new boxes.
+                None => Prepared::New(
+                    match self.spares.iter().rposition(|s| s.person == r.person) {
+                        Some(own) => Some(self.spares.swap_remove(own)),
+                        None => self.spares.pop(),
+                    },
+                ),
             })
             .collect()
     }

@@ -629,10 +629,13 @@ fn grid_steps(v: [Vec4; 2], up: bool) -> [u8; 8] {
 
 /// Refits `template`'s tree to the shape `vertices`, children first, into `nodes` and `exact` (buffers,
 /// overwritten): each node's exact box and the 8-bit quantised boxes of its children, the way obvhs
-/// quantises them when it builds. Returns the root's box.
+/// quantises them when it builds. `same_tree`: `nodes` already hold a fit of `template` (its topology,
+/// and in empty slots the bytes it was built with), so only the boxes need writing. Returns the root's
+/// box.
 fn refit_boxes(
     template: &RefitBvh,
     vertices: &[Vec3A],
+    same_tree: bool,
     nodes: &mut Vec<CwBvhNode>,
     exact: &mut Vec<ObAabb>,
 ) -> ObAabb {
@@ -640,9 +643,11 @@ fn refit_boxes(
         let (a, b, c) = corners(vertices, t);
         ObAabb::new(a.min(b).min(c), a.max(b).max(c))
     };
-    nodes.clear();
-    nodes.extend_from_slice(&template.bvh.nodes);
-    exact.clear();
+    if !same_tree || nodes.len() != template.bvh.nodes.len() {
+        nodes.clear();
+        nodes.extend_from_slice(&template.bvh.nodes);
+    }
+    // Every entry is written (below) before it is read: no need to clear what a fit before left.
     exact.resize(nodes.len(), ObAabb::empty());
     // Children always come after their parent, so one backward pass sees every child before its parent.
     for n in (0..nodes.len()).rev() {
@@ -656,22 +661,31 @@ fn refit_boxes(
         }
         let mut children = [ObAabb::empty(); 8];
         let mut aabb = ObAabb::empty();
-        for (slot, child) in children.iter_mut().enumerate() {
+        // Occupied slots only, lowest first (the order of the union does not change its bits).
+        let mut occupied = node
+            .child_meta
+            .iter()
+            .enumerate()
+            .fold(0u32, |m, (slot, &meta)| m | u32::from(meta != 0) << slot);
+        while occupied != 0 {
+            let slot = occupied.trailing_zeros() as usize;
+            occupied &= occupied - 1;
             let meta = node.child_meta[slot];
-            if meta == 0 {
-                continue;
-            }
-            *child = if node.imask & (1 << slot) != 0 {
+            let child = if node.imask & (1 << slot) != 0 {
                 let below = (node.imask & ((1u8 << slot) - 1)).count_ones();
                 exact[(node.child_base_idx + below) as usize]
             } else {
                 let first = (node.primitive_base_idx + u32::from(meta & 0b1_1111)) as usize;
                 let count = (meta >> 5).count_ones() as usize;
-                template.ordered[first..first + count]
-                    .iter()
+                debug_assert!(first + count <= template.ordered.len());
+                // SAFETY: the template's tree was built over `ordered`: each leaf's triangles lie
+                // within it.
+                let leaf = unsafe { template.ordered.get_unchecked(first..first + count) };
+                leaf.iter()
                     .fold(ObAabb::empty(), |b, t| b.union(&triangle_box(t)))
             };
-            aabb = aabb.union(child);
+            children[slot] = child;
+            aabb = aabb.union(&child);
         }
         exact[n] = aabb;
         quantise_children(&mut nodes[n], &aabb, &children);
@@ -700,6 +714,10 @@ pub struct PosedBvh {
 struct FitBuffers {
     nodes: Vec<CwBvhNode>,
     exact: Vec<ObAabb>,
+    /// The template whose topology `nodes` holds, if they are a fit of one: a refit of the same
+    /// template then rewrites only their boxes instead of copying its tree first (held, so that no other
+    /// template can take its address).
+    fitted_from: Option<Arc<RefitBvh>>,
 }
 
 impl PosedBvh {
@@ -716,9 +734,18 @@ impl PosedBvh {
             let FitBuffers {
                 mut nodes,
                 mut exact,
+                fitted_from,
             } = std::mem::take(&mut *spare);
-            let total_aabb = refit_boxes(&self.template, &self.vertices, &mut nodes, &mut exact);
+            let same_tree = fitted_from.is_some_and(|t| Arc::ptr_eq(&t, &self.template));
+            let total_aabb = refit_boxes(
+                &self.template,
+                &self.vertices,
+                same_tree,
+                &mut nodes,
+                &mut exact,
+            );
             spare.exact = exact;
+            spare.fitted_from = Some(Arc::clone(&self.template));
             CwBvh {
                 nodes,
                 primitive_indices: Vec::new(),
@@ -1299,6 +1326,8 @@ mod tests {
         let mut walked = vec![None; rays.len()];
         shape.cast_each(&rays, |i, h| walked[i] = Some((h.t.to_bits(), h.triangle)));
         assert!(shape.is_fitted());
+        // Refitted in a tree of the same template, only its boxes rewritten: the same nodes, byte for byte.
+        assert!(shape.tree().nodes == fitted.tree().nodes);
         for (ray, walked) in rays.iter().zip(&walked) {
             let expected = fitted.cast(ray).map(|h| (h.t.to_bits(), h.triangle));
             assert!(expected.is_some(), "every ray is aimed at the body");
