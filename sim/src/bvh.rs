@@ -484,6 +484,7 @@ fn quantise_children(
     node: &mut obvhs::cwbvh::node::CwBvhNode,
     aabb: &ObAabb,
     children: &[ObAabb; 8],
+    occupied: u64,
 ) {
     const STEPS: f32 = 255.0;
     let p = aabb.min;
@@ -505,8 +506,7 @@ fn quantise_children(
     node.p = p.into();
     node.e = e.map(|e| e as u8);
     let [min_x, min_y, min_z, max_x, max_y, max_z] = grid_boxes(children, p, rcp_e);
-    // Empty slots keep the bytes the tree was built with.
-    let occupied = u64::from_le_bytes(node.child_meta.map(|m| if m == 0 { 0 } else { 0xFF }));
+    // Empty slots keep the bytes the tree was built with (`occupied`: see [`occupied_slots`]).
     let keep = |new: [u8; 8], old: [u8; 8]| {
         (u64::from_le_bytes(new) & occupied | u64::from_le_bytes(old) & !occupied).to_le_bytes()
     };
@@ -516,6 +516,23 @@ fn quantise_children(
     node.child_max_x = keep(max_x, node.child_max_x);
     node.child_max_y = keep(max_y, node.child_max_y);
     node.child_max_z = keep(max_z, node.child_max_z);
+}
+
+/// A node's occupied child slots (those whose meta byte is not 0), twice: a byte mask (0xFF per occupied
+/// slot's byte) and a bit mask (bit `k` for slot `k`). Eight bytes at once, where a loop over the slots had
+/// been a twentieth of a refit's instructions.
+#[inline(always)]
+fn occupied_slots(meta: [u8; 8]) -> (u64, u32) {
+    const LOW7: u64 = 0x7F7F_7F7F_7F7F_7F7F;
+    let x = u64::from_le_bytes(meta);
+    // A byte's high bit, set where the byte is not 0: its low seven bits plus 0x7F reach 0x80 unless
+    // they are all 0 (no carry leaves the byte), or its own high bit is set.
+    let ones = ((((x & LOW7) + LOW7) | x) & !LOW7) >> 7;
+    // Multiplying gathers bit 0 of byte k into bit 56 + k, with no carries between the partial products.
+    (
+        ones * 0xFF,
+        (ones.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32,
+    )
 }
 
 /// The eight children's boxes on a node's 8-bit grid (origin `p`, step `1 / rcp_e` per axis): min x, y, z
@@ -649,6 +666,9 @@ fn refit_boxes(
     }
     // Every entry is written (below) before it is read: no need to clear what a fit before left.
     exact.resize(nodes.len(), ObAabb::empty());
+    // Each node's children's boxes; an empty slot's entry is whatever an earlier node left there, since
+    // `quantise_children` keeps an empty slot's bytes whatever its box.
+    let mut children = [ObAabb::empty(); 8];
     // Children always come after their parent, so one backward pass sees every child before its parent.
     for n in (0..nodes.len()).rev() {
         let node = nodes[n];
@@ -659,14 +679,9 @@ fn refit_boxes(
             let last = (first + PREFETCH_TRIANGLES).min(template.ordered.len());
             prefetch_lines(&template.ordered[first..last]);
         }
-        let mut children = [ObAabb::empty(); 8];
         let mut aabb = ObAabb::empty();
         // Occupied slots only, lowest first (the order of the union does not change its bits).
-        let mut occupied = node
-            .child_meta
-            .iter()
-            .enumerate()
-            .fold(0u32, |m, (slot, &meta)| m | u32::from(meta != 0) << slot);
+        let (occupied_bytes, mut occupied) = occupied_slots(node.child_meta);
         while occupied != 0 {
             let slot = occupied.trailing_zeros() as usize;
             occupied &= occupied - 1;
@@ -688,7 +703,7 @@ fn refit_boxes(
             aabb = aabb.union(&child);
         }
         exact[n] = aabb;
-        quantise_children(&mut nodes[n], &aabb, &children);
+        quantise_children(&mut nodes[n], &aabb, &children, occupied_bytes);
     }
     exact.first().copied().unwrap_or_else(ObAabb::empty)
 }
@@ -1066,13 +1081,37 @@ mod tests {
             }
             nodes_seen += 1;
             let mut expected = node;
-            quantise_children(&mut node, &aabb, &children);
+            let occupied = occupied_slots(node.child_meta).0;
+            quantise_children(&mut node, &aabb, &children, occupied);
             expected.p = node.p;
             expected.e = node.e;
             reference_grid(&mut expected, &children);
             assert_eq!(format!("{node:?}"), format!("{expected:?}"));
         }
         assert!(nodes_seen > 1900);
+    }
+
+    #[test]
+    fn occupied_slots_are_the_nonzero_meta_bytes() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let mut metas: Vec<[u8; 8]> = vec![[0; 8], [0xFF; 8], [1; 8], [0x80; 8]];
+        metas.extend((0..20_000).map(|_| {
+            // Mostly 0, 1, 0x7F, 0x80 and 0xFF, the bytes at the edges of the test's arithmetic.
+            std::array::from_fn(|_| match rng.random_range(0..6) {
+                0 => 0,
+                1 => 1,
+                2 => 0x7F,
+                3 => 0x80,
+                4 => 0xFF,
+                _ => rng.random(),
+            })
+        }));
+        for meta in metas {
+            let bytes = u64::from_le_bytes(meta.map(|m| if m == 0 { 0 } else { 0xFF }));
+            let bits = (0..8).fold(0u32, |b, k| b | u32::from(meta[k] != 0) << k);
+            assert_eq!(occupied_slots(meta), (bytes, bits), "{meta:?}");
+        }
     }
 
     #[test]
