@@ -215,7 +215,7 @@ pub fn bench(setup: &Setup, dump: Option<&Path>, repeats: usize) -> anyhow::Resu
         "the kept-work sweep and the from-scratch sweep disagree"
     );
     println!(
-        "dump sweep with nothing kept from the sweep before: best of {repeats}: {:.4} s",
+        "dump sweep with nothing kept from the sweep before: best of {repeats}: {:.6} s",
         scratch
     );
     let sweep = Sweep {
@@ -252,7 +252,7 @@ pub fn bench(setup: &Setup, dump: Option<&Path>, repeats: usize) -> anyhow::Resu
     write_file(&dir.join("hits.bin"), &hit_bytes)?;
     write_file(&dir.join("time.txt"), format!("{best:.6}\n").as_bytes())?;
     println!(
-        "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays ({} near people), {} triangles, {} poses built, best of {repeats}: {best:.4} s = {:.2} Mrays/s (median {:.4} s) -> {}",
+        "dump: sweep {k} (t = {:.3} s), people frozen at its start: {} rays ({} near people), {} triangles, {} poses built, best of {repeats}: {best:.6} s = {:.2} Mrays/s (median {:.6} s) -> {}",
         sweep.t_start.as_secs_f64(),
         sweep.rays.len(),
         sweep.stats.rays_near_people,
