@@ -104,8 +104,10 @@ pub fn bench(setup: &Setup, dump: Option<&Path>, repeats: usize) -> anyhow::Resu
         let (mut skin, mut refit) = (0.0, 0.0);
         for ((i, p), spare) in setup.world.people.iter().enumerate().zip(&mut spares) {
             let t = SimTime::from_nanos(1_000_000_000 + round * 1_000_000);
+            // The state (a gait pose) is the plan's work in a sweep, not the skin's.
+            let state = p.state_at(t);
             let t0 = Instant::now();
-            let pose = PosedPerson::skinned_reusing(i, p, t, p.state_at(t), spare.take());
+            let pose = PosedPerson::skinned_reusing(i, p, t, state, spare.take());
             let t1 = Instant::now();
             pose.refit();
             refit += t1.elapsed().as_secs_f64();

@@ -230,7 +230,8 @@ enum Command {
         #[arg(long)]
         dump: Option<PathBuf>,
         /// With --dump: how many times the dumped sweep is cast; its best and median are printed, and
-        /// the best goes to time.txt (a few hundred make figures steady on a noisy machine).
+        /// the best goes to time.txt (give the peer script the same --repeat; on a noisy machine compare
+        /// builds in alternating runs, as even a median of hundreds moves from run to run).
         #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=100_000))]
         repeat: u32,
         /// Benchmark scenario (default scenes/bench_hall.toml; with --camera
